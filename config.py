@@ -1,0 +1,447 @@
+"""Global parameters of the flocking framework and the frozen config built from them.
+
+Edit the constants below to make a new scenario: this module is the user's main
+control panel, as the paper's "global variables" were (Section III). Nothing reads
+these constants at run time except :func:`default_config`, which freezes them into
+a :class:`Config`. Overrides (a TOML scenario file, ``--set NAME=VALUE``) build a
+new frozen config; they never reassign the constants.
+
+Units: metres, seconds, metres per second. The arena is an axis-aligned rectangle
+given as ``(xmin, xmax, ymin, ymax)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised only on Python 3.10
+    import tomli as tomllib
+
+
+class ConfigError(ValueError):
+    """A configuration value, name or scenario file is wrong; the message says where."""
+
+
+# --------------------------------------------------------------------------------------
+# Robot profiles (ROBOTIS specifications; the paper models both as holonomic discs)
+# --------------------------------------------------------------------------------------
+PROFILES = {
+    "burger": {"radius": 0.105, "max_speed": 0.22},  # [m], [m/s]
+    "waffle_pi": {"radius": 0.17, "max_speed": 0.26},
+}
+
+# --------------------------------------------------------------------------------------
+# The system (paper, Section IV)
+# --------------------------------------------------------------------------------------
+ROBOTS = 30                                   # population size n
+ROBOT_PROFILE = "burger"                      # "burger" or "waffle_pi"
+RADIUS = PROFILES[ROBOT_PROFILE]["radius"]        # [m] body disc, centre at the LiDAR
+MAX_SPEED = PROFILES[ROBOT_PROFILE]["max_speed"]  # [m/s] maximum forward speed
+SENSING_RANGE = 3.5                           # [m] 360 degree LiDAR range
+AVOIDANCE_DISTANCE = 0.5                      # [m] distance that starts the avoidance policy
+TARGET_TOLERANCE = 0.5                        # [m] final distance to target
+DT = 0.01                                     # [s] simulation time step
+MAX_TIME = 600.0                              # [s] simulated-time cap: every run ends
+SEED = 0                                      # master seed of the one random generator
+
+# Per-robot speed = multiplier x MAX_SPEED. "constant": every robot uses
+# SPEED_MULTIPLIER; "random": each robot draws its multiplier uniformly in
+# [SPEED_MULTIPLIER_MIN, SPEED_MULTIPLIER] once at the start.
+SPEED_MODE = "constant"
+SPEED_MULTIPLIER = 1.0                        # fraction of MAX_SPEED, in (0, 1]
+SPEED_MULTIPLIER_MIN = 0.5                    # lower bound for SPEED_MODE = "random"
+
+# --------------------------------------------------------------------------------------
+# Behaviour weights (paper: small homing, high avoidance, moderate aggregation)
+# --------------------------------------------------------------------------------------
+WEIGHT_SAFE_WANDERING = 3.0                   # walls, obstacles, random escape
+WEIGHT_FOLLOWING = 0.5                        # match neighbours' velocity
+WEIGHT_AGGREGATION = 1.0                      # towards neighbours' centroid
+WEIGHT_DISPERSION = 3.0                       # away from robots closer than AVOIDANCE_DISTANCE
+WEIGHT_HOMING = 1.0                           # towards the navigation attractor
+
+# --------------------------------------------------------------------------------------
+# The environment W and the obstacles O (disjoint, inside the arena)
+# --------------------------------------------------------------------------------------
+ARENA = (0.0, 10.0, 0.0, 10.0)                # [m] xmin, xmax, ymin, ymax
+START_REGION = (0.4, 4.4, 6.4, 9.6)           # [m] upper-left quarter, xmin, xmax, ymin, ymax
+# Each obstacle is a rectangle (x, y, width, height) with (x, y) its lower-left
+# corner, or a simple polygon given as a list of at least three (x, y) vertices.
+OBSTACLES = (
+    (4.9, 7.2, 1.0, 1.2),                     # O1: on the top leg of the route
+    (2.0, 1.8, 3.6, 3.4),                     # O2: central block, forces the clockwise route
+    ((7.5, 4.5), (8.7, 4.1), (8.9, 5.2), (7.8, 5.5)),  # O3: on the right-hand leg
+)
+
+# --------------------------------------------------------------------------------------
+# Navigation
+# --------------------------------------------------------------------------------------
+STRATEGY = "reactive"                         # "reactive" (landmarks) or "waypoints"
+TARGET = (7.4, 2.2)                           # [m] the lower-right target point
+# Clockwise route: along the top, then down the right side. Used by "waypoints"
+# (global coordinates, all known) and, as intensity landmarks sensed only within
+# SENSING_RANGE, by "reactive". The target is always the route's last point.
+ROUTE = (
+    (3.0, 8.2),
+    (7.2, 8.2),
+    (8.3, 6.8),
+    (8.2, 3.4),
+)
+LANDMARK_DECAY = 2.0                          # [m] intensity = exp(-distance / LANDMARK_DECAY)
+WAYPOINT_REACH = 1.0                          # [m] a robot this close to its route point moves on
+
+# Task completion: "centroid" (flock centroid within TARGET_TOLERANCE of TARGET),
+# "first" (any robot within), "fraction" (COMPLETION_FRACTION of robots within),
+# "all" (every robot within TARGET_REGION_RADIUS of TARGET).
+COMPLETION = "centroid"
+COMPLETION_FRACTION = 0.5
+TARGET_REGION_RADIUS = 1.5                    # [m] the target region for "fraction" and "all"
+
+# Recording: keep every RECORD_EVERY-th step in the trajectory.
+RECORD_EVERY = 1
+
+
+# --------------------------------------------------------------------------------------
+# The frozen config
+# --------------------------------------------------------------------------------------
+STRATEGIES = ("reactive", "waypoints")
+SPEED_MODES = ("constant", "random")
+COMPLETIONS = ("centroid", "first", "fraction", "all")
+
+
+@dataclass(frozen=True)
+class Config:
+    """Every parameter of one scenario, frozen. Build with :func:`load_config`.
+
+    Field names are the lower-case names of this module's constants.
+    """
+
+    robots: int
+    robot_profile: str
+    radius: float
+    max_speed: float
+    sensing_range: float
+    avoidance_distance: float
+    target_tolerance: float
+    dt: float
+    max_time: float
+    seed: int
+    speed_mode: str
+    speed_multiplier: float
+    speed_multiplier_min: float
+    weight_safe_wandering: float
+    weight_following: float
+    weight_aggregation: float
+    weight_dispersion: float
+    weight_homing: float
+    arena: tuple
+    start_region: tuple
+    obstacles: tuple
+    strategy: str
+    target: tuple
+    route: tuple
+    landmark_decay: float
+    waypoint_reach: float
+    completion: str
+    completion_fraction: float
+    target_region_radius: float
+    record_every: int
+    extras: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    def to_dict(self) -> dict:
+        """Plain JSON-friendly dict of every field (tuples become lists)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            if f.name == "extras":
+                continue
+            out[f.name] = _plain(getattr(self, f.name))
+        return out
+
+    def replace(self, **changes) -> "Config":
+        """A new validated config with some fields changed (same rules as overrides)."""
+        return apply_overrides(self, changes, where="replace")
+
+
+def _plain(value):
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+_FIELD_NAMES = [f.name for f in dataclasses.fields(Config) if f.name != "extras"]
+
+# Expected kind of each field, used to check overrides.
+_INT_FIELDS = {"robots", "seed", "record_every"}
+_FLOAT_FIELDS = {
+    "radius", "max_speed", "sensing_range", "avoidance_distance", "target_tolerance",
+    "dt", "max_time", "speed_multiplier", "speed_multiplier_min",
+    "weight_safe_wandering", "weight_following", "weight_aggregation",
+    "weight_dispersion", "weight_homing", "landmark_decay", "waypoint_reach",
+    "completion_fraction", "target_region_radius",
+}
+_STR_FIELDS = {"robot_profile", "speed_mode", "strategy", "completion"}
+_POINT_FIELDS = {"target"}
+_BOX_FIELDS = {"arena", "start_region"}
+_POINTS_FIELDS = {"route"}
+# Fields that must be strictly positive / may be zero.
+_POSITIVE = {
+    "robots", "radius", "max_speed", "sensing_range", "avoidance_distance",
+    "target_tolerance", "dt", "max_time", "speed_multiplier", "landmark_decay",
+    "waypoint_reach", "completion_fraction", "target_region_radius", "record_every",
+}
+_NON_NEGATIVE = {
+    "seed", "speed_multiplier_min", "weight_safe_wandering", "weight_following",
+    "weight_aggregation", "weight_dispersion", "weight_homing",
+}
+# Names a strategy or another module may add later without changing this file's
+# schema: they are kept in ``extras`` (still checked to be known by someone).
+_EXTRA_FIELDS: set[str] = set()
+
+
+def register_extra(name: str) -> None:
+    """Let another module accept an extra config key (lower case) in ``extras``."""
+    _EXTRA_FIELDS.add(name.lower())
+
+
+def default_config() -> Config:
+    """The frozen config built from this module's constants, validated."""
+    module = sys.modules[__name__]
+    values = {name: getattr(module, name.upper()) for name in _FIELD_NAMES}
+    values = {k: _coerce(k, v, "config.py") for k, v in values.items()}
+    cfg = Config(**values)
+    validate(cfg, where="config.py")
+    return cfg
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _coerce(name: str, value, where: str):
+    """Check one value's type and return it in the field's canonical form."""
+    label = f"{where}: {name}"
+    if name in _INT_FIELDS:
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ConfigError(f"{label}: expected an integer, got {value!r}")
+        return value
+    if name in _FLOAT_FIELDS:
+        if not _is_number(value):
+            raise ConfigError(f"{label}: expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{label}: expected a finite number, got {value!r}")
+        return value
+    if name in _STR_FIELDS:
+        if not isinstance(value, str):
+            raise ConfigError(f"{label}: expected a string, got {value!r}")
+        return value
+    if name in _POINT_FIELDS:
+        return _point(value, label)
+    if name in _BOX_FIELDS:
+        box = _numbers(value, 4, label, "(xmin, xmax, ymin, ymax)")
+        return box
+    if name in _POINTS_FIELDS:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{label}: expected a list of (x, y) points, got {value!r}")
+        return tuple(_point(p, f"{label}[{i}]") for i, p in enumerate(value))
+    if name == "obstacles":
+        return _obstacles(value, label)
+    return value
+
+
+def _numbers(value, count, label, shape):
+    if not isinstance(value, (list, tuple)) or len(value) != count:
+        raise ConfigError(f"{label}: expected {shape}, got {value!r}")
+    out = []
+    for v in value:
+        if not _is_number(v) or not math.isfinite(float(v)):
+            raise ConfigError(f"{label}: expected finite numbers {shape}, got {value!r}")
+        out.append(float(v))
+    return tuple(out)
+
+
+def _point(value, label):
+    return _numbers(value, 2, label, "(x, y)")
+
+
+def _obstacles(value, label):
+    """Obstacles in canonical form: each a tuple of (x, y) vertex tuples."""
+    if isinstance(value, Mapping) or not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{label}: expected a list of obstacles, got {value!r}")
+    out = []
+    for i, ob in enumerate(value):
+        where = f"{label}[{i}]"
+        if isinstance(ob, Mapping):
+            ob = _obstacle_from_table(ob, where)
+        if not isinstance(ob, (list, tuple)) or len(ob) == 0:
+            raise ConfigError(f"{where}: expected a rectangle (x, y, width, height) "
+                              f"or a list of (x, y) vertices, got {ob!r}")
+        if all(_is_number(v) for v in ob):
+            x, y, w, h = _numbers(ob, 4, where, "(x, y, width, height)")
+            if w <= 0 or h <= 0:
+                raise ConfigError(f"{where}: rectangle width and height must be > 0, "
+                                  f"got {w} x {h}")
+            out.append(((x, y), (x + w, y), (x + w, y + h), (x, y + h)))
+        else:
+            out.append(tuple(_point(p, f"{where} vertex {j}") for j, p in enumerate(ob)))
+    return tuple(out)
+
+
+def _obstacle_from_table(ob: Mapping, where: str):
+    """Scenario files may write ``{rect = [x, y, w, h]}`` or ``{polygon = [[x, y], ...]}``."""
+    keys = set(ob)
+    if keys == {"rect"}:
+        return ob["rect"]
+    if keys == {"polygon"}:
+        return ob["polygon"]
+    raise ConfigError(f"{where}: an obstacle table needs exactly one key, 'rect' or "
+                      f"'polygon', got {sorted(keys)}")
+
+
+def validate(cfg: Config, where: str = "config") -> None:
+    """Check ranges and choices; raise :class:`ConfigError` naming the first bad key."""
+    for name in _POSITIVE:
+        if getattr(cfg, name) <= 0:
+            raise ConfigError(f"{where}: {name}: must be > 0, got {getattr(cfg, name)!r}")
+    for name in _NON_NEGATIVE:
+        if getattr(cfg, name) < 0:
+            raise ConfigError(f"{where}: {name}: must be >= 0, got {getattr(cfg, name)!r}")
+    if cfg.robot_profile not in PROFILES:
+        raise ConfigError(f"{where}: robot_profile: unknown profile {cfg.robot_profile!r}; "
+                          f"choose one of {', '.join(PROFILES)}")
+    if cfg.speed_mode not in SPEED_MODES:
+        raise ConfigError(f"{where}: speed_mode: unknown mode {cfg.speed_mode!r}; "
+                          f"choose one of {', '.join(SPEED_MODES)}")
+    if cfg.completion not in COMPLETIONS:
+        raise ConfigError(f"{where}: completion: unknown rule {cfg.completion!r}; "
+                          f"choose one of {', '.join(COMPLETIONS)}")
+    if cfg.speed_multiplier > 1:
+        raise ConfigError(f"{where}: speed_multiplier: must be in (0, 1], "
+                          f"got {cfg.speed_multiplier}")
+    if cfg.speed_mode == "random" and cfg.speed_multiplier_min > cfg.speed_multiplier:
+        raise ConfigError(f"{where}: speed_multiplier_min: must be <= speed_multiplier "
+                          f"({cfg.speed_multiplier}), got {cfg.speed_multiplier_min}")
+    if cfg.completion_fraction > 1:
+        raise ConfigError(f"{where}: completion_fraction: must be in (0, 1], "
+                          f"got {cfg.completion_fraction}")
+    for name in ("arena", "start_region"):
+        xmin, xmax, ymin, ymax = getattr(cfg, name)
+        if not (xmin < xmax and ymin < ymax):
+            raise ConfigError(f"{where}: {name}: need xmin < xmax and ymin < ymax, "
+                              f"got {getattr(cfg, name)}")
+    if cfg.avoidance_distance <= 2 * cfg.radius:
+        raise ConfigError(f"{where}: avoidance_distance: must exceed the robot diameter "
+                          f"{2 * cfg.radius:g} m, got {cfg.avoidance_distance:g}")
+    # One step at full speed must stay well inside the avoidance margin, or the
+    # avoidance behaviours cannot react before the safety check has to stop a robot.
+    step_length = cfg.max_speed * cfg.dt
+    margin = cfg.avoidance_distance - 2 * cfg.radius
+    if step_length > 0.25 * margin:
+        raise ConfigError(f"{where}: dt: a step at max speed moves {step_length:.3g} m, more "
+                          f"than a quarter of the avoidance margin {margin:.3g} m; "
+                          f"use dt <= {0.25 * margin / cfg.max_speed:.3g} s")
+
+
+def _lookup(name: str, where: str) -> str:
+    key = name.strip().lower().replace("-", "_")
+    if key in _FIELD_NAMES or key in _EXTRA_FIELDS:
+        return key
+    raise ConfigError(f"{where}: unknown config name {name!r}")
+
+
+def apply_overrides(cfg: Config, overrides: Mapping[str, Any], where: str = "overrides") -> Config:
+    """A new validated config with ``overrides`` applied (names in any case).
+
+    Setting ``robot_profile`` first sets radius and max speed from the profile; an
+    explicit ``radius`` or ``max_speed`` in the same overrides wins.
+    """
+    keyed = {}
+    for name, value in overrides.items():
+        keyed[_lookup(name, where)] = value
+    changes: dict = {}
+    extras = dict(cfg.extras)
+    if "robot_profile" in keyed:
+        profile = keyed["robot_profile"]
+        if not isinstance(profile, str) or profile not in PROFILES:
+            raise ConfigError(f"{where}: robot_profile: unknown profile {profile!r}; "
+                              f"choose one of {', '.join(PROFILES)}")
+        changes.update(PROFILES[profile])
+    for key, value in keyed.items():
+        if key in _EXTRA_FIELDS and key not in _FIELD_NAMES:
+            extras[key] = value
+        else:
+            changes[key] = _coerce(key, value, where)
+    new = dataclasses.replace(cfg, **changes, extras=extras)
+    validate(new, where=where)
+    return new
+
+
+def read_scenario(path) -> dict:
+    """Parse a TOML scenario file into a dict of overrides (data only, never executed)."""
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read scenario file: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: scenario file is not UTF-8 text "
+                          f"(byte {exc.start})") from None
+    if not text.strip():
+        raise ConfigError(f"{path}: scenario file is empty")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    # Allow one optional [scenario] table for readability; everything else is flat.
+    if set(data) == {"scenario"} and isinstance(data["scenario"], Mapping):
+        data = dict(data["scenario"])
+    data.pop("description", None)
+    return data
+
+
+def parse_set(assignment: str) -> tuple[str, Any]:
+    """Parse one ``NAME=VALUE`` from the command line; VALUE is read as TOML, else text."""
+    if "=" not in assignment:
+        raise ConfigError(f"--set {assignment}: expected NAME=VALUE")
+    name, text = assignment.split("=", 1)
+    name = name.strip()
+    if not name:
+        raise ConfigError(f"--set {assignment}: missing NAME before '='")
+    try:
+        value = tomllib.loads(f"v = {text.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()
+    return name, value
+
+
+def load_config(scenario=None, sets=(), overrides: Mapping[str, Any] | None = None) -> Config:
+    """Defaults from this module, then a scenario file, then ``--set`` pairs, then overrides.
+
+    Parameters
+    ----------
+    scenario : path or None
+        TOML scenario file.
+    sets : iterable of str
+        ``NAME=VALUE`` strings as given to ``--set``.
+    overrides : mapping or None
+        Final overrides (for example from dedicated command-line options).
+    """
+    cfg = default_config()
+    if scenario is not None:
+        cfg = apply_overrides(cfg, read_scenario(scenario), where=str(scenario))
+    for assignment in sets:
+        name, value = parse_set(assignment)
+        cfg = apply_overrides(cfg, {name: value}, where=f"--set {name}")
+    if overrides:
+        cfg = apply_overrides(cfg, overrides, where="command line")
+    return cfg
