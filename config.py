@@ -95,6 +95,12 @@ ROUTE = (
 )
 LANDMARK_DECAY = 2.0                          # [m] intensity = exp(-distance / LANDMARK_DECAY)
 WAYPOINT_REACH = 1.0                          # [m] a robot this close to its route point moves on
+# Global planners ("dijkstra", "astar") and the potential field ("potential_field").
+GRID_RESOLUTION = 0.1                         # [m] occupancy-grid cell size
+PLANNER_MARGIN = 0.1                          # [m] obstacle inflation beyond the robot radius
+PF_INFLUENCE = 1.0                            # [m] obstacles and walls repel within this distance
+PF_REPULSION_GAIN = 1.0                       # repulsion strength relative to attraction
+PF_STALL_TIME = 5.0                           # [s] a robot this long without progress escapes
 
 # Task completion: "centroid" (flock centroid within TARGET_TOLERANCE of TARGET),
 # "first" (any robot within), "fraction" (COMPLETION_FRACTION of robots within),
@@ -110,7 +116,6 @@ RECORD_EVERY = 1
 # --------------------------------------------------------------------------------------
 # The frozen config
 # --------------------------------------------------------------------------------------
-STRATEGIES = ("reactive", "waypoints")
 SPEED_MODES = ("constant", "random")
 COMPLETIONS = ("centroid", "first", "fraction", "all")
 
@@ -148,6 +153,11 @@ class Config:
     route: tuple
     landmark_decay: float
     waypoint_reach: float
+    grid_resolution: float
+    planner_margin: float
+    pf_influence: float
+    pf_repulsion_gain: float
+    pf_stall_time: float
     completion: str
     completion_fraction: float
     target_region_radius: float
@@ -183,7 +193,8 @@ _FLOAT_FIELDS = {
     "dt", "max_time", "speed_multiplier", "speed_multiplier_min",
     "weight_safe_wandering", "weight_following", "weight_aggregation",
     "weight_dispersion", "weight_homing", "landmark_decay", "waypoint_reach",
-    "completion_fraction", "target_region_radius",
+    "completion_fraction", "target_region_radius", "grid_resolution", "planner_margin",
+    "pf_influence", "pf_repulsion_gain", "pf_stall_time",
 }
 _STR_FIELDS = {"robot_profile", "speed_mode", "strategy", "completion"}
 _POINT_FIELDS = {"target"}
@@ -194,10 +205,12 @@ _POSITIVE = {
     "robots", "radius", "max_speed", "sensing_range", "avoidance_distance",
     "target_tolerance", "dt", "max_time", "speed_multiplier", "landmark_decay",
     "waypoint_reach", "completion_fraction", "target_region_radius", "record_every",
+    "grid_resolution", "pf_influence", "pf_stall_time",
 }
 _NON_NEGATIVE = {
     "seed", "speed_multiplier_min", "weight_safe_wandering", "weight_following",
-    "weight_aggregation", "weight_dispersion", "weight_homing",
+    "weight_aggregation", "weight_dispersion", "weight_homing", "planner_margin",
+    "pf_repulsion_gain",
 }
 # Names a strategy or another module may add later without changing this file's
 # schema: they are kept in ``extras`` (still checked to be known by someone).

@@ -232,9 +232,11 @@ class RunResult:
     final_state: State | None = field(default=None, repr=False)
 
 
-def run(cfg: Config, seed: int | None = None, record: bool = True, record_every: int | None = None,
-        max_time: float | None = None, on_step=None) -> RunResult:
-    """Simulate until the task is complete or the time cap is reached.
+class Runner:
+    """A run in progress: step it a few steps at a time, then ask for the result.
+
+    ``run()`` drives a Runner to the end; the video renderer advances one by a
+    few steps per frame, so a rendered run and a plain run are the same run.
 
     Parameters
     ----------
@@ -243,81 +245,114 @@ def run(cfg: Config, seed: int | None = None, record: bool = True, record_every:
         Seed of the run's one random generator (default ``cfg.seed``).
     record : bool
         Keep the trajectory (every ``record_every`` steps, and the last state).
+    max_time : float, optional
+        Simulated-time cap in seconds (default ``cfg.max_time``).
     on_step : callable(state) -> None, optional
-        Called after every step (for progress or live rendering).
+        Called after every step (metrics recorders, progress).
     """
-    seed = cfg.seed if seed is None else int(seed)
-    record_every = cfg.record_every if record_every is None else int(record_every)
-    if record_every < 1:
-        raise ConfigError(f"record_every: must be >= 1, got {record_every}")
-    max_time = cfg.max_time if max_time is None else float(max_time)
-    wall0 = time.perf_counter()
-    world = make_world(cfg)
-    rng = np.random.default_rng(seed)
-    state = init_state(cfg, world, rng)
-    max_steps = int(round(max_time / cfg.dt))
 
-    arrivals = {k: math.nan for k in ARRIVALS}
-    min_sep, min_clear = state.min_separation, state.min_clearance
-    violations = 0
-    times, positions, velocities = [], [], []
-
-    def keep(s):
-        times.append(s.t)
-        positions.append(s.pos)
-        velocities.append(s.vel)
-
-    def check(s):
-        nonlocal violations
-        for key, hit in arrival_flags(s.pos, cfg, world.target).items():
-            if hit and math.isnan(arrivals[key]):
-                arrivals[key] = s.t
-        speed = np.linalg.norm(s.vel, axis=1)
-        violations += int(s.min_separation < 2 * cfg.radius) + int(s.min_clearance < 0)
-        violations += int((speed > cfg.max_speed * (1 + 1e-9)).sum())
-
-    check(state)
-    if record:
-        keep(state)
-    while not arrivals[cfg.completion] >= 0 and state.steps < max_steps:
-        state = step(state, cfg, world, rng)
-        min_sep = min(min_sep, state.min_separation)
-        min_clear = min(min_clear, state.min_clearance)
-        check(state)
-        if record and (state.steps % record_every == 0):
-            keep(state)
+    def __init__(self, cfg: Config, seed: int | None = None, record: bool = True,
+                 record_every: int | None = None, max_time: float | None = None,
+                 on_step=None):
+        self.cfg = cfg
+        self.seed = cfg.seed if seed is None else int(seed)
+        self.record = record
+        self.record_every = cfg.record_every if record_every is None else int(record_every)
+        if self.record_every < 1:
+            raise ConfigError(f"record_every: must be >= 1, got {self.record_every}")
+        max_time = cfg.max_time if max_time is None else float(max_time)
+        if not max_time > 0:
+            raise ConfigError(f"max_time: must be > 0, got {max_time}")
+        self.max_steps = int(round(max_time / cfg.dt))
+        self.on_step = on_step
+        self._wall0 = time.perf_counter()
+        self.world = make_world(cfg)
+        self.rng = np.random.default_rng(self.seed)
+        self.state = init_state(cfg, self.world, self.rng)
+        self.arrivals = {k: math.nan for k in ARRIVALS}
+        self.min_separation = self.state.min_separation
+        self.min_clearance = self.state.min_clearance
+        self.violations = 0
+        self._times, self._positions, self._velocities = [], [], []
+        self._check(self.state)
+        if record:
+            self._keep(self.state)
         if on_step is not None:
-            on_step(state)
-    if record and times[-1] != state.t:
-        keep(state)
+            on_step(self.state)
 
-    success = not math.isnan(arrivals[cfg.completion])
-    summary = {
-        "robots": cfg.robots,
-        "seed": seed,
-        "strategy": cfg.strategy,
-        "completion": cfg.completion,
-        "success": success,
-        "time_to_target_s": arrivals[cfg.completion] if success else math.nan,
-        "first_arrival_s": arrivals["first"],
-        "centroid_arrival_s": arrivals["centroid"],
-        "fraction_arrival_s": arrivals["fraction"],
-        "all_arrived_s": arrivals["all"],
-        "sim_time_s": state.t,
-        "steps": state.steps,
-        "min_separation_m": min_sep,
-        "min_clearance_m": min_clear,
-        "violations": violations,
-        "wall_s": time.perf_counter() - wall0,
-    }
-    trajectory = None
-    if record:
+    @property
+    def done(self) -> bool:
+        """The completion rule holds, or the time cap is reached."""
+        return (not math.isnan(self.arrivals[self.cfg.completion])
+                or self.state.steps >= self.max_steps)
+
+    def _keep(self, s: State) -> None:
+        self._times.append(s.t)
+        self._positions.append(s.pos)
+        self._velocities.append(s.vel)
+
+    def _check(self, s: State) -> None:
+        cfg = self.cfg
+        for key, hit in arrival_flags(s.pos, cfg, self.world.target).items():
+            if hit and math.isnan(self.arrivals[key]):
+                self.arrivals[key] = s.t
+        speed = np.linalg.norm(s.vel, axis=1)
+        self.violations += int(s.min_separation < 2 * cfg.radius) + int(s.min_clearance < 0)
+        self.violations += int((speed > cfg.max_speed * (1 + 1e-9)).sum())
+        self.min_separation = min(self.min_separation, s.min_separation)
+        self.min_clearance = min(self.min_clearance, s.min_clearance)
+
+    def advance(self, k: int = 1) -> State:
+        """Take up to ``k`` steps, stopping early when the run is done."""
+        cfg, world, rng = self.cfg, self.world, self.rng
+        for _ in range(k):
+            if self.done:
+                break
+            self.state = step(self.state, cfg, world, rng)
+            self._check(self.state)
+            if self.record and self.state.steps % self.record_every == 0:
+                self._keep(self.state)
+            if self.on_step is not None:
+                self.on_step(self.state)
+        return self.state
+
+    def result(self) -> RunResult:
+        """Summary (and trajectory, if recorded) of the run so far."""
+        cfg, state = self.cfg, self.state
+        success = not math.isnan(self.arrivals[cfg.completion])
+        summary = {
+            "robots": cfg.robots,
+            "seed": self.seed,
+            "strategy": cfg.strategy,
+            "completion": cfg.completion,
+            "success": success,
+            "time_to_target_s": self.arrivals[cfg.completion] if success else math.nan,
+            "first_arrival_s": self.arrivals["first"],
+            "centroid_arrival_s": self.arrivals["centroid"],
+            "fraction_arrival_s": self.arrivals["fraction"],
+            "all_arrived_s": self.arrivals["all"],
+            "sim_time_s": state.t,
+            "steps": state.steps,
+            "min_separation_m": self.min_separation,
+            "min_clearance_m": self.min_clearance,
+            "violations": self.violations,
+            "wall_s": time.perf_counter() - self._wall0,
+        }
+        trajectory = None
+        if self.record:
+            if self._times[-1] != state.t:
+                self._keep(state)
+            trajectory = self.trajectory_arrays(summary)
+        return RunResult(summary, trajectory, state)
+
+    def trajectory_arrays(self, summary: dict) -> dict:
+        cfg, world = self.cfg, self.world
         vertices, sizes = world.obstacles.vertex_arrays()
-        trajectory = {
+        return {
             "format": np.array(TRAJECTORY_FORMAT),
-            "t": np.asarray(times),
-            "positions": np.asarray(positions),
-            "velocities": np.asarray(velocities),
+            "t": np.asarray(self._times),
+            "positions": np.asarray(self._positions),
+            "velocities": np.asarray(self._velocities),
             "radius": np.array(cfg.radius),
             "bounds": np.asarray(cfg.arena, dtype=float),
             "obstacle_vertices": vertices,
@@ -327,11 +362,22 @@ def run(cfg: Config, seed: int | None = None, record: bool = True, record_every:
             "strategy": np.array(cfg.strategy),
             "sensing_range": np.array(cfg.sensing_range),
             "target_tolerance": np.array(cfg.target_tolerance),
-            "seed": np.array(seed),
-            "success": np.array(success),
+            "seed": np.array(self.seed),
+            "success": np.array(summary["success"]),
             "time_to_target": np.array(summary["time_to_target_s"]),
         }
-    return RunResult(summary, trajectory, state)
+
+
+def run(cfg: Config, seed: int | None = None, record: bool = True, record_every: int | None = None,
+        max_time: float | None = None, on_step=None) -> RunResult:
+    """Simulate until the task is complete or the time cap is reached.
+
+    Same parameters as :class:`Runner`. Returns a :class:`RunResult`.
+    """
+    runner = Runner(cfg, seed, record, record_every, max_time, on_step)
+    while not runner.done:
+        runner.advance(1000)
+    return runner.result()
 
 
 # --------------------------------------------------------------------------------------
@@ -405,12 +451,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--strategy", help="navigation strategy; 'help' lists them")
     p.add_argument("--max-time", type=float, metavar="SECONDS", help="simulated-time cap")
     p.add_argument("--no-video", action="store_true", help="simulate only, write no video")
-    p.add_argument("--output", metavar="PATH", help="video file (.mp4 or .gif)")
+    p.add_argument("--output", metavar="PATH",
+                   help="video file, .mp4 or .gif (default flocking.mp4)")
+    p.add_argument("--speed", type=float, metavar="X",
+                   help="simulated seconds per video second (default 6)")
+    p.add_argument("--fps", type=int, default=25, help="video frames per second (default 25)")
+    p.add_argument("--replay", metavar="PATH.npz",
+                   help="render a saved trajectory instead of simulating")
+    p.add_argument("--snapshot", metavar="PATH.png", help="save one frame as a PNG")
+    p.add_argument("--snapshot-at", type=float, metavar="SECONDS",
+                   help="time of the snapshot frame (default: the last frame)")
     p.add_argument("--save-trajectory", metavar="PATH.npz", help="write the trajectory")
+    p.add_argument("--save-metrics", metavar="PATH.csv",
+                   help="write flocking metrics over time (order, cohesion, fragments, ...)")
     p.add_argument("--record-every", type=int, metavar="K",
                    help="keep every K-th step in the trajectory (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON summary line on stdout")
-    p.add_argument("--quiet", action="store_true", help="no progress or human-readable output")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or human output")
     return p
 
 
@@ -437,39 +494,93 @@ def config_from_args(args) -> Config:
     return config_module.load_config(args.scenario, args.sets, overrides)
 
 
-def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
-    if args.strategy == "help":
-        for name, text in STRATEGY_HELP.items():
-            print(f"{name:12s} {text}")
-        return 0
-    try:
-        cfg = config_from_args(args)
-        world = make_world(cfg)  # validate geometry before anything runs
-        del world
-        if not args.no_video:
-            raise ConfigError("video output is not available yet; use --no-video")
-        result = run(cfg)
-        if args.save_trajectory:
-            save_trajectory(args.save_trajectory, result.trajectory)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
-    summary = {k: _json_value(v) for k, v in result.summary.items()}
+def _video_options(args) -> dict:
+    return {"speed": args.speed, "fps": args.fps, "quiet": args.quiet or args.json,
+            "snapshot": args.snapshot, "snapshot_at": args.snapshot_at}
+
+
+def _print_summary(summary: dict, args) -> None:
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps({k: _json_value(v) for k, v in summary.items()}))
     elif not args.quiet:
-        s = result.summary
+        s = summary
         status = (f"reached the target at {s['time_to_target_s']:.2f} s" if s["success"]
                   else f"did not reach the target within {s['sim_time_s']:.0f} s")
         print(f"{s['robots']} robots, strategy {s['strategy']}, seed {s['seed']}: {status}; "
               f"{s['steps']} steps in {s['wall_s']:.1f} s wall; min separation "
               f"{s['min_separation_m']:.3f} m, min clearance {s['min_clearance_m']:.3f} m, "
               f"violations {s['violations']}")
+
+
+def _main(args) -> int:
+    if args.replay:
+        import render
+
+        traj = load_trajectory(args.replay)
+        output = None if args.no_video else (args.output or "replay.mp4")
+        if output is None and not args.snapshot:
+            raise ConfigError("--replay: nothing to do with --no-video and no --snapshot")
+        if output is not None:
+            render.check_output(output)
+        render.render_replay(traj, output, **_video_options(args))
+        if output and not args.quiet:
+            print(f"wrote {output}", file=sys.stderr)
+        return 0
+
+    cfg = config_from_args(args)
+    if args.save_trajectory and not args.save_trajectory.endswith(".npz"):
+        raise ConfigError(f"--save-trajectory {args.save_trajectory}: the file name must "
+                          f"end in .npz")
+    recorder = None
+    if args.save_metrics:
+        import metrics
+
+        if not args.save_metrics.endswith(".csv"):
+            raise ConfigError(f"--save-metrics {args.save_metrics}: the file name must end "
+                              f"in .csv")
+        recorder = metrics.MetricsRecorder(cfg)
+    output = None if args.no_video else (args.output or "flocking.mp4")
+    if output is not None:
+        import render
+
+        render.check_output(output)
+    record = bool(args.save_trajectory) or (args.snapshot is not None and output is None)
+    runner = Runner(cfg, record=record, on_step=recorder)
+    if output is not None:
+        render.render_run(runner, output, **_video_options(args))
+    else:
+        while not runner.done:
+            runner.advance(1000)
+    result = runner.result()
+    if args.snapshot and output is None:
+        import render
+
+        render.render_replay(result.trajectory, None, **_video_options(args))
+    if args.save_trajectory:
+        save_trajectory(args.save_trajectory, result.trajectory)
+    if recorder is not None:
+        recorder.write_csv(args.save_metrics)
+    _print_summary(result.summary, args)
+    if output and not args.quiet and not args.json:
+        print(f"wrote {output}", file=sys.stderr)
     return 0
+
+
+def main(argv=None) -> int:
+    """The command line; returns the exit code (2 with one ``error:`` line on bad input)."""
+    args = build_parser().parse_args(argv)
+    if args.strategy == "help":
+        for name, text in STRATEGY_HELP.items():
+            print(f"{name:16s} {text}")
+        return 0
+    try:
+        return _main(args)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
 
 
 def main_entry() -> None:
