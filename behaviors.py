@@ -16,46 +16,123 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.distance import pdist, squareform
 
-from obstacles import ObstacleSet, wall_clearance
+from obstacles import ObstacleSet
 
 
 @dataclass(frozen=True)
 class Neighbourhood:
-    """Who senses whom in one step.
+    """Who senses whom in one step, from one ``pdist`` + ``squareform``.
 
     Attributes
     ----------
-    offsets : (n, n, 2) float, metres; ``offsets[i, j] = pos[j] - pos[i]``
-    dist : (n, n) float, metres, centre-to-centre
-    neighbours : (n, n) bool, j within sensing range of i (never i itself)
+    pos : (n, 2) float, metres, the positions it was computed for
+    dist : (n, n) float, metres, centre-to-centre (0 on the diagonal)
+    neighbours : (n, n) float, 1 where j is within sensing range of i (never i itself)
     close : (n, n) bool, j closer than the avoidance distance to i (never i)
+    count : (n,) float, number of neighbours of each robot
+    nearest : (n,) int, index of each robot's nearest other robot (itself when alone)
     """
 
-    offsets: np.ndarray
+    pos: np.ndarray
     dist: np.ndarray
     neighbours: np.ndarray
     close: np.ndarray
+    count: np.ndarray
+    nearest: np.ndarray
+
+    def offsets_to(self, index: np.ndarray) -> np.ndarray:
+        """Vectors from each robot i to robot ``index[i]``, (n, 2) metres."""
+        return self.pos[index] - self.pos
 
 
-def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: float) -> Neighbourhood:
-    """Pairwise distances and neighbour masks for positions ``pos`` (n, 2), metres."""
+def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: float,
+                  pair_dist: np.ndarray | None = None) -> Neighbourhood:
+    """Pairwise distances and neighbour masks for positions ``pos`` (n, 2), metres.
+
+    ``pair_dist`` may pass the condensed ``pdist(pos)`` when it is already known.
+    """
     n = len(pos)
-    dist = squareform(pdist(pos)) if n > 1 else np.zeros((n, n))
-    offsets = pos[None, :, :] - pos[:, None, :]
-    not_self = ~np.eye(n, dtype=bool)
-    neighbours = (dist <= sensing_range) & not_self
-    close = (dist < avoidance_distance) & not_self
-    return Neighbourhood(offsets, dist, neighbours, close)
+    if n > 1:
+        dist = squareform(pdist(pos) if pair_dist is None else pair_dist)
+    else:
+        dist = np.zeros((n, n))
+    diagonal = np.eye(n, dtype=bool)
+    neighbours = (dist <= sensing_range) & ~diagonal
+    close = (dist < avoidance_distance) & ~diagonal
+    if n > 1:
+        masked = dist + np.where(diagonal, np.inf, 0.0)
+        nearest = np.argmin(masked, axis=1)
+    else:
+        nearest = np.zeros(n, dtype=np.int64)
+    neighbours = neighbours.astype(float)
+    return Neighbourhood(pos, dist, neighbours, close, neighbours.sum(axis=1), nearest)
+
+
+WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+
+
+@dataclass(frozen=True)
+class Surroundings:
+    """What each robot senses of walls and obstacles, computed once per step.
+
+    Attributes
+    ----------
+    walls : (n, 4) float, metres from the centre to the left, right, bottom, top wall
+    obstacle_dist : (n,) float, metres from the centre to the nearest obstacle boundary
+    obstacle_normal : (n, 2) float, unit vector from that boundary point to the robot
+    boundary_dist : (n,) float, metres to the nearest wall or obstacle
+    boundary_normal : (n, 2) float, unit vector pointing away from it
+    """
+
+    walls: np.ndarray
+    obstacle_dist: np.ndarray
+    obstacle_normal: np.ndarray
+    boundary_dist: np.ndarray
+    boundary_normal: np.ndarray
+
+    def clearance(self, radius: float) -> np.ndarray:
+        """Gap between each robot's edge and the nearest wall or obstacle, (n,) metres.
+
+        Valid for robots outside every obstacle, which the safety check guarantees.
+        """
+        return self.boundary_dist - radius
+
+
+def surroundings(pos: np.ndarray, obstacles: ObstacleSet, arena) -> Surroundings:
+    """Distances and normals to walls and obstacles for positions ``pos`` (n, 2)."""
+    n = len(pos)
+    xmin, xmax, ymin, ymax = arena
+    x, y = pos[:, 0], pos[:, 1]
+    walls = np.column_stack([x - xmin, xmax - x, y - ymin, ymax - y])
+    w = np.argmin(walls, axis=1)
+    rows = np.arange(n)
+    boundary_dist = walls[rows, w]
+    boundary_normal = WALL_NORMALS[w]
+    if len(obstacles):
+        odist, closest = obstacles.nearest(pos)
+        onormal = _unit(pos - closest)
+        nearer = odist < boundary_dist
+        boundary_dist = np.where(nearer, odist, boundary_dist)
+        boundary_normal = np.where(nearer[:, None], onormal, boundary_normal)
+    else:
+        odist = np.full(n, np.inf)
+        onormal = np.zeros((n, 2))
+    return Surroundings(walls, odist, onormal, boundary_dist, boundary_normal)
+
+
+def _norm(vectors: np.ndarray) -> np.ndarray:
+    """Row norms of (n, 2) vectors, (n,)."""
+    return np.sqrt(vectors[:, 0] * vectors[:, 0] + vectors[:, 1] * vectors[:, 1])
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
-    """Row-wise unit vectors; zero rows stay zero."""
-    norm = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    """Row-wise unit vectors of (n, 2) vectors; zero rows stay zero."""
+    norm = _norm(vectors)[:, None]
     return np.divide(vectors, norm, out=np.zeros_like(vectors), where=norm > 0)
 
 
 def _clip_norm(vectors: np.ndarray, limit: float = 1.0) -> np.ndarray:
-    norm = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    norm = _norm(vectors)[:, None]
     scale = np.divide(limit, norm, out=np.ones_like(norm), where=norm > limit)
     return vectors * scale
 
@@ -69,12 +146,13 @@ def aggregation_velocity(nb: Neighbourhood, avoidance_distance: float) -> np.nda
     Unit length when the centroid is farther than the avoidance distance, fading
     linearly to zero at it, so aggregation never pushes robots into each other.
     """
-    count = nb.neighbours.sum(axis=1, keepdims=True)
-    total = np.einsum("ij,ijk->ik", nb.neighbours.astype(float), nb.offsets)
-    centroid = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
-    gap = np.linalg.norm(centroid, axis=1, keepdims=True)
+    # sum_j a_ij (p_j - p_i) = A @ p - deg * p, with no (n, n, 2) offsets array.
+    total = nb.neighbours @ nb.pos - nb.count[:, None] * nb.pos
+    centroid = np.divide(total, nb.count[:, None], out=np.zeros_like(total),
+                         where=nb.count[:, None] > 0)
+    gap = _norm(centroid)
     strength = np.clip(gap / avoidance_distance, 0.0, 1.0)
-    return _unit(centroid) * strength
+    return _unit(centroid) * strength[:, None]
 
 
 def dispersion_velocity(nb: Neighbourhood, radius: float, avoidance_distance: float) -> np.ndarray:
@@ -82,19 +160,21 @@ def dispersion_velocity(nb: Neighbourhood, radius: float, avoidance_distance: fl
 
     Each close robot pushes with strength rising linearly from 0 at the avoidance
     distance to 1 at contact (centre distance 2 x radius); pushes add up.
+    Coincident robots give no direction here; safe wandering separates them.
     """
     span = avoidance_distance - 2.0 * radius
-    strength = np.where(nb.close, (avoidance_distance - nb.dist) / span, 0.0)
-    away = np.divide(-nb.offsets, nb.dist[..., None], out=np.zeros_like(nb.offsets),
-                     where=(nb.dist > 0)[..., None])
-    return np.einsum("ij,ijk->ik", strength, away)
+    push = nb.close & (nb.dist > 0)
+    # weight_ij = strength_ij / d_ij, so sum_j weight_ij (p_i - p_j) sums unit pushes.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        weight = np.where(push, (avoidance_distance - nb.dist) / (span * nb.dist), 0.0)
+    return weight.sum(axis=1)[:, None] * nb.pos - weight @ nb.pos
 
 
 def following_velocity(nb: Neighbourhood, vel: np.ndarray, max_speed: float) -> np.ndarray:
     """Mean velocity of the neighbours within sensing range, in units of max speed, (n, 2)."""
-    count = nb.neighbours.sum(axis=1, keepdims=True)
-    total = nb.neighbours.astype(float) @ vel
-    mean = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
+    total = nb.neighbours @ vel
+    mean = np.divide(total, nb.count[:, None], out=np.zeros_like(total),
+                     where=nb.count[:, None] > 0)
     return mean / max_speed
 
 
@@ -109,33 +189,8 @@ def homing_velocity(pos: np.ndarray, attractor: np.ndarray) -> np.ndarray:
     return _unit(delta)
 
 
-def obstacle_normals(pos: np.ndarray, obstacles: ObstacleSet, arena):
-    """Nearest obstacle or wall for each robot.
-
-    Returns
-    -------
-    dist : (n,) float, metres from the robot centre to the nearest boundary
-    normal : (n, 2) float, unit vector pointing from that boundary to the robot
-    """
-    xmin, xmax, ymin, ymax = arena
-    walls = np.stack([pos[:, 0] - xmin, xmax - pos[:, 0], pos[:, 1] - ymin, ymax - pos[:, 1]],
-                     axis=1)
-    wall_normals = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-    w = np.argmin(walls, axis=1)
-    dist = walls[np.arange(len(pos)), w]
-    normal = wall_normals[w]
-    if len(obstacles):
-        odist, closest = obstacles.nearest(pos)
-        onormal = _unit(pos - closest)
-        nearer = odist < dist
-        dist = np.where(nearer, odist, dist)
-        normal = np.where(nearer[:, None], onormal, normal)
-    return dist, normal
-
-
-def safe_wandering_velocity(pos: np.ndarray, nb: Neighbourhood, obstacles: ObstacleSet,
-                            arena, radius: float, avoidance_distance: float,
-                            rng: np.random.Generator) -> np.ndarray:
+def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
+                            avoidance_distance: float, rng: np.random.Generator) -> np.ndarray:
     """Keep clear of walls and obstacles; escape in a random safe direction, (n, 2).
 
     Walls and obstacle boundaries closer than the avoidance distance push the robot
@@ -144,46 +199,31 @@ def safe_wandering_velocity(pos: np.ndarray, nb: Neighbourhood, obstacles: Obsta
     margin), the robot also moves in a random direction that does not close the gap
     to that nearest threat: the paper's rule. One uniform draw per robot per step.
     """
-    n = len(pos)
-    xmin, xmax, ymin, ymax = arena
-    walls = np.stack([pos[:, 0] - xmin, xmax - pos[:, 0], pos[:, 1] - ymin, ymax - pos[:, 1]],
-                     axis=1)                                        # (n, 4)
+    n = len(nb.pos)
+    rows = np.arange(n)
     span = avoidance_distance - radius
-    wall_push = np.clip((avoidance_distance - walls) / span, 0.0, None)
-    push = np.stack([wall_push[:, 0] - wall_push[:, 1], wall_push[:, 2] - wall_push[:, 3]],
-                    axis=1)
-    obstacle_gap = np.full(n, np.inf)
-    obstacle_normal = np.zeros((n, 2))
-    if len(obstacles):
-        odist, closest = obstacles.nearest(pos)
-        obstacle_normal = _unit(pos - closest)
-        strength = np.clip((avoidance_distance - odist) / span, 0.0, None)
-        push = push + strength[:, None] * obstacle_normal
-        obstacle_gap = odist - radius
+    wall_push = np.clip((avoidance_distance - env.walls) / span, 0.0, None)
+    push = np.column_stack([wall_push[:, 0] - wall_push[:, 1], wall_push[:, 2] - wall_push[:, 3]])
+    strength = np.clip((avoidance_distance - env.obstacle_dist) / span, 0.0, None)
+    push += strength[:, None] * env.obstacle_normal
 
     # The nearest threat, measured as the free gap between bodies.
-    wall_gap = walls.min(axis=1) - radius
-    wall_normal = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])[
-        np.argmin(walls, axis=1)]
+    boundary_gap = env.boundary_dist - radius
     if n > 1:
-        robot_dist = np.where(np.eye(n, dtype=bool), np.inf, nb.dist)
-        j = np.argmin(robot_dist, axis=1)
-        robot_gap = robot_dist[np.arange(n), j] - 2.0 * radius
-        robot_normal = _unit(-nb.offsets[np.arange(n), j])
+        robot_gap = nb.dist[rows, nb.nearest] - 2.0 * radius
+        robot_away = _unit(-nb.offsets_to(nb.nearest))
     else:
         robot_gap = np.full(n, np.inf)
-        robot_normal = np.zeros((n, 2))
-    gaps = np.stack([robot_gap, wall_gap, obstacle_gap], axis=1)
-    normals = np.stack([robot_normal, wall_normal, obstacle_normal], axis=1)
-    k = np.argmin(gaps, axis=1)
-    gap = gaps[np.arange(n), k]
-    away = normals[np.arange(n), k]
+        robot_away = np.zeros((n, 2))
+    robot_first = robot_gap < boundary_gap
+    gap = np.where(robot_first, robot_gap, boundary_gap)
+    away = np.where(robot_first[:, None], robot_away, env.boundary_normal)
 
     angle = rng.random(n) * (2.0 * np.pi)
-    escape = np.stack([np.cos(angle), np.sin(angle)], axis=1)
-    closing = np.einsum("ij,ij->i", escape, away)
+    escape = np.column_stack([np.cos(angle), np.sin(angle)])
+    closing = escape[:, 0] * away[:, 0] + escape[:, 1] * away[:, 1]
     # Reflect directions that would close the gap into the safe half-plane.
-    escape = escape - 2.0 * np.minimum(closing, 0.0)[:, None] * away
+    escape -= (2.0 * np.minimum(closing, 0.0))[:, None] * away
     danger = gap < 0.5 * (avoidance_distance - 2.0 * radius)
     return push + np.where(danger[:, None], escape, 0.0)
 
@@ -191,41 +231,41 @@ def safe_wandering_velocity(pos: np.ndarray, nb: Neighbourhood, obstacles: Obsta
 # --------------------------------------------------------------------------------------
 # Flocking = weighted sum
 # --------------------------------------------------------------------------------------
-def flocking_velocity(pos, vel, attractor, speeds, obstacles: ObstacleSet, cfg,
-                      rng: np.random.Generator, nb: Neighbourhood | None = None):
+def flocking_velocity(vel: np.ndarray, attractor: np.ndarray, speeds: np.ndarray,
+                      nb: Neighbourhood, env: Surroundings, cfg,
+                      rng: np.random.Generator) -> np.ndarray:
     """Desired velocity of every robot, (n, 2), m/s, before the safety check.
 
     The five behaviours are weighted by ``cfg.weight_*``, summed, limited to unit
-    length and scaled by each robot's speed ``speeds`` (n,), m/s. Near a wall or
-    obstacle the component into it is turned along its boundary, so robots slide
-    round obstacles instead of stalling against them.
-
-    Returns
-    -------
-    velocity : (n, 2) float, m/s, with ``|velocity[i]| <= speeds[i]``
-    nb : the :class:`Neighbourhood` used
+    length and scaled by each robot's speed ``speeds`` (n,), m/s, so
+    ``|velocity[i]| <= speeds[i]``. Near a wall or obstacle the component into it
+    is turned along its boundary, so robots slide round obstacles instead of
+    stalling against them.
     """
-    if nb is None:
-        nb = neighbourhood(pos, cfg.sensing_range, cfg.avoidance_distance)
+    pos = nb.pos
     total = cfg.weight_homing * homing_velocity(pos, attractor)
     total += cfg.weight_aggregation * aggregation_velocity(nb, cfg.avoidance_distance)
     total += cfg.weight_dispersion * dispersion_velocity(nb, cfg.radius, cfg.avoidance_distance)
     total += cfg.weight_following * following_velocity(nb, vel, cfg.max_speed)
     total += cfg.weight_safe_wandering * safe_wandering_velocity(
-        pos, nb, obstacles, cfg.arena, cfg.radius, cfg.avoidance_distance, rng)
+        nb, env, cfg.radius, cfg.avoidance_distance, rng)
+    total = slide_along_boundary(total, env, cfg.avoidance_distance)
+    return _clip_norm(total, 1.0) * speeds[:, None]
 
-    # Slide along the nearest boundary instead of pushing into it.
-    dist, normal = obstacle_normals(pos, obstacles, cfg.arena)
-    into = np.einsum("ij,ij->i", total, normal)
-    near = (dist < cfg.avoidance_distance) & (into < 0)
+
+def slide_along_boundary(total: np.ndarray, env: Surroundings, avoidance_distance: float):
+    """Turn the part of ``total`` (n, 2) that points into a near boundary along it."""
+    normal = env.boundary_normal
+    into = total[:, 0] * normal[:, 0] + total[:, 1] * normal[:, 1]
+    near = (env.boundary_dist < avoidance_distance) & (into < 0)
+    if not near.any():
+        return total
     tangent = total - into[:, None] * normal
-    tnorm = np.linalg.norm(tangent, axis=1)
-    size = np.linalg.norm(total, axis=1)
-    # Head-on: no tangential part to keep, so turn a quarter clockwise by convention.
-    default = np.stack([normal[:, 1], -normal[:, 0]], axis=1)
+    tnorm = _norm(tangent)
+    size = _norm(total)
+    # Head-on there is no tangential part to keep: turn a quarter clockwise.
+    default = np.column_stack([normal[:, 1], -normal[:, 0]])
     direction = np.where((tnorm > 1e-3 * np.maximum(size, 1e-12))[:, None],
                          _unit(tangent), default)
     slid = direction * np.minimum(size, 1.0)[:, None]
-    total = np.where(near[:, None], slid, total)
-
-    return _clip_norm(total, 1.0) * speeds[:, None], nb
+    return np.where(near[:, None], slid, total)

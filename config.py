@@ -353,9 +353,15 @@ def validate(cfg: Config, where: str = "config") -> None:
     if cfg.avoidance_distance <= 2 * cfg.radius:
         raise ConfigError(f"{where}: avoidance_distance: must exceed the robot diameter "
                           f"{2 * cfg.radius:g} m, got {cfg.avoidance_distance:g}")
+    # A step shorter than the radius means no robot can hop across an obstacle
+    # boundary between two safety checks, however thin the obstacle.
+    step_length = cfg.max_speed * cfg.dt
+    if step_length >= cfg.radius:
+        raise ConfigError(f"{where}: dt: a step at max speed moves {step_length:.3g} m, not "
+                          f"less than the robot radius {cfg.radius:g} m; use dt < "
+                          f"{cfg.radius / cfg.max_speed:.3g} s")
     # One step at full speed must stay well inside the avoidance margin, or the
     # avoidance behaviours cannot react before the safety check has to stop a robot.
-    step_length = cfg.max_speed * cfg.dt
     margin = cfg.avoidance_distance - 2 * cfg.radius
     if step_length > 0.25 * margin:
         raise ConfigError(f"{where}: dt: a step at max speed moves {step_length:.3g} m, more "

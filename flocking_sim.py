@@ -29,7 +29,7 @@ import numpy as np
 from scipy.spatial.distance import pdist
 
 import config as config_module
-from behaviors import flocking_velocity
+from behaviors import Neighbourhood, Surroundings, flocking_velocity, neighbourhood, surroundings
 from config import Config, ConfigError
 from navigation import make_strategy, strategy_names, STRATEGY_HELP
 from obstacles import ObstacleSet, validate_obstacles, wall_clearance
@@ -67,8 +67,13 @@ class State:
     vel : (n, 2) float, m/s (the velocity of the last move)
     nav : per-robot navigation state of the strategy, (n,) int for route strategies
     speeds : (n,) float, m/s, each robot's cruising speed (multiplier x max speed)
+    pair_dist : (n (n - 1) / 2,) float, metres, condensed ``pdist(pos)``
+    env : behaviors.Surroundings of ``pos`` (walls and obstacles as sensed)
     min_separation : float, metres, smallest centre distance now
     min_clearance : float, metres, smallest gap from a robot's edge to a wall or obstacle
+
+    ``pair_dist`` and ``env`` are what the safety check measured at ``pos``; the
+    next step's behaviours reuse them, so each step computes one neighbourhood.
     """
 
     t: float
@@ -77,6 +82,8 @@ class State:
     vel: np.ndarray
     nav: np.ndarray
     speeds: np.ndarray
+    pair_dist: np.ndarray
+    env: Surroundings
     min_separation: float
     min_clearance: float
 
@@ -155,9 +162,11 @@ def init_state(cfg: Config, world: World, rng: np.random.Generator) -> State:
     heading = rng.uniform(0.0, 2.0 * np.pi, n)
     vel = np.column_stack([np.cos(heading), np.sin(heading)]) * (speeds * rng.random(n))[:, None]
     nav = world.strategy.init(pos)
-    sep = float(pdist(pos).min()) if n > 1 else math.inf
-    clear = float(_clearances(pos, world, cfg.radius).min())
-    return State(0.0, 0, pos, vel, nav, speeds, sep, clear)
+    pair_dist = pdist(pos)
+    env = surroundings(pos, world.obstacles, world.arena)
+    sep = float(pair_dist.min()) if n > 1 else math.inf
+    clear = float(env.clearance(cfg.radius).min())
+    return State(0.0, 0, pos, vel, nav, speeds, pair_dist, env, sep, clear)
 
 
 # --------------------------------------------------------------------------------------
@@ -166,43 +175,51 @@ def init_state(cfg: Config, world: World, rng: np.random.Generator) -> State:
 def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius: float):
     """Move every robot by ``vel * dt`` unless that breaks the safety invariant.
 
-    A robot whose move would bring it within 2 x radius of another robot, or
-    within radius of a wall or obstacle, has its move halved, and if that still
-    fails, cancelled. Robots that stay put were safe before the step, so the
-    loop ends with every robot safe. Returns new positions (n, 2), the smallest
-    centre distance, and the smallest clearance.
+    A robot whose move would bring its centre within 2 x radius of another robot,
+    or within radius of a wall or obstacle boundary, has its move halved, and if
+    that still fails, cancelled. Robots that stay put were safe before the step,
+    so the loop ends with every robot safe. (Config validation keeps a step
+    shorter than the radius, so no robot can hop across a boundary unseen.)
+
+    Returns
+    -------
+    new : (n, 2) float, metres
+    pair_dist : condensed pdist of ``new``
+    env : behaviors.Surroundings of ``new``
     """
     n = len(pos)
-    scale = np.ones(n)
+    scale = None
     diameter = 2.0 * radius
-    iu = np.triu_indices(n, 1) if n > 1 else None
+    move = vel * dt
     while True:
-        new = pos + (scale * dt)[:, None] * vel
-        clear = _clearances(new, world, radius)
-        bad = clear < 0.0
-        sep = math.inf
-        if n > 1:
-            d = pdist(new)
-            sep = float(d.min())
-            if sep < diameter:
-                pairs = d < diameter
-                bad[iu[0][pairs]] = True
-                bad[iu[1][pairs]] = True
+        new = pos + move if scale is None else pos + scale[:, None] * move
+        env = surroundings(new, world.obstacles, world.arena)
+        pair_dist = pdist(new)
+        bad = env.boundary_dist < radius
+        close_pairs = pair_dist < diameter
+        if close_pairs.any():
+            i, j = np.triu_indices(n, 1)
+            bad[i[close_pairs]] = True
+            bad[j[close_pairs]] = True
+        if scale is None:
+            scale = np.ones(n)
         bad &= scale > 0.0
         if not bad.any():
-            return new, sep, float(clear.min())
+            return new, pair_dist, env
         scale[bad] = np.where(scale[bad] == 1.0, 0.5, 0.0)
 
 
 def step(state: State, cfg: Config, world: World, rng: np.random.Generator) -> State:
     """Advance the swarm by one time step ``cfg.dt``: ``step(state) -> state``."""
     attractor, nav = world.strategy.attractors(state.pos, state.nav)
-    desired, _ = flocking_velocity(state.pos, state.vel, attractor, state.speeds,
-                                   world.obstacles, cfg, rng)
-    new, sep, clear = safe_move(state.pos, desired, cfg.dt, world, cfg.radius)
+    nb = neighbourhood(state.pos, cfg.sensing_range, cfg.avoidance_distance, state.pair_dist)
+    desired = flocking_velocity(state.vel, attractor, state.speeds, nb, state.env, cfg, rng)
+    new, pair_dist, env = safe_move(state.pos, desired, cfg.dt, world, cfg.radius)
     vel = (new - state.pos) / cfg.dt
     steps = state.steps + 1
-    return State(steps * cfg.dt, steps, new, vel, nav, state.speeds, sep, clear)
+    sep = float(pair_dist.min()) if len(new) > 1 else math.inf
+    clear = float(env.boundary_dist.min()) - cfg.radius
+    return State(steps * cfg.dt, steps, new, vel, nav, state.speeds, pair_dist, env, sep, clear)
 
 
 # --------------------------------------------------------------------------------------

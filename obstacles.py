@@ -105,15 +105,23 @@ def point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray):
     dist : (n, E) float, metres
     closest : (n, E, 2) float, the closest point on each segment
     """
-    ab = b - a                                            # (E, 2)
-    length2 = np.einsum("ij,ij->i", ab, ab)               # (E,)
-    ap = points[:, None, :] - a[None, :, :]               # (n, E, 2)
-    t = np.einsum("nej,ej->ne", ap, ab)
-    t = np.clip(np.divide(t, length2, out=np.zeros_like(t), where=length2 > 0), 0.0, 1.0)
-    closest = a[None, :, :] + t[..., None] * ab[None, :, :]
-    diff = points[:, None, :] - closest
-    dist = np.sqrt(np.einsum("nej,nej->ne", diff, diff))
-    return dist, closest
+    dist, cx, cy = _segment_distance_xy(points, a[:, 0], a[:, 1], b[:, 0] - a[:, 0],
+                                        b[:, 1] - a[:, 1])
+    return dist, np.stack([cx, cy], axis=-1)
+
+
+def _segment_distance_xy(points, ax, ay, dx, dy):
+    """Core of :func:`point_segment_distance` on coordinate columns, (n, E) arrays."""
+    px, py = points[:, 0:1], points[:, 1:2]
+    length2 = dx * dx + dy * dy
+    inv = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0)
+    t = ((px - ax) * dx + (py - ay) * dy) * inv
+    np.clip(t, 0.0, 1.0, out=t)
+    cx = ax + t * dx
+    cy = ay + t * dy
+    ex = px - cx
+    ey = py - cy
+    return np.sqrt(ex * ex + ey * ey), cx, cy
 
 
 # --------------------------------------------------------------------------------------
@@ -168,10 +176,12 @@ class ObstacleSet:
         n = len(points)
         if len(self.seg_a) == 0:
             return np.full(n, np.inf), np.zeros((n, 2))
-        dist, closest = point_segment_distance(points, self.seg_a, self.seg_b)
+        a, b = self.seg_a, self.seg_b
+        dist, cx, cy = _segment_distance_xy(points, a[:, 0], a[:, 1], b[:, 0] - a[:, 0],
+                                            b[:, 1] - a[:, 1])
         idx = np.argmin(dist, axis=1)
         rows = np.arange(n)
-        return dist[rows, idx], closest[rows, idx]
+        return dist[rows, idx], np.column_stack([cx[rows, idx], cy[rows, idx]])
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance to the nearest obstacle: negative inside one. (n,) float."""
