@@ -54,17 +54,16 @@ def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: flo
     n = len(pos)
     if n > 1:
         dist = squareform(pdist(pos) if pair_dist is None else pair_dist)
-    else:
-        dist = np.zeros((n, n))
-    diagonal = np.eye(n, dtype=bool)
-    neighbours = (dist <= sensing_range) & ~diagonal
-    close = (dist < avoidance_distance) & ~diagonal
-    if n > 1:
-        masked = dist + np.where(diagonal, np.inf, 0.0)
+        # The diagonal is 0 and sensing_range > 0, so mask it out explicitly.
+        masked = dist.copy()
+        np.fill_diagonal(masked, np.inf)
         nearest = np.argmin(masked, axis=1)
     else:
+        dist = np.zeros((n, n))
+        masked = np.full((n, n), np.inf)
         nearest = np.zeros(n, dtype=np.int64)
-    neighbours = neighbours.astype(float)
+    neighbours = (masked <= sensing_range).astype(float)
+    close = masked < avoidance_distance
     return Neighbourhood(pos, dist, neighbours, close, neighbours.sum(axis=1), nearest)
 
 
@@ -105,8 +104,7 @@ def surroundings(pos: np.ndarray, obstacles: ObstacleSet, arena) -> Surroundings
     x, y = pos[:, 0], pos[:, 1]
     walls = np.column_stack([x - xmin, xmax - x, y - ymin, ymax - y])
     w = np.argmin(walls, axis=1)
-    rows = np.arange(n)
-    boundary_dist = walls[rows, w]
+    boundary_dist = walls[np.arange(n), w]
     boundary_normal = WALL_NORMALS[w]
     if len(obstacles):
         odist, closest = obstacles.nearest(pos)
@@ -165,8 +163,9 @@ def dispersion_velocity(nb: Neighbourhood, radius: float, avoidance_distance: fl
     span = avoidance_distance - 2.0 * radius
     push = nb.close & (nb.dist > 0)
     # weight_ij = strength_ij / d_ij, so sum_j weight_ij (p_i - p_j) sums unit pushes.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        weight = np.where(push, (avoidance_distance - nb.dist) / (span * nb.dist), 0.0)
+    weight = np.zeros_like(nb.dist)
+    d = nb.dist[push]
+    weight[push] = (avoidance_distance - d) / (span * d)
     return weight.sum(axis=1)[:, None] * nb.pos - weight @ nb.pos
 
 

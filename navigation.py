@@ -71,12 +71,15 @@ class RouteStrategy:
         n = len(pos)
         last = len(self.points) - 1
         rows = np.arange(n)
-        d = np.linalg.norm(pos[:, None, :] - self.points[None, :, :], axis=2)   # (n, m)
+        dx = pos[:, 0:1] - self.points[:, 0]
+        dy = pos[:, 1:2] - self.points[:, 1]
+        d = np.sqrt(dx * dx + dy * dy)                                         # (n, m)
         sensed = d <= self.sensing_range
         cur = nav
         nxt = np.minimum(cur + 1, last)
         d_cur, d_nxt = d[rows, cur], d[rows, nxt]
-        passed = (d_cur < self.reach) | (sensed[rows, nxt] & (d_nxt < d_cur))
+        # Move on only towards a point it can sense, so nobody is left with nothing.
+        passed = sensed[rows, nxt] & ((d_cur < self.reach) | (d_nxt < d_cur))
         nav = np.where((cur < last) & passed, nxt, cur)
         attractor = self.points[nav].copy()
         attractor[~sensed[rows, nav]] = np.nan

@@ -143,6 +143,14 @@ class ObstacleSet:
     seg_b: np.ndarray
     seg_owner: np.ndarray
 
+    def __post_init__(self):
+        # Edge columns cached for the per-step distance query.
+        d = self.seg_b - self.seg_a
+        length2 = d[:, 0] ** 2 + d[:, 1] ** 2
+        inv = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0)
+        object.__setattr__(self, "_edges", (self.seg_a[:, 0].copy(), self.seg_a[:, 1].copy(),
+                                            d[:, 0].copy(), d[:, 1].copy(), inv))
+
     @classmethod
     def from_vertices(cls, obstacles) -> "ObstacleSet":
         polys = tuple(np.asarray(p, dtype=float).reshape(-1, 2) for p in obstacles)
@@ -176,12 +184,18 @@ class ObstacleSet:
         n = len(points)
         if len(self.seg_a) == 0:
             return np.full(n, np.inf), np.zeros((n, 2))
-        a, b = self.seg_a, self.seg_b
-        dist, cx, cy = _segment_distance_xy(points, a[:, 0], a[:, 1], b[:, 0] - a[:, 0],
-                                            b[:, 1] - a[:, 1])
-        idx = np.argmin(dist, axis=1)
+        ax, ay, dx, dy, inv = self._edges
+        px, py = points[:, 0:1], points[:, 1:2]
+        rx, ry = px - ax, py - ay                                # (n, E)
+        t = (rx * dx + ry * dy) * inv
+        np.clip(t, 0.0, 1.0, out=t)
+        ex, ey = rx - t * dx, ry - t * dy
+        d2 = ex * ex + ey * ey
+        idx = np.argmin(d2, axis=1)
         rows = np.arange(n)
-        return dist[rows, idx], np.column_stack([cx[rows, idx], cy[rows, idx]])
+        tk = t[rows, idx]
+        closest = np.column_stack([ax[idx] + tk * dx[idx], ay[idx] + tk * dy[idx]])
+        return np.sqrt(d2[rows, idx]), closest
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance to the nearest obstacle: negative inside one. (n,) float."""
@@ -232,10 +246,12 @@ def validate_obstacles(obstacles, arena, start_region=None, target=None, radius=
                                 f"got {len(v) if v.ndim == 2 else 0}")
         if not np.all(np.isfinite(v)):
             raise ObstacleError(f"{where}: vertices must be finite numbers")
-        if abs(polygon_area(v)) < 1e-9:
-            raise ObstacleError(f"{where}: polygon is degenerate (zero area)")
+        if np.linalg.matrix_rank(v - v.mean(axis=0), tol=1e-9) < 2:
+            raise ObstacleError(f"{where}: polygon is degenerate (its vertices are collinear)")
         if not is_simple(v):
             raise ObstacleError(f"{where}: polygon is self-intersecting")
+        if abs(polygon_area(v)) < 1e-9:
+            raise ObstacleError(f"{where}: polygon is degenerate (zero area)")
         if (v[:, 0].min() < xmin or v[:, 0].max() > xmax
                 or v[:, 1].min() < ymin or v[:, 1].max() > ymax):
             raise ObstacleError(f"{where}: polygon lies (partly) outside the arena "

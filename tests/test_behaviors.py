@@ -1,0 +1,149 @@
+"""Direction and magnitude of each basic behaviour on hand-made two- and three-robot cases."""
+
+import numpy as np
+import pytest
+
+import behaviors as b
+import config
+from obstacles import ObstacleSet
+
+R = 0.105
+AVOID = 0.5
+SENSE = 3.5
+
+
+def nb_of(points):
+    return b.neighbourhood(np.asarray(points, dtype=float), SENSE, AVOID)
+
+
+def test_neighbourhood_masks_and_nearest():
+    nb = nb_of([[0, 0], [3.0, 0], [10, 0], [0, 0.4]])
+    assert nb.neighbours[0].tolist() == [0, 1, 0, 1]     # (10, 0) is out of range, self excluded
+    assert nb.close[0].tolist() == [False, False, False, True]
+    assert nb.nearest.tolist() == [3, 0, 1, 0]
+    assert nb.count.tolist() == [2, 2, 0, 2]
+
+
+def test_aggregation_points_to_neighbour_centroid_at_unit_length():
+    nb = nb_of([[0, 0], [2, 0], [2, 1], [9, 9]])
+    v = b.aggregation_velocity(nb, AVOID)
+    expected = np.array([2.0, 0.5]) / np.hypot(2.0, 0.5)
+    np.testing.assert_allclose(v[0], expected)
+    assert np.linalg.norm(v[3]) == 0.0                   # alone: no pull
+
+
+def test_aggregation_fades_inside_avoidance_distance():
+    nb = nb_of([[0, 0], [0.3, 0]])
+    v = b.aggregation_velocity(nb, AVOID)
+    np.testing.assert_allclose(v[0], [0.3 / AVOID, 0.0])
+    np.testing.assert_allclose(v[1], [-0.3 / AVOID, 0.0])
+
+
+def test_dispersion_pushes_apart_with_linear_strength():
+    nb = nb_of([[0, 0], [0.3, 0], [5, 5]])
+    v = b.dispersion_velocity(nb, R, AVOID)
+    strength = (AVOID - 0.3) / (AVOID - 2 * R)
+    np.testing.assert_allclose(v[0], [-strength, 0.0])
+    np.testing.assert_allclose(v[1], [strength, 0.0])
+    np.testing.assert_allclose(v[2], [0.0, 0.0])         # nobody close
+
+
+def test_dispersion_is_one_at_contact_and_zero_at_avoidance_distance():
+    contact = b.dispersion_velocity(nb_of([[0, 0], [2 * R, 0]]), R, AVOID)
+    np.testing.assert_allclose(contact[0], [-1.0, 0.0])
+    edge = b.dispersion_velocity(nb_of([[0, 0], [AVOID, 0]]), R, AVOID)
+    np.testing.assert_allclose(edge, 0.0)
+
+
+def test_dispersion_sums_pushes_from_both_sides():
+    nb = nb_of([[0, 0], [0.3, 0], [-0.3, 0]])
+    v = b.dispersion_velocity(nb, R, AVOID)
+    np.testing.assert_allclose(v[0], [0.0, 0.0], atol=1e-12)   # balanced in the middle
+
+
+def test_following_matches_mean_neighbour_velocity():
+    nb = nb_of([[0, 0], [1, 0], [0, 1]])
+    vel = np.array([[0.0, 0.0], [0.22, 0.0], [0.0, 0.22]])
+    v = b.following_velocity(nb, vel, 0.22)
+    np.testing.assert_allclose(v[0], [0.5, 0.5])
+    np.testing.assert_allclose(v[1], [0.0, 0.5])
+
+
+def test_homing_unit_vector_and_nan_means_no_attractor():
+    pos = np.array([[0.0, 0.0], [1.0, 1.0]])
+    attractor = np.array([[3.0, 4.0], [np.nan, np.nan]])
+    v = b.homing_velocity(pos, attractor)
+    np.testing.assert_allclose(v[0], [0.6, 0.8])
+    np.testing.assert_allclose(v[1], [0.0, 0.0])
+
+
+def test_safe_wandering_pushes_off_walls_and_obstacles():
+    arena = (0.0, 10.0, 0.0, 10.0)
+    obstacles = ObstacleSet.from_vertices([[(4, 4), (6, 4), (6, 6), (4, 6)]])
+    pos = np.array([[0.3, 2.0], [5.0, 6.3], [8.0, 8.0]])
+    nb = nb_of(pos)
+    env = b.surroundings(pos, obstacles, arena)
+    v = b.safe_wandering_velocity(nb, env, R, AVOID, np.random.default_rng(0))
+    assert v[0, 0] > 0 and abs(v[0, 1]) < 1e-12        # off the left wall, nothing else
+    assert v[1, 1] > 0 and abs(v[1, 0]) < 1e-12        # up, away from the obstacle's top
+    np.testing.assert_allclose(v[2], 0.0)              # free space: no push, no escape
+
+
+def test_safe_wandering_escape_never_closes_the_gap():
+    # Two robots 0.25 m apart (gap 0.04 m): a possible collision.
+    pos = np.array([[5.0, 5.0], [5.25, 5.0]])
+    nb = nb_of(pos)
+    env = b.surroundings(pos, ObstacleSet.from_vertices([]), (0, 10, 0, 10))
+    rng = np.random.default_rng(1)
+    dots = []
+    for _ in range(500):
+        v = b.safe_wandering_velocity(nb, env, R, AVOID, rng)
+        dots.append(v[0, 0])          # robot 0's away direction is -x
+        assert v[1, 0] >= -1e-12      # robot 1's away direction is +x
+        np.testing.assert_allclose(np.linalg.norm(v, axis=1), 1.0)
+    assert max(dots) <= 1e-12
+    # The escape direction is random, not fixed.
+    assert np.std(dots) > 0.1
+
+
+def test_flocking_velocity_respects_each_robots_speed():
+    cfg = config.default_config()
+    rng = np.random.default_rng(3)
+    pos = rng.uniform(1, 9, size=(40, 2))
+    pos = pos[np.min(np.where(np.eye(40, dtype=bool), 9, np.linalg.norm(
+        pos[:, None] - pos[None], axis=2)), axis=1) > 0.21]
+    n = len(pos)
+    nb = b.neighbourhood(pos, cfg.sensing_range, cfg.avoidance_distance)
+    env = b.surroundings(pos, ObstacleSet.from_vertices(cfg.obstacles), cfg.arena)
+    speeds = rng.uniform(0.05, 0.22, n)
+    vel = rng.normal(size=(n, 2)) * 0.1
+    attractor = np.tile(cfg.target, (n, 1))
+    v = b.flocking_velocity(vel, attractor, speeds, nb, env, cfg, rng)
+    assert np.all(np.linalg.norm(v, axis=1) <= speeds * (1 + 1e-12))
+    assert np.all(np.isfinite(v))
+
+
+def test_slide_removes_the_component_into_a_near_wall():
+    pos = np.array([[0.3, 5.0]])
+    env = b.surroundings(pos, ObstacleSet.from_vertices([]), (0, 10, 0, 10))
+    total = np.array([[-1.0, 0.5]])                     # into the left wall and up
+    out = b.slide_along_boundary(total, env, AVOID)
+    assert out[0, 0] == pytest.approx(0.0)
+    assert out[0, 1] > 0                                 # keeps going along the wall
+    head_on = b.slide_along_boundary(np.array([[-1.0, 0.0]]), env, AVOID)
+    assert head_on[0, 0] == pytest.approx(0.0) and abs(head_on[0, 1]) == pytest.approx(1.0)
+
+
+def test_behaviours_permute_with_the_robots():
+    cfg = config.default_config()
+    rng = np.random.default_rng(5)
+    pos = np.array([[1.0, 1.0], [1.4, 1.1], [2.0, 3.0], [1.2, 1.6], [6.0, 9.0]])
+    vel = rng.normal(size=(5, 2)) * 0.1
+    perm = np.array([3, 0, 4, 1, 2])
+    for fn in (lambda nb, v: b.aggregation_velocity(nb, AVOID),
+               lambda nb, v: b.dispersion_velocity(nb, R, AVOID),
+               lambda nb, v: b.following_velocity(nb, v, 0.22)):
+        a = fn(b.neighbourhood(pos, SENSE, AVOID), vel)
+        p = fn(b.neighbourhood(pos[perm], SENSE, AVOID), vel[perm])
+        np.testing.assert_allclose(p, a[perm], atol=1e-12)
+    del cfg
