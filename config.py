@@ -74,24 +74,27 @@ START_REGION = (0.4, 4.4, 6.4, 9.6)           # [m] upper-left quarter, xmin, xm
 # Each obstacle is a rectangle (x, y, width, height) with (x, y) its lower-left
 # corner, or a simple polygon given as a list of at least three (x, y) vertices.
 OBSTACLES = (
-    (4.9, 7.2, 1.0, 1.2),                     # O1: on the top leg of the route
+    (4.9, 7.2, 1.0, 1.2),                     # O1: in the top corridor, the flock passes over it
     (2.0, 1.8, 3.6, 3.4),                     # O2: central block, forces the clockwise route
-    ((7.5, 4.5), (8.7, 4.1), (8.9, 5.2), (7.8, 5.5)),  # O3: on the right-hand leg
+    ((7.6, 4.2), (8.8, 4.4), (8.6, 5.6), (7.5, 5.2)),  # O3: across the right-hand leg
 )
 
 # --------------------------------------------------------------------------------------
 # Navigation
 # --------------------------------------------------------------------------------------
 STRATEGY = "reactive"                         # "reactive" (landmarks) or "waypoints"
-TARGET = (7.4, 2.2)                           # [m] the lower-right target point
+TARGET = (7.8, 2.2)                           # [m] the lower-right target point
 # Clockwise route: along the top, then down the right side. Used by "waypoints"
 # (global coordinates, all known) and, as intensity landmarks sensed only within
 # SENSING_RANGE, by "reactive". The target is always the route's last point.
+# Consecutive points are less than SENSING_RANGE apart, so a robot standing at
+# one landmark senses the next.
 ROUTE = (
-    (3.0, 8.2),
-    (7.2, 8.2),
-    (8.3, 6.8),
-    (8.2, 3.4),
+    (2.6, 8.2),
+    (5.4, 9.2),
+    (7.8, 8.0),
+    (8.3, 5.9),
+    (8.0, 3.4),
 )
 LANDMARK_DECAY = 2.0                          # [m] intensity = exp(-distance / LANDMARK_DECAY)
 WAYPOINT_REACH = 1.0                          # [m] a robot this close to its route point moves on

@@ -1,0 +1,224 @@
+"""The simulation: determinism, the safety invariant at every step, task completion, files."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.spatial.distance import pdist
+
+import config
+import flocking_sim as fs
+from obstacles import ObstacleSet, wall_clearance
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def assert_safe_everywhere(traj, cfg):
+    """Recompute the safety invariant independently at every recorded step."""
+    positions, velocities = traj["positions"], traj["velocities"]
+    obstacles = ObstacleSet.from_vertices(cfg.obstacles)
+    r = cfg.radius
+    for k in range(len(positions)):
+        pos = positions[k]
+        if len(pos) > 1:
+            assert pdist(pos).min() >= 2 * r, f"robots overlap at step {k}"
+        assert wall_clearance(pos, cfg.arena).min() >= r, f"robot in a wall at step {k}"
+        if len(obstacles):
+            # Signed distance (negative inside), so a robot inside an obstacle fails too.
+            assert obstacles.clearance(pos).min() >= r, f"robot in an obstacle at step {k}"
+    speeds = np.linalg.norm(velocities, axis=2)
+    assert speeds.max() <= cfg.max_speed * (1 + 1e-9)
+    assert np.all(np.isfinite(positions)) and np.all(np.isfinite(velocities))
+
+
+@pytest.mark.parametrize("robots, seed", [(5, 11), (30, 0), (100, 3)])
+def test_default_scenario_reaches_target_safely_at_every_step(robots, seed):
+    cfg = config.load_config(overrides={"robots": robots})
+    result = fs.run(cfg, seed=seed)
+    s = result.summary
+    assert s["success"], s
+    assert s["violations"] == 0
+    assert 0 < s["time_to_target_s"] < cfg.max_time
+    traj = result.trajectory
+    assert traj["positions"].shape == (s["steps"] + 1, robots, 2)
+    assert_safe_everywhere(traj, cfg)
+    # Task completion means the flock centroid is within the final distance.
+    final_centroid = traj["positions"][-1].mean(axis=0)
+    assert np.linalg.norm(final_centroid - np.array(cfg.target)) <= cfg.target_tolerance
+    # It travelled clockwise: along the top first, then down the right side.
+    centroid = traj["positions"].mean(axis=1)
+    top = np.argmax(centroid[:, 1] > 8.0) if (centroid[:, 1] > 8.0).any() else None
+    right = np.argmax(centroid[:, 0] > 7.0)
+    assert centroid[right, 1] > 5.0          # reached the right side while still high up
+    assert top is None or top < right
+
+
+def test_same_seed_same_trajectory_bitwise():
+    cfg = config.load_config(overrides={"robots": 12, "max_time": 8.0, "speed_mode": "random"})
+    a = fs.run(cfg, seed=42).trajectory
+    b = fs.run(cfg, seed=42).trajectory
+    for key in ("t", "positions", "velocities"):
+        assert np.array_equal(a[key], b[key]), key
+    c = fs.run(cfg, seed=43).trajectory
+    assert not np.array_equal(a["positions"], c["positions"])
+
+
+def test_safety_holds_when_behaviours_drive_robots_into_each_other_and_walls():
+    # Only homing, at full weight: everyone rushes to one point next to a wall and an
+    # obstacle corner, so only the safety check keeps the bodies apart.
+    cfg = config.load_config(overrides={
+        "robots": 25, "max_time": 40.0, "target": [5.75, 0.3], "route": [],
+        "weight_safe_wandering": 0, "weight_following": 0, "weight_aggregation": 0,
+        "weight_dispersion": 0, "weight_homing": 5, "strategy": "waypoints",
+        "start_region": [3.0, 8.0, 0.2, 1.6], "obstacles": [[5.9, 0.6, 1.0, 1.0]],
+        "completion": "all", "target_region_radius": 0.01})
+    result = fs.run(cfg, seed=1)
+    assert not result.summary["success"]      # they cannot all stand on one point
+    assert result.summary["violations"] == 0
+    assert_safe_everywhere(result.trajectory, cfg)
+    # They did pack tightly: the check stopped them at contact, not far off.
+    assert result.summary["min_separation_m"] < 2 * cfg.radius + 0.01
+
+
+def test_lone_robot_and_zero_weights_are_handled():
+    cfg = config.load_config(overrides={"robots": 1, "max_time": 5.0})
+    s = fs.run(cfg, seed=0).summary
+    assert s["violations"] == 0 and math.isinf(s["min_separation_m"])
+    still = config.load_config(overrides={
+        "robots": 6, "max_time": 2.0, "weight_safe_wandering": 0, "weight_following": 0,
+        "weight_aggregation": 0, "weight_dispersion": 0, "weight_homing": 0})
+    traj = fs.run(still, seed=0).trajectory
+    # Nothing asks them to move, so after the first step nobody moves.
+    assert np.array_equal(traj["positions"][1], traj["positions"][-1])
+
+
+def test_robots_that_do_not_fit_are_an_error():
+    cfg = config.load_config(overrides={"robots": 200, "start_region": [0.5, 1.5, 8.5, 9.5]})
+    with pytest.raises(fs.SimulationError, match="could only place .* of 200 robots"):
+        fs.run(cfg)
+
+
+def test_initial_positions_are_free_and_inside_the_start_region():
+    cfg = config.load_config(overrides={"robots": 100})
+    world = fs.make_world(cfg)
+    state = fs.init_state(cfg, world, np.random.default_rng(0))
+    x0, x1, y0, y1 = cfg.start_region
+    assert np.all((state.pos[:, 0] >= x0) & (state.pos[:, 0] <= x1))
+    assert np.all((state.pos[:, 1] >= y0) & (state.pos[:, 1] <= y1))
+    assert pdist(state.pos).min() >= 2 * cfg.radius
+    assert np.all(np.linalg.norm(state.vel, axis=1) <= state.speeds)
+
+
+def test_arrival_rules():
+    cfg = config.load_config(overrides={"target_region_radius": 1.0, "completion_fraction": 0.5})
+    target = np.array(cfg.target)
+    pos = target + np.array([[0.2, 0.0], [-0.2, 0.0], [0.0, 0.8], [0.0, -3.0]])
+    flags = fs.arrival_flags(pos, cfg, target)
+    # centroid is (0, -0.55) from the target: just outside 0.5 m
+    assert flags == {"centroid": False, "first": True, "fraction": True, "all": False}
+    flags = fs.arrival_flags(pos[:3], cfg, target)
+    assert flags == {"centroid": True, "first": True, "fraction": True, "all": True}
+
+
+def test_selectable_completion_rule_ends_the_run_and_all_times_are_recorded():
+    cfg = config.load_config(overrides={"robots": 10, "completion": "first"})
+    s = fs.run(cfg, seed=2, record=False).summary
+    assert s["success"] and s["time_to_target_s"] == s["first_arrival_s"]
+    assert math.isnan(s["centroid_arrival_s"]) or s["centroid_arrival_s"] >= s["first_arrival_s"]
+
+
+def test_reactive_robot_senses_only_landmarks_in_range():
+    cfg = config.default_config()
+    world = fs.make_world(cfg)
+    strategy = world.strategy
+    far = np.array([[9.5, 9.5], [2.7, 8.1], [0.5, 0.5]])
+    attractor, nav = strategy.attractors(far, strategy.init(far))
+    assert np.isnan(attractor[2]).all()            # nothing within 3.5 m
+    # The second robot stands at the first landmark and senses the next one: it moves on.
+    assert nav[1] == 1 and np.allclose(attractor[1], cfg.route[1])
+    # Per-robot state: the first one heads for landmark 0 it cannot sense yet.
+    assert nav[0] == 0 and np.isnan(attractor[0]).all()
+
+
+def test_trajectory_file_round_trip(tmp_path):
+    cfg = config.load_config(overrides={"robots": 4, "max_time": 1.0})
+    result = fs.run(cfg, seed=3, record_every=10)
+    path = tmp_path / "run.npz"
+    fs.save_trajectory(path, result.trajectory)
+    with np.load(path, allow_pickle=False) as data:
+        assert data["positions"].shape == (11, 4, 2)
+        assert data["velocities"].shape == (11, 4, 2)
+        assert data["t"][-1] == pytest.approx(1.0)
+        assert data["bounds"].tolist() == [0.0, 10.0, 0.0, 10.0]
+        assert data["obstacle_sizes"].tolist() == [4, 4, 4]
+        assert data["obstacle_vertices"].shape == (12, 2)
+        assert float(data["radius"]) == cfg.radius
+        assert int(data["seed"]) == 3
+    assert fs.load_trajectory(str(path))["positions"].shape == (11, 4, 2)
+    assert not [p for p in os.listdir(tmp_path) if "partial" in p]
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, os.path.join(ROOT, "flocking_sim.py"), *args],
+                          capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def test_cli_json_summary_and_trajectory(tmp_path):
+    out = tmp_path / "run.npz"
+    proc = run_cli("--no-video", "--json", "--robots", "6", "--seed", "4", "--max-time", "3",
+                   "--save-trajectory", str(out), "--record-every", "5")
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert len(lines) == 1
+    summary = json.loads(lines[0])
+    for key in ("robots", "seed", "strategy", "success", "time_to_target_s", "sim_time_s",
+                "steps", "min_separation_m", "min_clearance_m", "violations", "wall_s"):
+        assert key in summary
+    assert summary["robots"] == 6 and summary["seed"] == 4 and summary["steps"] == 300
+    assert summary["success"] is False and summary["time_to_target_s"] is None
+    assert summary["violations"] == 0
+    assert fs.load_trajectory(str(out))["positions"].shape == (61, 6, 2)
+
+
+def test_cli_scenario_file_and_set(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text("robots = 7\nmax_time = 2.0\n")
+    proc = run_cli("--no-video", "--json", "--scenario", str(scenario), "--set", "seed=9",
+                   "--set", "strategy=waypoints")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert (summary["robots"], summary["seed"], summary["strategy"]) == (7, 9, "waypoints")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--set", "robots=abc"], "robots: expected an integer"),
+    (["--robots", "0"], "robots: must be > 0"),
+    (["--set", "nonsense=1"], "unknown config name 'nonsense'"),
+    (["--strategy", "teleport"], "unknown strategy 'teleport'"),
+    (["--robots", "ten"], "argument --robots"),
+    (["--save-trajectory", "out.txt"], "must end in .npz"),
+    (["--save-trajectory", "/nonexistent/dir/run.npz"], "does not exist"),
+    (["--scenario", "/nonexistent.toml"], "cannot read scenario file"),
+])
+def test_cli_bad_input_is_one_line_exit_2(tmp_path, args, message):
+    proc = run_cli("--no-video", "--max-time", "0.5", *args, cwd=tmp_path)
+    assert proc.returncode == 2
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: "), proc.stderr
+    assert message in err[0]
+    assert "Traceback" not in proc.stderr
+    assert os.listdir(tmp_path) == []
+
+
+def test_console_script_is_installed_and_runs():
+    script = os.path.join(os.path.dirname(sys.executable), "flocking-sim")
+    if not os.path.exists(script):
+        pytest.skip("package not installed with pip install -e . in this environment")
+    proc = subprocess.run([script, "--no-video", "--json", "--robots", "3", "--max-time", "1"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["robots"] == 3
