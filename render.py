@@ -1,0 +1,705 @@
+"""Video of a run: ``matplotlib.animation.FuncAnimation`` to MP4 (ffmpeg) or GIF (Pillow).
+
+Built the paper's way (Section III): ``init()`` draws the background once (arena
+boundary black, obstacles blue, grid, route landmarks and target) and ``update()``
+advances the simulation by a few steps and moves the robots, red discs at their
+true radius in metres, drawn as one collection updated in place. Drawing only
+reads states or a recorded trajectory; it never changes the simulation.
+
+Everything is headless: figures get an Agg canvas of their own, so no display and
+no pyplot state are involved. Frames stream to the writer one at a time, so a
+10,000-frame video never holds more than one frame in memory.
+
+    render.check_output("flocking.mp4")            # before simulating
+    render.render_run(runner, "flocking.mp4")      # simulate and film
+    render.render_replay(traj, "replay.gif")       # film a saved trajectory
+
+MP4 needs an ffmpeg with an H.264 encoder: the system's if it has one, else the
+binary the ``imageio-ffmpeg`` package ships. Videos are H.264, yuv420p, even pixel
+sizes, so browsers and common players open them.
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+import matplotlib as mpl
+from matplotlib import animation
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import EllipseCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Patch, Rectangle
+from matplotlib.ticker import MaxNLocator
+
+from config import ConfigError
+from obstacles import make_patches, split_vertices
+
+VIDEO_FORMATS = (".mp4", ".gif")
+SNAPSHOT_FORMATS = (".png", ".jpg", ".jpeg", ".pdf", ".svg")
+DEFAULT_SPEED = 6.0          # [simulated s per video s]: a default run (~150 s) -> ~25 s of video
+DEFAULT_FPS = 25             # [frames per video s]
+DEFAULT_SIZE = (800, 800)    # [px] width, height; made even for H.264
+DPI = 100                    # [px per inch] only relates figure inches to pixels
+GIF_MAX_FPS = 50             # GIF delays are in 1/100 s; browsers slow down faster GIFs
+
+# The paper's colours: obstacles blue, robots red, boundaries black.
+ROBOT_COLOUR = "red"
+ROBOT_EDGE = "darkred"
+BOUNDARY_COLOUR = "black"
+ROUTE_COLOUR = "0.45"
+LANDMARK_COLOUR = "darkorange"
+TARGET_COLOUR = "green"
+ROUTE_STRATEGIES = ("reactive", "waypoints")  # strategies that follow cfg.route
+
+
+class VideoError(ConfigError):
+    """A video or snapshot cannot be written as asked; the message says why and what to do."""
+
+
+# --------------------------------------------------------------------------------------
+# Output checks and ffmpeg
+# --------------------------------------------------------------------------------------
+def _check_directory(path: str, what: str) -> None:
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise VideoError(f"{path}: cannot write the {what}: directory {directory} does not exist")
+    if not os.access(directory, os.W_OK):
+        raise VideoError(f"{path}: cannot write the {what}: directory {directory} is not "
+                         f"writable")
+
+
+def check_output(path: str) -> None:
+    """Raise :class:`VideoError` unless a video can be written to ``path``.
+
+    The format follows the extension: ``.mp4`` (H.264 through ffmpeg) or ``.gif``
+    (Pillow). Checks the extension, the directory and, for MP4, that an ffmpeg with
+    an H.264 encoder exists. Cheap; call it before simulating.
+    """
+    ext = os.path.splitext(str(path))[1].lower()
+    if ext not in VIDEO_FORMATS:
+        shown = f"'{ext}'" if ext else "(no extension)"
+        raise VideoError(f"{path}: unsupported video format {shown}; supported: "
+                         f"{', '.join(VIDEO_FORMATS)}")
+    _check_directory(str(path), "video")
+    if ext == ".mp4":
+        find_ffmpeg()
+
+
+def check_snapshot(path: str) -> None:
+    """Raise :class:`VideoError` unless a snapshot image can be written to ``path``."""
+    ext = os.path.splitext(str(path))[1].lower()
+    if ext not in SNAPSHOT_FORMATS:
+        shown = f"'{ext}'" if ext else "(no extension)"
+        raise VideoError(f"{path}: unsupported snapshot format {shown}; supported: "
+                         f"{', '.join(SNAPSHOT_FORMATS)}")
+    _check_directory(str(path), "snapshot")
+
+
+def _has_h264_encoder(exe: str) -> bool:
+    try:
+        out = subprocess.run([exe, "-hide_banner", "-encoders"], capture_output=True,
+                             text=True, timeout=20).stdout
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return re.search(r"^\s*V\S*\s+\S+.*H\.264", out, re.MULTILINE) is not None
+
+
+@functools.lru_cache(maxsize=None)
+def find_ffmpeg() -> str:
+    """Path of an ffmpeg that can encode H.264: the system's, else imageio-ffmpeg's.
+
+    Raises :class:`VideoError` (one line: why, and how to fix it) when there is none.
+    """
+    system = shutil.which("ffmpeg")
+    if system and _has_h264_encoder(system):
+        return system
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        why = ("the system ffmpeg has no H.264 encoder" if system
+               else "no ffmpeg on PATH")
+        raise VideoError(f"cannot write MP4: {why} and the imageio-ffmpeg package is not "
+                         f"installed; fix: pip install imageio-ffmpeg (or write a .gif)"
+                         ) from None
+    try:
+        exe = imageio_ffmpeg.get_ffmpeg_exe()
+    except RuntimeError as exc:
+        raise VideoError(f"cannot write MP4: imageio-ffmpeg found no ffmpeg binary ({exc}); "
+                         f"fix: pip install --force-reinstall imageio-ffmpeg (or write a "
+                         f".gif)") from None
+    return exe
+
+
+def steps_per_frame(speed: float, dt: float, fps: int) -> int:
+    """Simulation steps between two frames so the video plays at about ``speed``.
+
+    ``speed`` is simulated seconds per video second; one frame spans
+    ``speed / fps`` simulated seconds, that is ``speed / (fps * dt)`` steps, at least 1.
+    """
+    return max(1, int(round(speed / (fps * dt))))
+
+
+def _check_rates(output, speed, fps) -> tuple[float, int]:
+    speed = DEFAULT_SPEED if speed is None else float(speed)
+    if not (math.isfinite(speed) and speed > 0):
+        raise VideoError(f"--speed: must be a positive number of simulated seconds per "
+                         f"video second, got {speed}")
+    fps = DEFAULT_FPS if fps is None else fps
+    if isinstance(fps, float) and fps.is_integer():
+        fps = int(fps)
+    if not isinstance(fps, int) or fps < 1:
+        raise VideoError(f"--fps: must be a positive integer, got {fps}")
+    if output is not None and str(output).lower().endswith(".gif") and fps > GIF_MAX_FPS:
+        raise VideoError(f"--fps {fps}: a GIF plays at most {GIF_MAX_FPS} fps (delays are in "
+                         f"1/100 s); use --fps {GIF_MAX_FPS} or less, or write an .mp4")
+    return speed, fps
+
+
+def _even_size(size) -> tuple[int, int]:
+    w, h = (int(v) for v in size)
+    if w < 16 or h < 16:
+        raise VideoError(f"size: {size} is too small, need at least 16 x 16 px")
+    return w + w % 2, h + h % 2
+
+
+# --------------------------------------------------------------------------------------
+# The picture
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Background:
+    """What the background shows and the labels need: everything static about a run.
+
+    Attributes
+    ----------
+    arena : (xmin, xmax, ymin, ymax) float, metres
+    polygons : list of (k_i, 2) float arrays, metres, obstacle outlines
+    target : (2,) float, metres
+    route : (m, 2) float, metres, route points / landmarks (may be empty)
+    radius : float, metres, robot body radius
+    target_tolerance : float, metres
+    n_robots : int
+    strategy : str
+    max_time : float, seconds, the run's time cap (NaN if unknown)
+    """
+
+    arena: tuple
+    polygons: list
+    target: np.ndarray
+    route: np.ndarray
+    radius: float
+    target_tolerance: float
+    n_robots: int
+    strategy: str
+    max_time: float = math.nan
+
+    @classmethod
+    def from_runner(cls, runner) -> "Background":
+        cfg, world = runner.cfg, runner.world
+        return cls(tuple(float(v) for v in world.arena),
+                   [np.asarray(p, dtype=float) for p in world.obstacles.polygons],
+                   np.asarray(world.target, dtype=float),
+                   np.asarray(cfg.route, dtype=float).reshape(-1, 2),
+                   float(cfg.radius), float(cfg.target_tolerance), int(cfg.robots),
+                   str(cfg.strategy), runner.max_steps * cfg.dt)
+
+    @classmethod
+    def from_trajectory(cls, traj: dict) -> "Background":
+        route = traj.get("route", np.zeros((0, 2)))
+        return cls(tuple(float(v) for v in traj["bounds"]),
+                   split_vertices(np.asarray(traj["obstacle_vertices"], dtype=float),
+                                  np.asarray(traj["obstacle_sizes"], dtype=np.int64)),
+                   np.asarray(traj["target"], dtype=float),
+                   np.asarray(route, dtype=float).reshape(-1, 2),
+                   float(traj["radius"]),
+                   float(traj.get("target_tolerance", math.nan)),
+                   int(np.shape(traj["positions"])[1]),
+                   str(traj.get("strategy", "unknown")))
+
+
+def status_text(t: float, arrival: float, finished: bool) -> str:
+    """Task status for the label: reached (with the arrival time), not reached, en route."""
+    if math.isfinite(arrival) and t >= arrival - 1e-9:
+        return f"task: target reached at {arrival:.1f} s"
+    if finished:
+        return f"task: target not reached in {t:.0f} s"
+    return "task: en route to the target"
+
+
+class Scene:
+    """One run drawn on one Axes: ``init()`` draws the background, ``draw()`` a moment.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+    background : Background
+    fontsize : float, points, of the information labels
+    legend : bool, draw a legend of robots, obstacles, landmarks and target
+    title : str, optional, prefix of the left label (a panel letter, say)
+    """
+
+    def __init__(self, ax, background: Background, *, fontsize: float = 11,
+                 legend: bool = True, title: str | None = None):
+        self.ax = ax
+        self.bg = background
+        self.fontsize = fontsize
+        self.legend = legend
+        self.title = title
+        self.robots = None
+        self.obstacle_patches = []
+
+    def init(self) -> list:
+        """Draw the background and create the moving artists; returns the artists."""
+        ax, bg = self.ax, self.bg
+        ax.clear()
+        xmin, xmax, ymin, ymax = bg.arena
+        pad = 0.02 * max(xmax - xmin, ymax - ymin)
+        ax.set_xlim(xmin - pad, xmax + pad)
+        ax.set_ylim(ymin - pad, ymax + pad)
+        ax.set_aspect("equal", adjustable="box")
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=10, steps=[1, 2, 2.5, 5, 10]))
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=10, steps=[1, 2, 2.5, 5, 10]))
+        ax.set_axisbelow(True)
+        ax.grid(True, color="0.85", linewidth=0.7)
+        ax.tick_params(labelsize=self.fontsize - 2)
+        ax.set_xlabel("x [m]", fontsize=self.fontsize - 1, labelpad=2)
+        ax.set_ylabel("y [m]", fontsize=self.fontsize - 1, labelpad=2)
+        ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, fill=False,
+                               edgecolor=BOUNDARY_COLOUR, linewidth=2.0, zorder=5))
+        self.obstacle_patches = make_patches(bg.polygons)
+        for patch in self.obstacle_patches:
+            patch.set_zorder(2)
+            ax.add_patch(patch)
+        handles = [Line2D([], [], linestyle="none", marker="o", markersize=7,
+                          markerfacecolor=ROBOT_COLOUR, markeredgecolor=ROBOT_EDGE,
+                          label="robot"),
+                   Patch(facecolor="blue", alpha=0.85, label="obstacle")]
+        if bg.strategy in ROUTE_STRATEGIES and len(bg.route):
+            path = np.vstack([bg.route, bg.target])
+            ax.plot(path[:, 0], path[:, 1], linestyle="--", linewidth=1.2,
+                    color=ROUTE_COLOUR, zorder=3)
+            ax.plot(bg.route[:, 0], bg.route[:, 1], linestyle="none", marker="D",
+                    markersize=7, markerfacecolor=LANDMARK_COLOUR, markeredgecolor="black",
+                    markeredgewidth=0.6, zorder=3)
+            kind = "landmark" if bg.strategy == "reactive" else "waypoint"
+            handles.append(Line2D([], [], linestyle="--", color=ROUTE_COLOUR, marker="D",
+                                  markerfacecolor=LANDMARK_COLOUR, markeredgecolor="black",
+                                  markeredgewidth=0.6, label=f"route, {kind}s"))
+        if math.isfinite(bg.target_tolerance):
+            ax.add_patch(Circle(bg.target, bg.target_tolerance, fill=False, linestyle=":",
+                                linewidth=1.4, edgecolor=TARGET_COLOUR, zorder=3))
+        ax.plot(*bg.target, linestyle="none", marker="*", markersize=14,
+                markerfacecolor=TARGET_COLOUR, markeredgecolor="black",
+                markeredgewidth=0.6, zorder=3)
+        handles.append(Line2D([], [], linestyle="none", marker="*", markersize=12,
+                              markerfacecolor=TARGET_COLOUR, markeredgecolor="black",
+                              markeredgewidth=0.6, label="target"))
+        if self.legend:
+            ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.075),
+                      ncol=len(handles), frameon=False, fontsize=self.fontsize - 2,
+                      handletextpad=0.4, columnspacing=1.4, borderaxespad=0.0)
+        # Robots: one collection of true-size discs (diameter 2 r in data units).
+        diameter = 2.0 * bg.radius
+        self.robots = EllipseCollection(
+            widths=np.full(bg.n_robots, diameter), heights=np.full(bg.n_robots, diameter),
+            angles=np.zeros(bg.n_robots), units="xy", offsets=np.zeros((bg.n_robots, 2)),
+            offset_transform=ax.transData, facecolors=ROBOT_COLOUR, edgecolors=ROBOT_EDGE,
+            linewidths=0.5, zorder=4)
+        ax.add_collection(self.robots)
+        # Labels above the plot: time and task status on the left, who and how on
+        # the right; two short lines each so nothing overlaps even in small panels.
+        size = self.fontsize
+        upper, lower = 1.062, 1.014
+        who = f"{bg.n_robots} robots"
+        if self.title:
+            who = f"{self.title}   {who}"
+        ax.text(1.0, upper, who, transform=ax.transAxes, ha="right", va="bottom",
+                fontsize=size)
+        ax.text(1.0, lower, f"strategy: {bg.strategy}", transform=ax.transAxes,
+                ha="right", va="bottom", fontsize=size)
+        self.time_label = ax.text(0.0, upper, "", transform=ax.transAxes, ha="left",
+                                  va="bottom", fontsize=size + 1, fontweight="bold")
+        self.status_label = ax.text(0.0, lower, "", transform=ax.transAxes, ha="left",
+                                    va="bottom", fontsize=size)
+        return [self.robots, self.time_label, self.status_label, *self.obstacle_patches]
+
+    def draw(self, t: float, pos: np.ndarray, arrival: float = math.nan,
+             finished: bool = False, polygons=None) -> list:
+        """Show the swarm at time ``t`` [s] with positions ``pos`` (n, 2), metres.
+
+        ``arrival`` is the task's completion time (NaN if not reached), ``finished``
+        whether this is the run's last moment, ``polygons`` the obstacles now if
+        they move. Returns the artists that changed.
+        """
+        self.robots.set_offsets(np.asarray(pos))
+        self.time_label.set_text(f"t = {t:.1f} s")
+        reached = math.isfinite(arrival) and t >= arrival - 1e-9
+        self.status_label.set_text(status_text(t, arrival, finished))
+        self.status_label.set_color(TARGET_COLOUR if reached else "black")
+        changed = [self.robots, self.time_label, self.status_label]
+        if polygons is not None:
+            for patch, poly in zip(self.obstacle_patches, polygons):
+                patch.set_xy(np.asarray(poly))
+            changed.extend(self.obstacle_patches)
+        return changed
+
+
+def make_figure(size=DEFAULT_SIZE) -> Figure:
+    """A headless figure of ``size`` (width, height) pixels with one Axes for a Scene."""
+    w, h = size
+    fig = Figure(figsize=(w / DPI, h / DPI), dpi=DPI, facecolor="white")
+    FigureCanvasAgg(fig)
+    # Room above for two label lines, below for tick labels, x label and the legend.
+    fig.add_axes([0.085, 0.105, 0.895, 0.815])
+    return fig
+
+
+# --------------------------------------------------------------------------------------
+# A streaming GIF writer
+# --------------------------------------------------------------------------------------
+class StreamingGifWriter(animation.AbstractMovieWriter):
+    """GIF writer (Pillow) that encodes each frame as it arrives and keeps only one.
+
+    matplotlib's ``PillowWriter`` holds every frame until ``finish()``; this writer
+    takes a global palette from the first frame, maps later frames onto it and
+    writes only the rectangle that changed, so memory stays flat and files small.
+    Frame delays are whole hundredths of a second, spread so the average rate is
+    ``fps``.
+    """
+
+    def setup(self, fig, outfile, dpi=None):
+        super().setup(fig, outfile, dpi=dpi)
+        self._file = open(outfile, "wb")
+        self._palette = None
+        self._previous = None
+        self._count = 0
+
+    def _delay_ms(self) -> int:
+        i = self._count
+        return 10 * (round(100 * (i + 1) / self.fps) - round(100 * i / self.fps))
+
+    def grab_frame(self, **savefig_kwargs):
+        from PIL import GifImagePlugin, Image
+
+        buf = io.BytesIO()
+        self.fig.savefig(buf, format="rgba", dpi=self.dpi, **savefig_kwargs)
+        rgb = Image.frombuffer("RGBA", self.frame_size, buf.getbuffer(), "raw", "RGBA", 0,
+                               1).convert("RGB")
+        delay = self._delay_ms()
+        if self._palette is None:
+            frame = rgb.quantize(256, method=Image.Quantize.FASTOCTREE,
+                                 dither=Image.Dither.NONE)
+            header, _ = GifImagePlugin.getheader(frame, info={"loop": 0, "duration": delay})
+            self._file.write(b"".join(header))
+            self._palette = frame
+            offset = (0, 0)
+            crop = frame
+        else:
+            frame = rgb.quantize(palette=self._palette, dither=Image.Dither.NONE)
+            now = np.asarray(frame)
+            rows = np.flatnonzero((now != self._previous).any(axis=1))
+            if len(rows):
+                cols = np.flatnonzero((now[rows[0]:rows[-1] + 1] != self._previous[
+                    rows[0]:rows[-1] + 1]).any(axis=0))
+                box = (int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1)
+            else:  # unchanged: a 1-pixel frame keeps the frame count and timing
+                box = (0, 0, 1, 1)
+            crop = frame.crop(box)
+            offset = box[:2]
+        self._previous = np.asarray(frame)
+        self._file.write(b"".join(GifImagePlugin.getdata(crop, offset, duration=delay)))
+        self._count += 1
+
+    def finish(self):
+        try:
+            if self._count:
+                self._file.write(b";")  # GIF trailer
+        finally:
+            self._file.close()
+
+
+# --------------------------------------------------------------------------------------
+# Frames: what FuncAnimation's init() and update() do
+# --------------------------------------------------------------------------------------
+class _Snapshot:
+    """Saves one frame as an image: the frame nearest ``at`` seconds, else the last."""
+
+    def __init__(self, path, at, frame_dt: float, fig):
+        self.path = path
+        self.at = at
+        self.frame_dt = frame_dt
+        self.fig = fig
+        self.saved = path is None
+
+    def offer(self, t: float, last: bool) -> None:
+        if self.saved:
+            return
+        if last or (self.at is not None and t >= self.at - 0.5 * self.frame_dt):
+            _atomic_write(self.path, functools.partial(self.fig.savefig, dpi=self.fig.dpi))
+            self.saved = True
+
+
+class _Progress:
+    """A tqdm bar of frames on stderr (silent when quiet) showing simulated time."""
+
+    def __init__(self, total: int | None, label: str, quiet: bool, on_frame=None):
+        from tqdm import tqdm
+
+        self.on_frame = on_frame
+        self.count = 0
+        self.bar = tqdm(total=total, desc=label, unit="frame", file=sys.stderr,
+                        disable=quiet, dynamic_ncols=True, leave=True)
+
+    def frame(self, t: float) -> None:
+        self.bar.set_postfix_str(f"t={t:.1f} s", refresh=False)
+        self.bar.update(1)
+        self.count += 1
+        if self.on_frame is not None:
+            self.on_frame(t)
+
+    def close(self) -> None:
+        if not self.bar.disable and self.bar.total not in (None, self.bar.n):
+            self.bar.total = self.bar.n  # the run ended before the time cap
+            self.bar.refresh()
+        self.bar.close()
+
+
+class LiveFrames:
+    """FuncAnimation callbacks for a run in progress.
+
+    ``init()`` draws the background once; ``update(frame)`` advances the runner by
+    ``k`` steps (none for frame 0, the initial state) and moves the robots.
+    ``frames()`` yields frame numbers until the runner is done, so the frame count
+    is not known in advance.
+    """
+
+    def __init__(self, runner, scene: Scene, k: int, snapshot: _Snapshot, progress):
+        self.runner = runner
+        self.scene = scene
+        self.k = k
+        self.snapshot = snapshot
+        self.progress = progress
+
+    def frames(self):
+        frame = 0
+        yield frame
+        while not self.runner.done:
+            frame += 1
+            yield frame
+
+    def init(self) -> list:
+        return self.scene.init()
+
+    def update(self, frame: int) -> list:
+        runner = self.runner
+        if frame:
+            runner.advance(self.k)
+        state = runner.state
+        arrival = runner.arrivals[runner.cfg.completion]
+        artists = self.scene.draw(state.t, state.pos, arrival, runner.done)
+        self.snapshot.offer(state.t, runner.done)
+        self.progress.frame(state.t)
+        return artists
+
+
+def frame_indices(t: np.ndarray, frame_dt: float) -> np.ndarray:
+    """Indices into recorded times ``t`` (T,) nearest to 0, dt, 2 dt, ... and the end."""
+    t = np.asarray(t, dtype=float)
+    span = t[-1] - t[0]
+    times = t[0] + frame_dt * np.arange(int(math.floor(span / frame_dt + 1e-9)) + 1)
+    j = np.clip(np.searchsorted(t, times), 1, len(t) - 1) if len(t) > 1 else np.zeros(
+        len(times), dtype=int)
+    if len(t) > 1:
+        j = np.where(np.abs(t[j - 1] - times) <= np.abs(t[j] - times), j - 1, j)
+    if j[-1] != len(t) - 1:
+        j = np.append(j, len(t) - 1)
+    return j
+
+
+class ReplayFrames:
+    """FuncAnimation callbacks for a recorded trajectory: frame i shows sample index[i]."""
+
+    def __init__(self, traj: dict, scene: Scene, index: np.ndarray, snapshot: _Snapshot,
+                 progress):
+        self.t = np.asarray(traj["t"], dtype=float)
+        self.positions = traj["positions"]
+        self.arrival = float(traj.get("time_to_target", math.nan))
+        self.moving = traj.get("obstacle_vertices_t")
+        self.sizes = np.asarray(traj["obstacle_sizes"], dtype=np.int64)
+        self.scene = scene
+        self.index = index
+        self.snapshot = snapshot
+        self.progress = progress
+
+    def init(self) -> list:
+        return self.scene.init()
+
+    def update(self, frame: int) -> list:
+        j = int(self.index[frame])
+        last = frame == len(self.index) - 1
+        polygons = None
+        if self.moving is not None:
+            polygons = split_vertices(np.asarray(self.moving[j]), self.sizes)
+        t = float(self.t[j])
+        artists = self.scene.draw(t, self.positions[j], self.arrival, last, polygons)
+        self.snapshot.offer(t, last)
+        self.progress.frame(t)
+        return artists
+
+
+# --------------------------------------------------------------------------------------
+# Writing files
+# --------------------------------------------------------------------------------------
+def _temp_name(path: str) -> str:
+    directory = os.path.dirname(os.path.abspath(path))
+    base, ext = os.path.splitext(os.path.basename(path))
+    return os.path.join(directory, f".{base}.partial-{os.getpid()}{ext}")
+
+
+def _atomic_write(path: str, write) -> None:
+    """``write(tmp)`` to a temporary name beside ``path``, then rename; no half files."""
+    tmp = _temp_name(path)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise VideoError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def _ffmpeg_reason(exc: subprocess.CalledProcessError) -> str:
+    lines = [ln.strip() for ln in str(exc.stderr or "").splitlines() if ln.strip()]
+    return lines[-1] if lines else f"exit status {exc.returncode}"
+
+
+def _save_animation(anim, fig, output: str, fps: int) -> None:
+    """Stream every frame of ``anim`` to ``output`` (.mp4 or .gif) through a temp file."""
+    if output.lower().endswith(".mp4"):
+        writer = animation.FFMpegWriter(
+            fps=fps, codec="h264",
+            extra_args=["-pix_fmt", "yuv420p", "-movflags", "+faststart"],
+            metadata={"comment": "flocking-sim"})
+        rc = {"animation.ffmpeg_path": find_ffmpeg()}
+    else:
+        writer = StreamingGifWriter(fps=fps)
+        rc = {}
+
+    def write(tmp):
+        try:
+            with mpl.rc_context(rc):
+                anim.save(tmp, writer=writer, dpi=fig.dpi)
+        except subprocess.CalledProcessError as exc:
+            raise VideoError(f"{output}: ffmpeg failed: {_ffmpeg_reason(exc)}") from None
+
+    _atomic_write(output, write)
+
+
+def _prepare(output, speed, fps, snapshot, size):
+    if output is not None:
+        output = str(output)
+        check_output(output)
+    if snapshot is not None:
+        snapshot = str(snapshot)
+        check_snapshot(snapshot)
+    speed, fps = _check_rates(output, speed, fps)
+    return output, speed, fps, snapshot, _even_size(size)
+
+
+def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snapshot=None,
+               snapshot_at=None, size=DEFAULT_SIZE, on_frame=None) -> int:
+    """Simulate ``runner`` to the end while filming it; returns the number of frames.
+
+    Parameters
+    ----------
+    runner : flocking_sim.Runner, not yet advanced; ``update()`` advances it
+    output : str, ``.mp4`` or ``.gif`` path, or None to write only the snapshot
+    speed : float, simulated seconds per video second (default ``DEFAULT_SPEED``);
+        frames are taken every ``steps_per_frame(speed, dt, fps)`` steps
+    fps : int, video frames per second
+    quiet : bool, no progress bar
+    snapshot : str, optional, image path for one frame (``.png``)
+    snapshot_at : float, optional, seconds: the frame nearest this time (default last)
+    size : (width, height) pixels, made even
+    on_frame : callable(t), optional, called after each frame with its time [s]
+
+    The caller asks ``runner.result()`` afterwards.
+    """
+    output, speed, fps, snapshot, size = _prepare(output, speed, fps, snapshot, size)
+    dt = runner.cfg.dt
+    k = steps_per_frame(speed, dt, fps)
+    fig = make_figure(size)
+    scene = Scene(fig.axes[0], Background.from_runner(runner))
+    remaining = max(0, runner.max_steps - runner.state.steps)
+    label = os.path.basename(output) if output else "simulating"
+    progress = _Progress(math.ceil(remaining / k) + 1, label, quiet, on_frame)
+    frames = LiveFrames(runner, scene, k, _Snapshot(snapshot, snapshot_at, k * dt, fig),
+                        progress)
+    try:
+        _film(fig, frames, frames.frames, output, fps)
+    finally:
+        progress.close()
+    return progress.count
+
+
+def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=False,
+                  snapshot=None, snapshot_at=None, size=DEFAULT_SIZE, on_frame=None) -> int:
+    """Film a recorded trajectory (same look as :func:`render_run`); returns the frames.
+
+    ``traj`` is a trajectory dict (``flocking_sim.load_trajectory``). ``output`` may be
+    None to write only the ``snapshot`` image. Other parameters as :func:`render_run`;
+    a trajectory with ``obstacle_vertices_t`` (T, V, 2) shows moving obstacles.
+    """
+    output, speed, fps, snapshot, size = _prepare(output, speed, fps, snapshot, size)
+    if output is None and snapshot is None:
+        raise VideoError("render_replay: nothing to write (no output and no snapshot)")
+    t = np.asarray(traj["t"], dtype=float)
+    if len(t) == 0:
+        raise VideoError("the trajectory has no recorded states")
+    frame_dt = speed / fps
+    fig = make_figure(size)
+    scene = Scene(fig.axes[0], Background.from_trajectory(traj))
+    if output is None:  # one picture only: the sample nearest snapshot_at, else the last
+        index = frame_indices(t, frame_dt)
+        if snapshot_at is not None:
+            index = index[np.argmin(np.abs(t[index] - snapshot_at))][None]
+        else:
+            index = index[-1:]
+        quiet = True
+    else:
+        index = frame_indices(t, frame_dt)
+    progress = _Progress(len(index), os.path.basename(output) if output else "snapshot",
+                         quiet, on_frame)
+    frames = ReplayFrames(traj, scene, index,
+                          _Snapshot(snapshot, None if output is None else snapshot_at,
+                                    frame_dt, fig), progress)
+    try:
+        _film(fig, frames, len(index), output, fps)
+    finally:
+        progress.close()
+    return progress.count
+
+
+def _film(fig, frames, frame_source, output, fps) -> None:
+    """Run ``frames.init`` once and ``frames.update`` per frame, streaming to ``output``."""
+    if output is None:  # no video: the same callbacks, without an animation writer
+        frames.init()
+        seq = frame_source() if callable(frame_source) else range(frame_source)
+        for frame in seq:
+            frames.update(frame)
+        return
+    anim = animation.FuncAnimation(fig, frames.update, frames=frame_source,
+                                   init_func=frames.init,
+                                   cache_frame_data=False, blit=False, repeat=False,
+                                   interval=1000.0 / fps)
+    _save_animation(anim, fig, output, fps)
