@@ -10,6 +10,9 @@ whichever strategy runs. The interface::
 
 ``attractor`` is (n, 2), metres; a NaN row means "no attractor": that robot
 senses nothing to home on and keeps moving by following its neighbours.
+``attractors`` is called once per simulation step (``cfg.dt``) and is a pure
+function of its arguments: all per-robot memory lives in ``nav``, whose first
+axis (or every field's first axis) is the robot.
 
 Strategies
 ----------
@@ -19,29 +22,51 @@ Strategies
     The paper's experiment: the route points are intensity landmarks. A robot
     senses only landmarks within its sensing range, with intensity
     ``exp(-distance / landmark_decay)``, and steers by what it senses.
+``potential_field``
+    Attraction to the target plus repulsion from obstacles and walls within
+    ``pf_influence``, evaluated where each robot is. A robot that makes no
+    progress for ``pf_stall_time`` (a local minimum) escapes towards a random
+    temporary sub-goal, farther each time it stalls again.
+``dijkstra``, ``astar``
+    A global plan over an 8-connected occupancy grid (cell ``grid_resolution``,
+    obstacles and walls inflated by ``radius + planner_margin``), computed once
+    when the strategy is built, by one shared heapq search: A* is the same search
+    with the admissible octile heuristic, so both return paths of the same cost.
+    The grid path is pruned by line of sight into a few waypoints, which the
+    flock follows; a robot moves on to the next waypoint as soon as it sees it.
+
+Run ``python navigation.py --help`` for a demo that plans a scenario, prints the
+plan and optionally draws it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import heapq
+import math
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from config import ConfigError
+from obstacles import ObstacleSet, point_segment_distance, wall_clearance
 
 
 class NavigationError(ConfigError):
     """A strategy cannot be built for this scenario (unknown name, unreachable target)."""
 
 
+# --------------------------------------------------------------------------------------
+# Route following: explicit waypoints and reactive landmarks
+# --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class RouteStrategy:
     """Follow an ordered list of points ending at the target, one index per robot.
 
     Each robot keeps ``nav[i]``, the index of the route point it heads for. It moves
-    on to the next point when within ``reach`` of the current one, or when it
-    senses the next point more strongly than the current one (it is already past
-    the current one). Robots only sense points within ``sensing_range`` (infinite
+    on to the next point when within ``reach`` of the current one, when it senses
+    the next point more strongly than the current one, or when it senses the next
+    point more strongly than that point shines at the current one (it is past
+    the current one, though perhaps off to the side of it). Robots only sense points within ``sensing_range`` (infinite
     for explicit waypoints).
 
     Attributes
@@ -57,6 +82,12 @@ class RouteStrategy:
     reach: float
     sensing_range: float
     decay: float
+
+    @property
+    def spacing(self) -> np.ndarray:
+        """Distance from each route point to the next, (m,) metres (inf for the last)."""
+        gaps = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        return np.append(gaps, np.inf)
 
     def init(self, pos: np.ndarray) -> np.ndarray:
         """Every robot starts heading for the first route point: (n,) int."""
@@ -78,17 +109,716 @@ class RouteStrategy:
         cur = nav
         nxt = np.minimum(cur + 1, last)
         d_cur, d_nxt = d[rows, cur], d[rows, nxt]
-        # Move on only towards a point it can sense, so nobody is left with nothing.
-        passed = sensed[rows, nxt] & ((d_cur < self.reach) | (d_nxt < d_cur))
+        # Move on when the current point is reached, or when the next point is
+        # nearer than it is from the current one (the robot is already past the
+        # current one); and only towards a point it can sense.
+        ahead = d_nxt < self.spacing[cur]
+        passed = sensed[rows, nxt] & ((d_cur < self.reach) | (d_nxt < d_cur) | ahead)
         nav = np.where((cur < last) & passed, nxt, cur)
         attractor = self.points[nav].copy()
         attractor[~sensed[rows, nav]] = np.nan
         return attractor, nav
 
 
+# --------------------------------------------------------------------------------------
+# Occupancy grid
+# --------------------------------------------------------------------------------------
+_SQRT2 = math.sqrt(2.0)
+_MAX_CELLS = 4_000_000           # a finer grid than this is a configuration mistake
+
+
+def clearance_at(points: np.ndarray, obstacles: ObstacleSet, arena) -> np.ndarray:
+    """Distance from each point to the nearest obstacle boundary or wall, (k,) metres.
+
+    Negative inside an obstacle or outside the arena.
+    """
+    clear = wall_clearance(points, arena)
+    if len(obstacles):
+        clear = np.minimum(clear, obstacles.clearance(points))
+    return clear
+
+
+@dataclass(frozen=True)
+class OccupancyGrid:
+    """The arena cut into square cells, each free or blocked.
+
+    Cell ``(row, col)`` has its centre at ``origin + ((col + 0.5) * resolution,
+    (row + 0.5) * resolution)``; rows grow with y.
+
+    Attributes
+    ----------
+    clearance : (rows, cols) float, metres from each cell centre to the nearest
+        obstacle boundary or wall (negative inside an obstacle)
+    free : (rows, cols) bool, ``clearance >= inflation``
+    origin : (2,) float, metres, the lower-left corner of the arena
+    resolution : float, metres, the cell side
+    inflation : float, metres, robot radius plus planner margin
+    """
+
+    clearance: np.ndarray
+    free: np.ndarray
+    origin: np.ndarray
+    resolution: float
+    inflation: float
+
+    @property
+    def shape(self) -> tuple:
+        return self.free.shape
+
+    @property
+    def path_clearance(self) -> float:
+        """Clearance kept by every segment joining two 8-neighbouring free cells, metres.
+
+        Any point of such a segment lies within ``resolution / sqrt(2)`` of one of
+        its ends, and clearance changes at most as fast as position.
+        """
+        return self.inflation - self.resolution / _SQRT2
+
+    def cells(self, points: np.ndarray) -> np.ndarray:
+        """Grid cell ``(row, col)`` of each point, (k, 2) int, clipped into the grid."""
+        rows, cols = self.free.shape
+        idx = np.floor((np.asarray(points, dtype=float) - self.origin) / self.resolution)
+        idx = idx.astype(np.int64)
+        return np.column_stack([np.clip(idx[:, 1], 0, rows - 1), np.clip(idx[:, 0], 0, cols - 1)])
+
+    def centres(self, cells: np.ndarray) -> np.ndarray:
+        """Centres of cells ``(row, col)``, (k, 2) float, metres."""
+        cells = np.asarray(cells).reshape(-1, 2)
+        return self.origin + (cells[:, ::-1] + 0.5) * self.resolution
+
+
+def occupancy_grid(obstacles: ObstacleSet, arena, resolution: float,
+                   inflation: float) -> OccupancyGrid:
+    """Occupancy grid of the arena with obstacles and walls inflated by ``inflation``.
+
+    Parameters
+    ----------
+    obstacles : ObstacleSet
+    arena : (xmin, xmax, ymin, ymax), metres
+    resolution : float, metres, cell side
+    inflation : float, metres; a cell is free when its centre is at least this far
+        from every obstacle and wall
+
+    Examples
+    --------
+    >>> g = occupancy_grid(ObstacleSet.from_vertices([]), (0, 1, 0, 1), 0.25, 0.2)
+    >>> g.free.astype(int)
+    array([[0, 0, 0, 0],
+           [0, 1, 1, 0],
+           [0, 1, 1, 0],
+           [0, 0, 0, 0]])
+    """
+    xmin, xmax, ymin, ymax = arena
+    cols = max(1, int(math.ceil((xmax - xmin) / resolution - 1e-9)))
+    rows = max(1, int(math.ceil((ymax - ymin) / resolution - 1e-9)))
+    if rows * cols > _MAX_CELLS:
+        raise NavigationError(f"grid_resolution: {resolution:g} m makes a {rows} x {cols} grid, "
+                              f"more than {_MAX_CELLS} cells; use a coarser resolution")
+    xs = xmin + (np.arange(cols) + 0.5) * resolution
+    ys = ymin + (np.arange(rows) + 0.5) * resolution
+    gx, gy = np.meshgrid(xs, ys)
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    clear = np.empty(len(pts))
+    for s in range(0, len(pts), 8192):        # bounded (chunk, edges) temporaries
+        clear[s:s + 8192] = clearance_at(pts[s:s + 8192], obstacles, arena)
+    clear = clear.reshape(rows, cols)
+    return OccupancyGrid(_frozen(clear), _frozen(clear >= inflation),
+                         _frozen(np.array([xmin, ymin], dtype=float)), float(resolution),
+                         float(inflation))
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+# --------------------------------------------------------------------------------------
+# One search for Dijkstra and A*
+# --------------------------------------------------------------------------------------
+# 8-connected moves (drow, dcol, length in cells).
+_MOVES = ((1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0),
+          (1, 1, _SQRT2), (1, -1, _SQRT2), (-1, 1, _SQRT2), (-1, -1, _SQRT2))
+HEURISTICS = {"dijkstra": None, "astar": "octile"}
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """Outcome of :func:`grid_search`.
+
+    Attributes
+    ----------
+    cells : (k, 2) int, the path's cells ``(row, col)`` from start to goal; (0, 2) if none
+    cost : float, path length in metres (inf when the goal is unreachable)
+    expanded : int, nodes taken off the priority queue and expanded
+    """
+
+    cells: np.ndarray
+    cost: float
+    expanded: int
+
+    @property
+    def found(self) -> bool:
+        return len(self.cells) > 0
+
+
+def octile(dr: int, dc: int) -> float:
+    """Length in cells of the shortest 8-connected move sequence over (dr, dc) free cells."""
+    dr, dc = abs(dr), abs(dc)
+    return (dr + dc) + (_SQRT2 - 2.0) * min(dr, dc)
+
+
+def grid_search(free: np.ndarray, start, goal, resolution: float = 1.0,
+                heuristic: str | None = None) -> SearchResult:
+    """Shortest 8-connected path on a boolean grid: Dijkstra, or A* with a heuristic.
+
+    One heapq best-first search. With ``heuristic=None`` it is Dijkstra's algorithm;
+    with ``"octile"`` it is A*: the octile distance never overestimates the
+    remaining cost and is consistent, so both return paths of the same (optimal)
+    cost and A* expands no more nodes. Diagonal moves may not cut a blocked
+    corner: both orthogonal neighbours must be free.
+
+    Parameters
+    ----------
+    free : (rows, cols) bool
+    start, goal : (row, col) int, free cells
+    resolution : float, metres per cell (scales the cost)
+    heuristic : None or "octile"
+
+    Returns
+    -------
+    SearchResult
+    """
+    if heuristic not in (None, "octile"):
+        raise ValueError(f"heuristic: expected None or 'octile', got {heuristic!r}")
+    rows, cols = free.shape
+    sr, sc = int(start[0]), int(start[1])
+    gr, gc = int(goal[0]), int(goal[1])
+    for name, (r, c) in (("start", (sr, sc)), ("goal", (gr, gc))):
+        if not (0 <= r < rows and 0 <= c < cols) or not free[r, c]:
+            raise ValueError(f"{name} cell {(r, c)} is not a free cell of the grid")
+    ok = free.ravel().tolist()                  # plain lists: fast scalar access
+    size = rows * cols
+    g = [math.inf] * size
+    parent = [-1] * size
+    closed = bytearray(size)
+    s, t = sr * cols + sc, gr * cols + gc
+    astar = heuristic == "octile"
+    g[s] = 0.0
+    h0 = resolution * octile(sr - gr, sc - gc) if astar else 0.0
+    # Entries (f, -g, node): among equal f, prefer the deeper node (fewer expansions).
+    heap = [(h0, -0.0, s)]
+    expanded = 0
+    while heap:
+        _, _, u = heapq.heappop(heap)
+        if closed[u]:
+            continue                            # a stale entry: u was reached cheaper
+        closed[u] = 1
+        expanded += 1
+        if u == t:
+            break
+        r, c = divmod(u, cols)
+        gu = g[u]
+        for dr, dc, length in _MOVES:
+            rr, cc = r + dr, c + dc
+            if rr < 0 or rr >= rows or cc < 0 or cc >= cols:
+                continue
+            v = rr * cols + cc
+            if closed[v] or not ok[v]:
+                continue
+            if dr and dc and not (ok[r * cols + cc] and ok[rr * cols + c]):
+                continue
+            gv = gu + length * resolution
+            if gv < g[v]:
+                g[v] = gv
+                parent[v] = u
+                f = gv + resolution * octile(rr - gr, cc - gc) if astar else gv
+                heapq.heappush(heap, (f, -gv, v))
+    if not closed[t]:
+        return SearchResult(np.zeros((0, 2), dtype=np.int64), math.inf, expanded)
+    path = [t]
+    while path[-1] != s:
+        path.append(parent[path[-1]])
+    path.reverse()
+    cells = np.array([divmod(v, cols) for v in path], dtype=np.int64)
+    return SearchResult(cells, g[t], expanded)
+
+
+# --------------------------------------------------------------------------------------
+# Planning a route for the flock
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Plan:
+    """A global plan from the start region to the target.
+
+    Attributes
+    ----------
+    algorithm : "dijkstra" or "astar"
+    grid : OccupancyGrid
+    start : (2,) float, metres, where the plan starts (start-region centre or the
+        free cell nearest to it)
+    target : (2,) float, metres
+    cells : (k, 2) int, the grid path
+    path : (k, 2) float, metres, the grid path through cell centres, with the exact
+        start and target at its ends
+    waypoints : (m, 2) float, metres, ``path`` pruned by line of sight; first the
+        start, last the target
+    cost : float, metres, length of the grid path (equal for both algorithms)
+    expanded : int, nodes the search expanded
+    """
+
+    algorithm: str
+    grid: OccupancyGrid
+    start: np.ndarray
+    target: np.ndarray
+    cells: np.ndarray
+    path: np.ndarray
+    waypoints: np.ndarray
+    cost: float
+    expanded: int
+
+
+def _describe(point) -> str:
+    return f"({point[0]:g}, {point[1]:g})"
+
+
+def _blocker(point: np.ndarray, obstacles: ObstacleSet, arena) -> str:
+    """Name of the obstacle (``obstacles[i]``) or ``the arena wall`` nearest to a point."""
+    wall = float(wall_clearance(point[None, :], arena)[0])
+    if len(obstacles):
+        for i, poly in enumerate(obstacles.polygons):
+            if ObstacleSet.from_vertices([poly]).contains(point[None, :])[0]:
+                return f"obstacles[{i}]"
+        dist, _ = point_segment_distance(point[None, :], obstacles.seg_a, obstacles.seg_b)
+        if dist.min() < wall:
+            return f"obstacles[{int(obstacles.seg_owner[np.argmin(dist[0])])}]"
+    return "the arena wall"
+
+
+def _goal_cell(grid: OccupancyGrid, point: np.ndarray):
+    """The free cell holding ``point``, or the free cell nearest to it within two cells."""
+    cell = grid.cells(point[None, :])[0]
+    if grid.free[cell[0], cell[1]]:
+        return cell
+    rows, cols = grid.shape
+    r0, r1 = max(cell[0] - 2, 0), min(cell[0] + 3, rows)
+    c0, c1 = max(cell[1] - 2, 0), min(cell[1] + 3, cols)
+    rr, cc = np.nonzero(grid.free[r0:r1, c0:c1])
+    if len(rr) == 0:
+        return None
+    cand = np.column_stack([rr + r0, cc + c0])
+    d = np.linalg.norm(grid.centres(cand) - point, axis=1)
+    return cand[np.argmin(d)]
+
+
+def _start_point(grid: OccupancyGrid, start_region, obstacles: ObstacleSet, arena):
+    """Plan start: the start-region centre if free, else the nearest free cell inside it."""
+    sx0, sx1, sy0, sy1 = start_region
+    centre = np.array([(sx0 + sx1) / 2.0, (sy0 + sy1) / 2.0])
+    if clearance_at(centre[None, :], obstacles, arena)[0] >= grid.inflation:
+        cell = _goal_cell(grid, centre)
+        if cell is not None:
+            return centre, cell
+    rr, cc = np.nonzero(grid.free)
+    cand = np.column_stack([rr, cc])
+    pts = grid.centres(cand)
+    inside = ((pts[:, 0] >= sx0) & (pts[:, 0] <= sx1) & (pts[:, 1] >= sy0) & (pts[:, 1] <= sy1))
+    if not inside.any():
+        raise NavigationError(
+            f"start_region: {tuple(start_region)} has no free grid cell: "
+            f"{_blocker(centre, obstacles, arena)} and the walls, inflated by "
+            f"{grid.inflation:g} m (radius + planner_margin), cover it at grid resolution "
+            f"{grid.resolution:g} m")
+    cand, pts = cand[inside], pts[inside]
+    k = int(np.argmin(np.linalg.norm(pts - centre, axis=1)))
+    return pts[k], cand[k]
+
+
+def segments_clear(a: np.ndarray, b: np.ndarray, obstacles: ObstacleSet, arena,
+                   threshold: float, spacing: float) -> np.ndarray:
+    """Whether the straight segments a -> b[j] keep ``threshold`` clearance, (m,) bool.
+
+    Sampled every ``spacing`` metres or closer; clearance counts obstacles and walls.
+
+    Parameters
+    ----------
+    a : (2,) float, metres
+    b : (m, 2) float, metres
+    """
+    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    length = np.linalg.norm(b - a, axis=1)
+    samples = int(math.ceil(length.max(initial=0.0) / spacing)) + 1
+    t = np.linspace(0.0, 1.0, max(samples, 2))
+    pts = a + t[None, :, None] * (b - a)[:, None, :]                    # (m, S, 2)
+    clear = clearance_at(pts.reshape(-1, 2), obstacles, arena).reshape(len(b), -1)
+    return np.all(clear >= threshold, axis=1)
+
+
+def prune_path(path: np.ndarray, obstacles: ObstacleSet, arena, threshold: float,
+               spacing: float) -> np.ndarray:
+    """Keep only the points of ``path`` (k, 2) needed to stay in line of sight.
+
+    Greedy string pulling: from each kept point jump to the farthest later point
+    whose straight segment keeps ``threshold`` clearance (the next point when
+    none does). Returns (m, 2), m <= k, with the same first and last points.
+    """
+    path = np.asarray(path, dtype=float)
+    keep = [0]
+    i, last = 0, len(path) - 1
+    while i < last:
+        cand = np.arange(last, i, -1)                                   # far to near
+        ok = segments_clear(path[i], path[cand], obstacles, arena, threshold, spacing)
+        i = int(cand[np.argmax(ok)]) if ok.any() else i + 1
+        keep.append(i)
+    return path[keep]
+
+
+def plan_route(cfg, obstacles: ObstacleSet | None = None, algorithm: str = "astar") -> Plan:
+    """Plan from the start region to ``cfg.target`` with Dijkstra or A*.
+
+    Raises :class:`NavigationError` when the target or the whole start region lies
+    inside the inflated obstacles, or when no path joins them.
+
+    Parameters
+    ----------
+    cfg : Config (arena, start_region, target, radius, planner_margin, grid_resolution)
+    obstacles : ObstacleSet, default built from ``cfg.obstacles``
+    algorithm : "dijkstra" or "astar"
+    """
+    if algorithm not in HEURISTICS:
+        raise NavigationError(f"strategy: {algorithm!r} is not a planner; choose one of "
+                              f"{', '.join(HEURISTICS)}")
+    if obstacles is None:
+        obstacles = ObstacleSet.from_vertices(cfg.obstacles)
+    arena = cfg.arena
+    inflation = cfg.radius + cfg.planner_margin
+    grid = occupancy_grid(obstacles, arena, cfg.grid_resolution, inflation)
+    target = np.asarray(cfg.target, dtype=float)
+    why = (f"inflated by {inflation:g} m (radius {cfg.radius:g} + planner_margin "
+           f"{cfg.planner_margin:g})")
+    goal = None
+    if clearance_at(target[None, :], obstacles, arena)[0] >= inflation:
+        goal = _goal_cell(grid, target)
+    if goal is None:
+        raise NavigationError(f"target: {_describe(target)} lies inside "
+                              f"{_blocker(target, obstacles, arena)} {why}; move the target "
+                              f"or lower planner_margin")
+    start, start_cell = _start_point(grid, cfg.start_region, obstacles, arena)
+    result = grid_search(grid.free, start_cell, goal, grid.resolution, HEURISTICS[algorithm])
+    if not result.found:
+        raise NavigationError(f"target: {_describe(target)} is unreachable from the start "
+                              f"{_describe(start)}: the obstacles {why} leave no 8-connected "
+                              f"path on the {grid.resolution:g} m grid")
+    path = grid.centres(result.cells)
+    path[0], path[-1] = start, target
+    waypoints = prune_path(path, obstacles, arena, grid.path_clearance, grid.resolution / 4)
+    return Plan(algorithm, grid, start, target, result.cells, _frozen(path),
+                _frozen(waypoints), result.cost, result.expanded)
+
+
+def visibility_maps(grid: OccupancyGrid, points: np.ndarray) -> np.ndarray:
+    """Which cells see each point, (m, rows, cols) bool.
+
+    A cell sees a point when the straight segment from the cell centre keeps the
+    grid's path clearance (looked up cell by cell, every half cell), ignoring the
+    first cell of the segment: a robot pushed close to an obstacle still sees
+    past it. Cells no robot can occupy see nothing.
+    """
+    rows, cols = grid.shape
+    res = grid.resolution
+    flat = grid.clearance.ravel()
+    cells = np.argwhere(grid.clearance >= 0.0)          # everywhere a robot centre may be
+    centres = grid.centres(cells)
+    out = np.zeros((len(points), rows, cols), dtype=bool)
+    for k, p in enumerate(np.asarray(points, dtype=float)):
+        delta = p - centres
+        length = np.linalg.norm(delta, axis=1)
+        order = np.argsort(length)          # chunks of similar length need similar samples
+        for s in range(0, len(order), 2048):
+            chunk = order[s:s + 2048]
+            c, d, ln = centres[chunk], delta[chunk], length[chunk, None]
+            unit = np.divide(d, ln, out=np.zeros_like(d), where=ln > 0)
+            t = np.arange(1, int(math.ceil(ln.max() / (res / 2))) + 2) * (res / 2)  # [m]
+            along = np.minimum(t[None, :], ln)                           # (C, S)
+            samples = c[:, None, :] + along[..., None] * unit[:, None, :]
+            idx = grid.cells(samples.reshape(-1, 2))
+            clear = flat[idx[:, 0] * cols + idx[:, 1]].reshape(len(c), -1)
+            skip = along <= res                                          # the first cell
+            seen = np.all((clear >= grid.path_clearance) | skip, axis=1)
+            out[k, cells[chunk, 0], cells[chunk, 1]] = seen
+    return _frozen(out)
+
+
+@dataclass(frozen=True)
+class PlannedRouteStrategy:
+    """Follow the waypoints of a global plan, one route index per robot.
+
+    Like :class:`RouteStrategy`, ``nav[i]`` is the index of the waypoint robot i
+    heads for, but a robot moves on as soon as it sees the next waypoint (the
+    straight line to it keeps the plan's clearance; looked up in precomputed
+    per-waypoint visibility maps, so a step costs O(n)). Moving on by distance
+    alone would cut the corners the planner went round.
+
+    Attributes
+    ----------
+    plan : Plan
+    points : (m, 2) float, metres, the waypoints; the last one is the target
+    visible : (m, rows, cols) bool, cells that see each waypoint
+    """
+
+    name: str
+    plan: Plan
+    points: np.ndarray
+    visible: np.ndarray
+
+    @classmethod
+    def from_plan(cls, plan: Plan) -> "PlannedRouteStrategy":
+        return cls(plan.algorithm, plan, plan.waypoints, visibility_maps(plan.grid,
+                                                                          plan.waypoints))
+
+    @property
+    def spacing(self) -> np.ndarray:
+        """Distance from each route point to the next, (m,) metres (inf for the last)."""
+        gaps = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        return np.append(gaps, np.inf)
+
+    def init(self, pos: np.ndarray) -> np.ndarray:
+        """Every robot starts heading for the plan's start: (n,) int."""
+        return np.zeros(len(pos), dtype=np.int64)
+
+    def attractors(self, pos: np.ndarray, nav: np.ndarray):
+        last = len(self.points) - 1
+        nxt = np.minimum(nav + 1, last)
+        cell = self.plan.grid.cells(pos)
+        sees = self.visible[nxt, cell[:, 0], cell[:, 1]]
+        nav = np.where((nav < last) & sees, nxt, nav)
+        return self.points[nav].copy(), nav
+
+
+# --------------------------------------------------------------------------------------
+# Potential field
+# --------------------------------------------------------------------------------------
+_U64 = np.uint64
+
+
+def _splitmix64(state: np.ndarray):
+    """One SplitMix64 draw per element: (new state, uniform floats in [0, 1))."""
+    with np.errstate(over="ignore"):
+        state = state + _U64(0x9E3779B97F4A7C15)
+        z = state
+        z = (z ^ (z >> _U64(30))) * _U64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> _U64(27))) * _U64(0x94D049BB133111EB)
+        z = z ^ (z >> _U64(31))
+    return state, (z >> _U64(11)).astype(np.float64) * (1.0 / 2.0 ** 53)
+
+
+@dataclass(frozen=True)
+class FieldState:
+    """Per-robot memory of the potential field; every field's first axis is the robot.
+
+    Attributes
+    ----------
+    best : (n,) float, metres, closest approach to the target in this attempt
+    since : (n,) float, seconds since ``best`` last improved
+    escape_left : (n,) float, seconds of escape left; 0 while following the field
+    subgoal : (n, 2) float, metres, the temporary sub-goal while escaping
+    escapes : (n,) int, escapes so far (a run never stalls silently: this counts them)
+    key : (n,) uint64, counter-based random state of the escape draws
+    """
+
+    best: np.ndarray
+    since: np.ndarray
+    escape_left: np.ndarray
+    subgoal: np.ndarray
+    escapes: np.ndarray
+    key: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.best)
+
+    def __getitem__(self, index) -> "FieldState":
+        """The state of some robots (an index, slice, mask or permutation)."""
+        return FieldState(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
+
+
+@dataclass(frozen=True)
+class PotentialFieldStrategy:
+    """Attraction to the target plus repulsion from obstacles and walls nearby.
+
+    The force on a robot at ``pos`` is the unit vector to the target plus, for
+    each obstacle and wall closer than ``influence`` (centre to boundary distance
+    ``d``), ``gain * (influence / d - 1)`` along the outward normal: zero at the
+    edge of the influence zone, one at half of it, unbounded at contact. The
+    attractor is one metre (or the target distance) along the force.
+
+    A robot that gets no ``progress`` closer to the target for ``stall_time``
+    is stuck in a local minimum; it escapes to a temporary sub-goal in a random
+    direction away from the nearest boundary, ``escape_distance x (1 + escapes)``
+    away (cut short before the inflated obstacles), then follows the field
+    again. Robots within ``jam radius`` of the target (where a packed flock of
+    n must wait its turn) never count as stalled.
+
+    Random draws come from a counter-based generator (SplitMix64) keyed by
+    ``seed`` and robot index and carried in :class:`FieldState`, so
+    ``attractors`` stays a pure function and runs are reproducible.
+    """
+
+    target: np.ndarray              # (2,) metres
+    obstacles: ObstacleSet
+    arena: tuple                    # (xmin, xmax, ymin, ymax) metres
+    influence: float                # [m] obstacles and walls repel within this distance
+    gain: float                     # repulsion relative to the unit attraction
+    stall_time: float               # [s] no progress for this long = stalled
+    dt: float                       # [s] time between calls of ``attractors``
+    progress: float                 # [m] getting this much closer counts as progress
+    reach: float                    # [m] a sub-goal this close is reached
+    clearance: float                # [m] sub-goals keep this clearance (radius + margin)
+    escape_distance: float          # [m] first escape distance
+    max_speed: float                # [m/s] to budget escape time
+    jam_spacing: float              # [m] spacing of a packed flock (avoidance distance)
+    target_region_radius: float     # [m]
+    seed: int
+    name: str = "potential_field"
+
+    @classmethod
+    def from_config(cls, cfg, obstacles: ObstacleSet) -> "PotentialFieldStrategy":
+        return cls(np.asarray(cfg.target, dtype=float), obstacles, tuple(cfg.arena),
+                   cfg.pf_influence, cfg.pf_repulsion_gain, cfg.pf_stall_time, cfg.dt,
+                   cfg.radius, cfg.waypoint_reach, cfg.radius + cfg.planner_margin,
+                   2.0 * cfg.pf_influence, cfg.max_speed, cfg.avoidance_distance,
+                   cfg.target_region_radius, int(cfg.seed))
+
+    def init(self, pos: np.ndarray) -> FieldState:
+        n = len(pos)
+        dist = np.linalg.norm(self.target - pos, axis=1)
+        key = (_U64(self.seed % 2 ** 64) * _U64(0x9E3779B97F4A7C15 % 2 ** 63)
+               + np.arange(n, dtype=np.uint64)) if n else np.zeros(0, dtype=np.uint64)
+        key, _ = _splitmix64(np.asarray(key, dtype=np.uint64))
+        return FieldState(dist, np.zeros(n), np.zeros(n), pos.astype(float).copy(),
+                          np.zeros(n, dtype=np.int64), key)
+
+    def _boundaries(self, pos: np.ndarray):
+        """Distances (n, B) to every wall and obstacle, and outward unit normals (n, B, 2)."""
+        n = len(pos)
+        xmin, xmax, ymin, ymax = self.arena
+        dist = [pos[:, 0] - xmin, xmax - pos[:, 0], pos[:, 1] - ymin, ymax - pos[:, 1]]
+        normal = [np.broadcast_to(v, (n, 2)) for v in
+                  ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))]
+        obs = self.obstacles
+        if len(obs):
+            d, closest = point_segment_distance(pos, obs.seg_a, obs.seg_b)     # (n, E)
+            rows = np.arange(n)
+            start = 0
+            for poly in obs.polygons:        # one nearest point per obstacle, not per edge
+                stop = start + len(poly)
+                k = start + np.argmin(d[:, start:stop], axis=1)
+                dk = d[rows, k]
+                away = pos - closest[rows, k]
+                dist.append(dk)
+                normal.append(np.divide(away, dk[:, None], out=np.zeros_like(away),
+                                        where=dk[:, None] > 0))
+                start = stop
+        return np.stack(dist, axis=1), np.stack(normal, axis=1)
+
+    def force(self, pos: np.ndarray):
+        """The field at each robot.
+
+        Returns
+        -------
+        force : (n, 2) float, attraction (unit length) plus repulsion
+        repelled : (n,) bool, some obstacle or wall is within the influence distance
+        """
+        to_target = self.target - pos
+        d_target = np.linalg.norm(to_target, axis=1, keepdims=True)
+        attraction = np.divide(to_target, d_target, out=np.zeros_like(to_target),
+                               where=d_target > 0)
+        dist, normal = self._boundaries(pos)
+        within = dist < self.influence
+        strength = np.where(within, self.gain * (self.influence / np.maximum(dist, 1e-9) - 1.0),
+                            0.0)
+        repulsion = np.einsum("nb,nbk->nk", strength, normal)
+        return attraction + repulsion, within.any(axis=1)
+
+    def _subgoals(self, pos: np.ndarray, key: np.ndarray, escapes: np.ndarray):
+        """Escape sub-goals for stalled robots at ``pos`` (k, 2): (key, subgoal (k, 2))."""
+        key, u_side = _splitmix64(key)
+        key, u_angle = _splitmix64(key)
+        dist, normal = self._boundaries(pos)
+        nearest = np.argmin(dist, axis=1)
+        nrm = normal[np.arange(len(pos)), nearest]
+        near = dist[np.arange(len(pos)), nearest] < self.influence
+        tangent = np.stack([-nrm[:, 1], nrm[:, 0]], axis=1) * np.where(u_side < 0.5, -1.0,
+                                                                        1.0)[:, None]
+        # Along the boundary, turned up to 60 degrees away from it; anywhere when in the open.
+        angle = u_angle * (math.pi / 3.0)
+        along = np.cos(angle)[:, None] * tangent + np.sin(angle)[:, None] * nrm
+        anywhere = np.stack([np.cos(2 * math.pi * u_angle), np.sin(2 * math.pi * u_angle)],
+                            axis=1)
+        direction = np.where(near[:, None], along, anywhere)
+        xmin, xmax, ymin, ymax = self.arena
+        length = np.minimum(self.escape_distance * (1.0 + escapes),
+                            0.5 * math.hypot(xmax - xmin, ymax - ymin))
+        # Walk out along the ray and stop before the first point that lacks clearance.
+        t = np.linspace(0.0, 1.0, 33)[1:]
+        ray = pos[:, None, :] + (length[:, None, None] * t[None, :, None]) * direction[:, None, :]
+        ok = clearance_at(ray.reshape(-1, 2), self.obstacles, self.arena).reshape(len(pos), -1)
+        ok = np.cumprod(ok >= self.clearance, axis=1).astype(bool)
+        steps = ok.sum(axis=1)
+        frac = np.where(steps > 0, t[np.maximum(steps - 1, 0)], t[0])
+        return key, pos + (length * frac)[:, None] * direction
+
+    def attractors(self, pos: np.ndarray, nav: FieldState):
+        n = len(pos)
+        force, repelled = self.force(pos)
+        d_target = np.linalg.norm(self.target - pos, axis=1)
+        size = np.linalg.norm(force, axis=1, keepdims=True)
+        heading = np.divide(force, size, out=np.zeros_like(force), where=size > 1e-9)
+        along_field = pos + heading * np.minimum(d_target, 1.0)[:, None]
+        field_goal = np.where((repelled & (size[:, 0] > 1e-9))[:, None], along_field,
+                              self.target)
+
+        # Progress bookkeeping while following the field.
+        improved = d_target < nav.best - self.progress
+        best = np.where(improved, d_target, nav.best)
+        since = np.where(improved, 0.0, nav.since + self.dt)
+        jam_radius = max(self.target_region_radius, 0.6 * self.jam_spacing * math.sqrt(n))
+        since = np.where(d_target <= jam_radius, 0.0, since)
+
+        # Escapes under way count down and end at their sub-goal.
+        escaping = nav.escape_left > 0
+        left = np.where(escaping, nav.escape_left - self.dt, 0.0)
+        arrived = np.linalg.norm(pos - nav.subgoal, axis=1) < self.reach
+        left = np.where(escaping & arrived, 0.0, left)
+        ended = escaping & (left <= 0)
+        best = np.where(escaping, d_target, best)          # a fresh attempt afterwards
+        since = np.where(escaping | ended, 0.0, since)
+
+        stalled = ~escaping & (since >= self.stall_time)
+        subgoal, key, escapes = nav.subgoal, nav.key, nav.escapes
+        if stalled.any():
+            subgoal, key = subgoal.copy(), key.copy()
+            key[stalled], subgoal[stalled] = self._subgoals(pos[stalled], key[stalled],
+                                                            escapes[stalled])
+            distance = np.linalg.norm(subgoal[stalled] - pos[stalled], axis=1)
+            left = left.copy()
+            left[stalled] = self.stall_time + 2.0 * distance / self.max_speed
+            since = np.where(stalled, 0.0, since)
+            escapes = escapes + stalled
+        attractor = np.where((left > 0)[:, None], subgoal, field_goal)
+        return attractor, FieldState(best, since, left, subgoal, escapes, key)
+
+
+# --------------------------------------------------------------------------------------
+# Choosing a strategy
+# --------------------------------------------------------------------------------------
 STRATEGY_HELP = {
     "reactive": "intensity landmarks along the route, sensed within sensing range (paper)",
     "waypoints": "explicit route coordinates known to every robot",
+    "potential_field": "attraction to the target, repulsion from obstacles and walls within "
+                       "pf_influence; escapes local minima after pf_stall_time",
+    "dijkstra": "global plan on an occupancy grid (obstacles inflated by radius + "
+                "planner_margin), pruned to waypoints by line of sight",
+    "astar": "the same plan as dijkstra, found with the octile heuristic (fewer nodes "
+             "expanded, same path cost)",
 }
 
 
@@ -96,13 +826,141 @@ def strategy_names():
     return tuple(STRATEGY_HELP)
 
 
+def _plan_key(cfg, obstacles: ObstacleSet, algorithm: str):
+    shapes = tuple(p.shape[0] for p in obstacles.polygons)
+    data = b"".join(np.ascontiguousarray(p, dtype=float).tobytes() for p in obstacles.polygons)
+    return (algorithm, tuple(cfg.arena), tuple(cfg.start_region), tuple(cfg.target),
+            float(cfg.radius), float(cfg.planner_margin), float(cfg.grid_resolution),
+            shapes, data)
+
+
+_PLANNED: dict = {}        # memo of immutable planned strategies; sweeps rebuild worlds
+
+
+def _planned_strategy(cfg, obstacles: ObstacleSet, algorithm: str) -> PlannedRouteStrategy:
+    key = _plan_key(cfg, obstacles, algorithm)
+    strategy = _PLANNED.get(key)
+    if strategy is None:
+        strategy = PlannedRouteStrategy.from_plan(plan_route(cfg, obstacles, algorithm))
+        if len(_PLANNED) >= 16:
+            _PLANNED.pop(next(iter(_PLANNED)))
+        _PLANNED[key] = strategy
+    return strategy
+
+
 def make_strategy(cfg, world=None):
-    """Build the strategy named by ``cfg.strategy`` for this scenario."""
+    """Build the strategy named by ``cfg.strategy`` for this scenario.
+
+    Parameters
+    ----------
+    cfg : Config
+    world : flocking_sim.World or None; only its ``obstacles`` are used (built
+        from ``cfg.obstacles`` when None)
+
+    Raises
+    ------
+    NavigationError
+        Unknown name; for the planners, a target or start region inside the
+        inflated obstacles, or an unreachable target.
+    """
     points = np.array(list(cfg.route) + [cfg.target], dtype=float).reshape(-1, 2)
     if cfg.strategy == "waypoints":
         return RouteStrategy("waypoints", points, cfg.waypoint_reach, np.inf, cfg.landmark_decay)
     if cfg.strategy == "reactive":
         return RouteStrategy("reactive", points, cfg.waypoint_reach, cfg.sensing_range,
                              cfg.landmark_decay)
-    raise NavigationError(f"strategy: unknown strategy {cfg.strategy!r}; choose one of "
-                          f"{', '.join(strategy_names())}")
+    if cfg.strategy not in STRATEGY_HELP:
+        raise NavigationError(f"strategy: unknown strategy {cfg.strategy!r}; choose one of "
+                              f"{', '.join(strategy_names())}")
+    obstacles = getattr(world, "obstacles", None)
+    if obstacles is None:
+        obstacles = ObstacleSet.from_vertices(cfg.obstacles)
+    if cfg.strategy == "potential_field":
+        return PotentialFieldStrategy.from_config(cfg, obstacles)
+    return _planned_strategy(cfg, obstacles, cfg.strategy)
+
+
+# --------------------------------------------------------------------------------------
+# Demo: plan a scenario, print the plan, optionally draw it
+# --------------------------------------------------------------------------------------
+def plot_scenario(cfg, path, plan: Plan | None = None, title: str | None = None) -> None:
+    """Draw a scenario (and a plan) to an image file: obstacles blue, walls black."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    from obstacles import make_patches
+
+    xmin, xmax, ymin, ymax = cfg.arena
+    fig, ax = plt.subplots(figsize=(3.2, 3.2 * (ymax - ymin) / (xmax - xmin)), dpi=100)
+    if plan is not None:
+        blocked = np.ma.masked_where(plan.grid.free, np.ones(plan.grid.shape))
+        ax.imshow(blocked, origin="lower", extent=(xmin, xmax, ymin, ymax), cmap="Greys",
+                  vmin=0, vmax=4, interpolation="nearest")
+    for patch in make_patches(cfg.obstacles):
+        ax.add_patch(patch)
+    sx0, sx1, sy0, sy1 = cfg.start_region
+    ax.add_patch(Rectangle((sx0, sy0), sx1 - sx0, sy1 - sy0, fill=False, edgecolor="red",
+                           linestyle="--", linewidth=1))
+    route = np.array(list(cfg.route) + [cfg.target]).reshape(-1, 2)
+    ax.plot(route[:, 0], route[:, 1], ":o", color="0.4", markersize=3, linewidth=1,
+            label="route (waypoints, reactive)")
+    if plan is not None:
+        ax.plot(plan.waypoints[:, 0], plan.waypoints[:, 1], "-o", color="darkorange",
+                markersize=3, linewidth=1.5, label=f"{plan.algorithm} plan")
+    ax.plot(*cfg.target, marker="*", color="green", markersize=12, linestyle="none")
+    ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, fill=False,
+                           edgecolor="black", linewidth=2))
+    ax.set_xlim(xmin - 0.1, xmax + 0.1)
+    ax.set_ylim(ymin - 0.1, ymax + 0.1)
+    ax.set_aspect("equal")
+    ax.tick_params(labelsize=6)
+    ax.grid(True, linewidth=0.3)
+    if title:
+        ax.set_title(title, fontsize=8)
+    ax.legend(loc="lower left", fontsize=5, framealpha=0.8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _demo(argv=None) -> int:
+    import argparse
+    import json
+    import sys
+    import time
+
+    import config
+
+    parser = argparse.ArgumentParser(prog="navigation.py",
+                                     description="Plan a scenario with Dijkstra or A* and "
+                                                 "print (and draw) the plan.")
+    parser.add_argument("--scenario", metavar="FILE", help="TOML scenario file")
+    parser.add_argument("--set", dest="sets", action="append", default=[],
+                        metavar="NAME=VALUE", help="override a config constant")
+    parser.add_argument("--algorithm", choices=tuple(HEURISTICS), default="astar")
+    parser.add_argument("--plot", metavar="PATH.png", help="draw the scenario and the plan")
+    parser.add_argument("--title", help="title of the drawing")
+    args = parser.parse_args(argv)
+    try:
+        cfg = config.load_config(args.scenario, args.sets)
+        t0 = time.perf_counter()
+        plan = plan_route(cfg, algorithm=args.algorithm)
+        wall = time.perf_counter() - t0
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({
+        "algorithm": plan.algorithm, "grid": list(plan.grid.shape),
+        "free_cells": int(plan.grid.free.sum()), "expanded": plan.expanded,
+        "cost_m": round(plan.cost, 4), "grid_path_cells": len(plan.cells),
+        "waypoints": np.round(plan.waypoints, 3).tolist(), "plan_s": round(wall, 4)}))
+    if args.plot:
+        plot_scenario(cfg, args.plot, plan, args.title)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_demo())
