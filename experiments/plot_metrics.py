@@ -1,0 +1,115 @@
+"""Plot a run's flocking metrics over time, from ``flocking_sim.py --save-metrics PATH.csv``.
+
+    python flocking_sim.py --no-video --save-metrics run.csv
+    python experiments/plot_metrics.py run.csv --out run_metrics.png
+
+Panels: order (polarisation), cohesion radius, fragments of the sensing graph,
+minimum separation and clearance (with their collision limits), and the
+centroid's distance to the target.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.exit(2, f"error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="plot_metrics.py",
+                description="Plot flocking metrics over time from a --save-metrics CSV.")
+    p.add_argument("csv", metavar="PATH.csv", help="metrics file from flocking_sim.py")
+    p.add_argument("--out", metavar="PNG", help="image file (default: PATH.png)")
+    p.add_argument("--radius", type=float, default=None,
+                   help="robot radius in metres, to draw the collision line (default: "
+                        "config RADIUS)")
+    p.add_argument("--title", help="figure title")
+    return p
+
+
+def plot_metrics(series: dict, path, radius: float, title: str | None = None) -> None:
+    """Draw the metrics time series (dict of column -> array) to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
+
+    t = series["t_s"]
+    fig, axes = plt.subplots(5, 1, sharex=True, figsize=(9, 10), dpi=110,
+                             constrained_layout=True)
+    ax = axes[0]
+    ax.plot(t, series["order"], color="#4c72b0")
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("order\n|mean heading|")
+    ax = axes[1]
+    ax.plot(t, series["cohesion_radius_m"], color="#55a868")
+    ax.set_ylabel("cohesion\nradius [m]")
+    ax = axes[2]
+    ax.step(t, series["fragments"], where="post", color="#8172b2")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_ylim(0, max(2, float(series["fragments"].max()) + 0.5))
+    ax.set_ylabel("fragments")
+    ax = axes[3]
+    ax.plot(t, series["min_separation_m"], label="min separation (centres)", color="#c44e52")
+    ax.plot(t, series["min_clearance_m"], label="min clearance (edge to wall/obstacle)",
+            color="#dd8452")
+    ax.axhline(2 * radius, color="#c44e52", linestyle=":", linewidth=1,
+               label=f"collision: separation < {2 * radius:g} m")
+    ax.axhline(0.0, color="#dd8452", linestyle=":", linewidth=1,
+               label="collision: clearance < 0")
+    ax.set_ylabel("distance [m]")
+    ax.legend(fontsize=7, loc="upper right")
+    ax = axes[4]
+    if "centroid_to_target_m" in series:
+        ax.plot(t, series["centroid_to_target_m"], color="#937860")
+    ax.set_ylabel("centroid to\ntarget [m]")
+    ax.set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(title or "Flocking metrics over time")
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    import metrics
+
+    try:
+        series = metrics.read_csv(args.csv)
+    except FileNotFoundError:
+        print(f"error: {args.csv}: no such file", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if len(series["t_s"]) == 0:
+        print(f"error: {args.csv}: no rows", file=sys.stderr)
+        return 2
+    radius = args.radius
+    if radius is None:
+        import config
+
+        radius = config.RADIUS
+    if not (radius > 0 and math.isfinite(radius)):
+        print(f"error: --radius: must be > 0, got {radius}", file=sys.stderr)
+        return 2
+    out = args.out or str(Path(args.csv).with_suffix(".png"))
+    plot_metrics(series, out, radius, args.title)
+    print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,170 @@
+"""Population sweep: many runs per population size, the paper's Fig. 6 and a sizing law.
+
+Defaults reproduce the paper (Section IV): populations 5, 10, 20, ..., 100, 100
+runs each, the default scenario and reactive landmark strategy, a random start
+per run::
+
+    python experiments/population_sweep.py --out results/paper
+    python experiments/population_sweep.py --populations 5 20 50 --runs 10 --workers 2 \\
+        --out results/quick
+    python experiments/population_sweep.py --populations 30 --runs 20 \\
+        --vary weight_homing=0.5,1,2 --out results/homing
+
+The output folder gets results.csv (one row per run, appended as runs finish),
+summary.csv (one row per population), boxplot.png, fit.json and meta.json.
+Rerunning the same command resumes; Ctrl-C stops and keeps what finished.
+``experiments/plot_sweep.py DIR`` redraws the plots from a folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import config as config_module  # noqa: E402
+from config import ConfigError  # noqa: E402
+from experiments import sweep_lib  # noqa: E402
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit code 2, no usage dump
+        self.exit(2, f"error: {message}\n")
+
+
+def _populations(text: str) -> list[int]:
+    out = []
+    for item in text.replace(",", " ").split():
+        try:
+            out.append(int(item))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {item!r}") from None
+    return out
+
+
+def default_workers() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="population_sweep.py",
+                description="Sweep the population size (and optionally other config "
+                            "constants), many seeded runs each; write results.csv, "
+                            "summary.csv, boxplot.png, fit.json and meta.json.")
+    p.add_argument("--populations", type=_populations, nargs="+", metavar="N",
+                   help="population sizes (default: the paper's 5 10 20 ... 100)")
+    p.add_argument("--runs", type=int, default=sweep_lib.PAPER_RUNS,
+                   help=f"runs per population (default {sweep_lib.PAPER_RUNS})")
+    p.add_argument("--scenario", metavar="FILE", help="TOML scenario file overriding config.py")
+    p.add_argument("--strategy", help="navigation strategy (default from config.py)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                   help="override one config constant (repeatable)")
+    p.add_argument("--vary", action="append", default=[], metavar="NAME=V1,V2,...",
+                   help="also sweep a config constant over these values (repeatable; "
+                        "combinations are crossed)")
+    p.add_argument("--seed", type=int, help="master seed (default config SEED)")
+    p.add_argument("--max-time", type=float, metavar="SECONDS",
+                   help="simulated-time cap per run; runs that hit it are failures with "
+                        "censored times (default config MAX_TIME)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="parallel processes (default: one per CPU core; 1 = no pool)")
+    p.add_argument("--out", default="results/sweep", metavar="DIR",
+                   help="output folder (default results/sweep); rerun to resume")
+    p.add_argument("--dask", metavar="ADDRESS",
+                   help="run on a Dask cluster: a scheduler address like tcp://host:8786, "
+                        "or 'local' for a LocalCluster of --workers processes")
+    p.add_argument("--retries", type=int, default=2,
+                   help="retries of a failed task on Dask, restarts of a broken local pool "
+                        "(default 2)")
+    p.add_argument("--group-size", type=int, default=1, metavar="K",
+                   help="runs per task (default 1; a batched engine runs a group at once)")
+    p.add_argument("--no-plots", action="store_true",
+                   help="write results.csv and meta.json only (plot later with plot_sweep.py)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or report")
+    return p
+
+
+def plan_from_args(args) -> sweep_lib.Plan:
+    overrides = {}
+    if args.strategy is not None:
+        overrides["strategy"] = args.strategy
+    if args.max_time is not None:
+        overrides["max_time"] = args.max_time
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    base = config_module.load_config(args.scenario, args.sets, overrides)
+    vary = [sweep_lib.parse_vary(text, base) for text in args.vary]
+    populations = ([n for group in args.populations for n in group] if args.populations
+                   else sweep_lib.PAPER_POPULATIONS)
+    return sweep_lib.make_plan(base, populations, args.runs, vary, args.group_size)
+
+
+def _report(outcome, analysis, out) -> None:
+    new = outcome.finished
+    print(f"{out}: {outcome.done_before + new} of {outcome.planned} runs done "
+          f"({new} this time, {outcome.wall_s:.1f} s wall, {outcome.executor})")
+    if analysis is None:
+        return
+    ok, total = analysis["successes"], analysis["runs"]
+    capped = total - ok
+    print(f"reached the target in {ok} of {total} runs"
+          + (f"; {capped} hit the {analysis['max_time']:g} s cap (censored)" if capped else ""))
+    for line in analysis["fit_lines"]:
+        print(line)
+    print("wrote " + ", ".join(analysis["files"]))
+
+
+def _terminate(signum, frame):  # `kill PID` stops as cleanly as Ctrl-C
+    raise KeyboardInterrupt
+
+
+def main(argv=None) -> int:
+    """The command line; returns the exit code (2 with one ``error:`` line on bad input)."""
+    args = build_parser().parse_args(argv)
+    if args.strategy == "help":
+        from navigation import STRATEGY_HELP
+
+        for name, text in STRATEGY_HELP.items():
+            print(f"{name:16s} {text}")
+        return 0
+    workers = default_workers() if args.workers is None else args.workers
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        plan = plan_from_args(args)
+        command = [os.path.basename(sys.argv[0])] + list(sys.argv[1:] if argv is None else argv)
+        outcome = sweep_lib.execute(plan, args.out, workers=workers, dask=args.dask,
+                                    quiet=args.quiet, retries=args.retries, command=command)
+        if outcome.status == "interrupted":
+            print(f"interrupted: {outcome.done_before + outcome.finished} of {outcome.planned} "
+                  f"runs are in {args.out}/results.csv; rerun the same command to resume",
+                  file=sys.stderr)
+            return 130
+        analysis = None
+        if not args.no_plots:
+            from experiments import sweep_analysis
+
+            analysis = sweep_analysis.analyse(args.out)
+        if not args.quiet:
+            _report(outcome, analysis, args.out)
+        return 0
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,956 @@
+"""Sweep engine: plan, per-run seeds, the unit of work, the results folder, executors.
+
+A sweep is a :class:`Plan`: a base config, population sizes, runs per population,
+and optional ``--vary`` values of other config constants. It expands into
+:class:`Task` objects, each a group of runs of one (vary values, population)
+cell, executed by :func:`run_group` -- the one place that simulates. Today it
+runs the group's runs one after another; a batched engine can replace it and
+run the whole group at once, since a task's result is just its list of rows.
+
+Seeds
+-----
+Run ``r`` of population ``n`` uses the integer seed drawn from
+``numpy.random.SeedSequence(master_seed, spawn_key=(n, r))``: it depends on
+nothing else, so results do not depend on the worker count, the order of
+completion, the engine, or on resuming. The seed is the same for every value of
+``--vary`` (common random numbers: the same start positions are compared).
+
+The results folder
+------------------
+``results.csv`` gets one line per finished run, appended and flushed (and
+fsynced) as it arrives; ``meta.json`` holds the settings fingerprint, the full
+config and the history of sessions. Rerunning the same command skips finished
+runs; a folder made with different settings is refused. When every planned
+run is done, ``results.csv`` is rewritten (atomically) in key order.
+
+Executors: in-process (``workers == 1``), a process pool (``spawn`` start,
+one BLAS thread per worker, restarted if a worker dies), or a Dask
+distributed cluster with task retries.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import itertools
+import json
+import math
+import os
+import platform
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:  # the simulator's modules live at the repository root
+    sys.path.insert(0, str(ROOT))
+
+import config as config_module  # noqa: E402
+import flocking_sim  # noqa: E402
+import metrics  # noqa: E402
+from config import Config, ConfigError  # noqa: E402
+
+FORMAT = "flocking-sweep-1"
+PAPER_POPULATIONS = (5, 10, 20, 30, 40, 50, 60, 70, 80, 90, 100)
+PAPER_RUNS = 100
+METRICS_EVERY = 10          # record flocking metrics every 10 steps (0.1 s at dt 0.01)
+SEEDING = ("numpy.random.SeedSequence(master_seed, spawn_key=(population, run))"
+           ".generate_state(1, uint64) >> 1; the same for every --vary value")
+
+KEY_COLUMNS = ("population", "run")
+RESULT_COLUMNS = (
+    "seed", "success", "censored", "time_to_target_s", "first_arrival_s",
+    "centroid_arrival_s", "fraction_arrival_s", "all_arrived_s", "sim_time_s", "steps",
+    "min_separation_m", "min_clearance_m", "violations", "mean_order", "final_order",
+    "max_fragments", "final_fragments", "max_cohesion_radius_m", "wall_s",
+)
+INT_COLUMNS = {"population", "run", "seed", "steps", "violations", "max_fragments",
+               "final_fragments"}
+BOOL_COLUMNS = {"success", "censored"}
+# Variables that must stay at one thread in each worker process.
+ONE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                  "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+class SweepError(ConfigError):
+    """A sweep cannot start or go on as asked; the message says why (CLI: exit 2)."""
+
+
+# --------------------------------------------------------------------------------------
+# Seeds and values
+# --------------------------------------------------------------------------------------
+def run_seed(master_seed: int, population: int, run: int) -> int:
+    """The seed of run ``run`` of population ``population``: a 63-bit integer.
+
+    Examples
+    --------
+    >>> run_seed(0, 5, 0) == run_seed(0, 5, 0) != run_seed(0, 5, 1)
+    True
+    """
+    seq = np.random.SeedSequence(int(master_seed), spawn_key=(int(population), int(run)))
+    return int(seq.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+
+
+def value_text(value) -> str:
+    """Canonical text of a config value, as written in the CSV key columns."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return json.dumps(config_module._plain(tuple(value)))
+    return str(value)
+
+
+def split_values(text: str) -> list[str]:
+    """Split ``v1,v2,...`` at commas outside brackets and quotes: ``[1,2],[3,4]`` -> 2."""
+    items, depth, quote, start = [], 0, None, 0
+    for i, ch in enumerate(text):
+        if quote:
+            if ch == quote:
+                quote = None
+        elif ch in "\"'":
+            quote = ch
+        elif ch in "[{(":
+            depth += 1
+        elif ch in "]})":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            items.append(text[start:i])
+            start = i + 1
+    items.append(text[start:])
+    return [item.strip() for item in items]
+
+
+def _field_value(cfg: Config, name: str):
+    return getattr(cfg, name) if hasattr(cfg, name) else cfg.extras[name]
+
+
+def parse_vary(assignment: str, base: Config) -> tuple[str, tuple]:
+    """Parse ``--vary NAME=v1,v2,...`` into ``(field name, coerced values)``.
+
+    Each value is read as for ``--set`` and checked by building the config with it.
+    """
+    if "=" not in assignment:
+        raise SweepError(f"--vary {assignment}: expected NAME=v1,v2,...")
+    raw_name, text = assignment.split("=", 1)
+    name = raw_name.strip().lower().replace("-", "_")
+    if name in ("robots", "population"):
+        raise SweepError(f"--vary {raw_name}: population is swept by --populations")
+    if name == "seed":
+        raise SweepError("--vary seed: every run already has its own seed; set the master "
+                         "seed with --seed")
+    values = []
+    for item in split_values(text):
+        if not item:
+            raise SweepError(f"--vary {assignment}: empty value")
+        key, value = config_module.parse_set(f"{raw_name}={item}")
+        try:
+            cfg = base.replace(**{key: value})
+        except ConfigError as exc:
+            raise SweepError(f"--vary {raw_name}: {exc}") from None
+        values.append(_field_value(cfg, name))
+    texts = [value_text(v) for v in values]
+    if len(set(texts)) != len(texts):
+        raise SweepError(f"--vary {raw_name}: repeated value in {text}")
+    return name, tuple(values)
+
+
+# --------------------------------------------------------------------------------------
+# The plan and its tasks
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Task:
+    """A group of runs of one cell (vary values, population): the unit of work.
+
+    Attributes
+    ----------
+    group : tuple of (column name, value text) pairs, the ``--vary`` values
+    cfg : Config with the group's values applied (robots is set by run_group)
+    population : int
+    runs : tuple of int, run indices
+    seeds : tuple of int, one seed per run
+    """
+
+    group: tuple
+    cfg: Config
+    population: int
+    runs: tuple
+    seeds: tuple
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What a sweep runs.
+
+    Attributes
+    ----------
+    base : Config with the scenario, ``--set`` values, strategy, time cap and the
+        master seed (``base.seed``) applied
+    populations : tuple of int
+    runs : int, runs per cell
+    vary : tuple of (name, values) pairs
+    group_size : int, runs per task
+    """
+
+    base: Config
+    populations: tuple
+    runs: int
+    vary: tuple = ()
+    group_size: int = 1
+
+    @property
+    def master_seed(self) -> int:
+        return self.base.seed
+
+    @property
+    def vary_names(self) -> tuple:
+        return tuple(name for name, _ in self.vary)
+
+    @property
+    def columns(self) -> tuple:
+        return self.vary_names + KEY_COLUMNS + RESULT_COLUMNS
+
+    def groups(self) -> list[dict]:
+        """Every combination of ``--vary`` values, as {name: value} (one empty dict if none)."""
+        names = self.vary_names
+        return [dict(zip(names, combo))
+                for combo in itertools.product(*(values for _, values in self.vary))]
+
+    def group_config(self, group: dict) -> Config:
+        return self.base.replace(**group) if group else self.base
+
+    def keys(self) -> list[tuple]:
+        """Every planned run's key: (vary value texts..., population, run)."""
+        return [tuple(value_text(v) for v in group.values()) + (n, r)
+                for group in self.groups() for n in self.populations for r in range(self.runs)]
+
+    def tasks(self, done=frozenset()) -> list[Task]:
+        """Tasks for the runs whose keys are not in ``done``, largest populations first."""
+        out = []
+        for group in self.groups():
+            cfg = self.group_config(group)
+            labels = tuple((name, value_text(v)) for name, v in group.items())
+            texts = tuple(text for _, text in labels)
+            for n in self.populations:
+                todo = [r for r in range(self.runs) if texts + (n, r) not in done]
+                for i in range(0, len(todo), self.group_size):
+                    runs = tuple(todo[i:i + self.group_size])
+                    seeds = tuple(run_seed(self.master_seed, n, r) for r in runs)
+                    out.append(Task(labels, cfg, n, runs, seeds))
+        # Longest first keeps the tail of the sweep short; results do not depend on it.
+        out.sort(key=lambda t: -t.population)
+        return out
+
+    def settings(self) -> dict:
+        """Everything that decides a run's result; its hash is the folder's fingerprint.
+
+        Populations, run counts and vary values only choose *which* runs exist,
+        so a folder can be extended with more of them.
+        """
+        cfg = self.base.to_dict()
+        for name in ("robots",) + self.vary_names:
+            cfg.pop(name, None)
+        return {"format": FORMAT, "config": cfg,
+                "extras": json.loads(json.dumps(dict(self.base.extras), default=str)),
+                "vary": list(self.vary_names), "metrics_every": METRICS_EVERY,
+                "seeding": SEEDING}
+
+    def fingerprint(self) -> str:
+        import hashlib
+
+        blob = json.dumps(self.settings(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()
+
+    def preflight(self) -> None:
+        """Build every cell's world and place its first run's robots: fail fast, exit 2."""
+        for group in self.groups():
+            cfg = self.group_config(group)
+            for n in self.populations:
+                where = ", ".join([f"{k}={value_text(v)}" for k, v in group.items()]
+                                  + [f"population {n}"])
+                try:
+                    cell = cfg.replace(robots=n)
+                    world = flocking_sim.make_world(cell)
+                    rng = np.random.default_rng(run_seed(self.master_seed, n, 0))
+                    flocking_sim.place_robots(cell, world, rng)
+                except ConfigError as exc:
+                    raise SweepError(f"{where}: {exc}") from None
+
+
+def make_plan(base: Config, populations=PAPER_POPULATIONS, runs: int = PAPER_RUNS,
+              vary=(), group_size: int = 1) -> Plan:
+    """Check the sweep's shape and build its :class:`Plan`."""
+    pops = []
+    for n in populations:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise SweepError(f"--populations: each population must be an integer >= 1, "
+                             f"got {n!r}")
+        if int(n) not in pops:
+            pops.append(int(n))
+    if not pops:
+        raise SweepError("--populations: give at least one population size")
+    if runs < 1:
+        raise SweepError(f"--runs: must be >= 1, got {runs}")
+    if group_size < 1:
+        raise SweepError(f"--group-size: must be >= 1, got {group_size}")
+    names = [name for name, _ in vary]
+    if len(set(names)) != len(names):
+        raise SweepError(f"--vary: a name is given twice ({', '.join(names)})")
+    return Plan(base, tuple(sorted(pops)), int(runs), tuple(vary), int(group_size))
+
+
+# --------------------------------------------------------------------------------------
+# The unit of work
+# --------------------------------------------------------------------------------------
+def run_group(cfg: Config, population: int, run_indices, seeds) -> list[dict]:
+    """Simulate a group of runs of one population; one result row per run.
+
+    Parameters
+    ----------
+    cfg : Config (its ``robots`` is replaced by ``population``)
+    population : int
+    run_indices : sequence of int
+    seeds : sequence of int, one per run
+
+    Returns
+    -------
+    list of dict keyed by ``KEY_COLUMNS + RESULT_COLUMNS``
+
+    A batched engine that advances all runs of the group at once can take this
+    function's place: it must return the same rows for the same seeds.
+    """
+    cfg = cfg.replace(robots=int(population))
+    rows = []
+    for run, seed in zip(run_indices, seeds):
+        recorder = metrics.MetricsRecorder(cfg, every=METRICS_EVERY)
+        result = flocking_sim.run(cfg, seed=int(seed), record=False, on_step=recorder)
+        rows.append(result_row(population, run, seed, result.summary, recorder.summary()))
+    return rows
+
+
+def result_row(population, run, seed, summary: dict, flock: dict) -> dict:
+    """One results.csv row from a run summary and its metrics summary.
+
+    A run that hits the time cap is a failure whose time is censored: its
+    ``time_to_target_s`` is the cap (the time it ran) and ``censored`` is true.
+    """
+    success = bool(summary["success"])
+    return {
+        "population": int(population),
+        "run": int(run),
+        "seed": int(seed),
+        "success": success,
+        "censored": not success,
+        "time_to_target_s": summary["time_to_target_s"] if success else summary["sim_time_s"],
+        "first_arrival_s": summary["first_arrival_s"],
+        "centroid_arrival_s": summary["centroid_arrival_s"],
+        "fraction_arrival_s": summary["fraction_arrival_s"],
+        "all_arrived_s": summary["all_arrived_s"],
+        "sim_time_s": summary["sim_time_s"],
+        "steps": summary["steps"],
+        "min_separation_m": summary["min_separation_m"],
+        "min_clearance_m": summary["min_clearance_m"],
+        "violations": summary["violations"],
+        "mean_order": flock["mean_order"],
+        "final_order": flock["final_order"],
+        "max_fragments": flock["max_fragments"],
+        "final_fragments": flock["final_fragments"],
+        "max_cohesion_radius_m": flock["max_cohesion_radius_m"],
+        "wall_s": summary["wall_s"],
+    }
+
+
+_BLAS_LIMITED = False
+
+
+def _limit_blas_threads() -> None:
+    """One BLAS/OpenMP thread in this process (threadpoolctl if installed)."""
+    global _BLAS_LIMITED
+    if _BLAS_LIMITED:
+        return
+    _BLAS_LIMITED = True
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # the environment variables set before spawning still apply
+        return
+    threadpool_limits(1)
+
+
+def run_task(task: Task) -> list[dict]:
+    """Execute one task in any process: its rows, with the group's vary columns."""
+    _limit_blas_threads()
+    rows = run_group(task.cfg, task.population, task.runs, task.seeds)
+    group = dict(task.group)
+    return [{**group, **row} for row in rows]
+
+
+# --------------------------------------------------------------------------------------
+# CSV cells
+# --------------------------------------------------------------------------------------
+def format_cell(value) -> str:
+    """CSV text of a value: bools 1/0, floats round-trip exact, NaN empty."""
+    if isinstance(value, (bool, np.bool_)):
+        return "1" if value else "0"
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        return "" if math.isnan(value) else repr(value)
+    return str(value)
+
+
+def parse_cell(name: str, text: str):
+    """Inverse of :func:`format_cell` for a results.csv column."""
+    if name in BOOL_COLUMNS:
+        return text == "1"
+    if name in INT_COLUMNS:
+        return int(text)
+    if name in RESULT_COLUMNS:
+        return float(text) if text != "" else math.nan
+    return text  # vary columns stay as canonical text
+
+
+def read_results(path, expect_columns=None) -> tuple[list[str], list[dict]]:
+    """Read results.csv: (header, rows with typed values). Raises SweepError if malformed."""
+    path = Path(path)
+    with open(path, newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            header = next(reader)
+        except StopIteration:
+            return list(expect_columns or ()), []
+        missing = [c for c in KEY_COLUMNS + RESULT_COLUMNS if c not in header]
+        if missing:
+            raise SweepError(f"{path}: not a sweep results file (missing column "
+                             f"{', '.join(missing)})")
+        if expect_columns is not None and tuple(header) != tuple(expect_columns):
+            raise SweepError(f"{path}: columns differ from this sweep's ({', '.join(header)})")
+        rows = []
+        for line_no, record in enumerate(reader, start=2):
+            if not record:
+                continue
+            if len(record) != len(header):
+                raise SweepError(f"{path}:{line_no}: expected {len(header)} values, got "
+                                 f"{len(record)}")
+            try:
+                rows.append({name: parse_cell(name, text) for name, text in zip(header, record)})
+            except ValueError as exc:
+                raise SweepError(f"{path}:{line_no}: {exc}") from None
+    return header, rows
+
+
+def row_key(row: dict, vary_names) -> tuple:
+    return tuple(str(row[name]) for name in vary_names) + (int(row["population"]),
+                                                            int(row["run"]))
+
+
+def _sort_key(key: tuple) -> tuple:
+    def part(v):
+        if isinstance(v, int):
+            return (0, v, "")
+        try:
+            return (0, float(v), "")
+        except ValueError:
+            return (1, 0.0, v)
+    return tuple(part(v) for v in key)
+
+
+# --------------------------------------------------------------------------------------
+# The results folder
+# --------------------------------------------------------------------------------------
+def _now() -> str:
+    return datetime.now(timezone.utc).astimezone().isoformat(timespec="seconds")
+
+
+def git_commit(root: Path = ROOT) -> dict:
+    """The project's commit and whether tracked files have uncommitted changes."""
+    def git(*args):
+        out = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True,
+                             timeout=10)
+        return out.stdout.strip() if out.returncode == 0 else None
+    try:
+        commit = git("rev-parse", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no")
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+    return {"commit": commit, "dirty": None if dirty is None else bool(dirty)}
+
+
+def package_versions(extra=()) -> dict:
+    from importlib import metadata
+
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for name in ("numpy", "scipy", "matplotlib", "tqdm", "threadpoolctl") + tuple(extra):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
+    try:
+        with open(tmp, "w", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _flatten(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{name}."))
+        else:
+            out[name] = v
+    return out
+
+
+def _differences(old: dict, new: dict, limit: int = 3) -> str:
+    a, b = _flatten(old), _flatten(new)
+    diffs = []
+    for key in sorted(set(a) | set(b)):
+        if a.get(key, "<unset>") != b.get(key, "<unset>"):
+            name = key.removeprefix("config.")
+            diffs.append(f"{name} {json.dumps(a.get(key, '<unset>'))} -> "
+                         f"{json.dumps(b.get(key, '<unset>'))}")
+    more = f" and {len(diffs) - limit} more" if len(diffs) > limit else ""
+    return "; ".join(diffs[:limit]) + more
+
+
+class ResultsFolder:
+    """The output folder of one sweep: results.csv, meta.json, a lock.
+
+    Use as ``folder.open(...)``, then ``folder.append(rows)`` per finished task,
+    then ``folder.close(status)``.
+    """
+
+    RESULTS = "results.csv"
+    META = "meta.json"
+    LOCK = ".sweep.lock"
+    OWN_FILES = {RESULTS, META, LOCK, "summary.csv", "boxplot.png", "fit.json"}
+
+    def __init__(self, path, plan: Plan):
+        self.path = Path(path)
+        self.plan = plan
+        self.results_path = self.path / self.RESULTS
+        self.meta_path = self.path / self.META
+        self.meta: dict = {}
+        self.done: set = set()
+        self._fh = None
+        self._lock = None
+        self._session: dict = {}
+
+    # -- opening ---------------------------------------------------------------------
+    def open(self, command=None, executor: str = "", extra_versions=()) -> set:
+        """Create or resume the folder; return the keys of runs already finished."""
+        if self.path.exists() and not self.path.is_dir():
+            raise SweepError(f"--out {self.path}: exists and is not a folder")
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise SweepError(f"--out {self.path}: cannot create folder: "
+                             f"{exc.strerror or exc}") from None
+        self._acquire_lock()
+        try:
+            self._check_meta()
+            self.done = self._recover_results()
+            self._start_session(command, executor, extra_versions)
+            new_file = not self.results_path.exists() or self.results_path.stat().st_size == 0
+            self._fh = open(self.results_path, "a", newline="")
+            if new_file:
+                self._write_line(self.plan.columns)
+        except BaseException:
+            self._release_lock()
+            raise
+        return set(self.done)
+
+    def _acquire_lock(self) -> None:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - no advisory locks on this platform
+            return
+        fh = open(self.path / self.LOCK, "a+")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            raise SweepError(f"--out {self.path}: another sweep is writing to this folder "
+                             f"right now") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"{os.getpid()}\n")
+        fh.flush()
+        self._lock = fh
+
+    def _release_lock(self) -> None:
+        if self._lock is not None:
+            self._lock.close()  # closing the file releases the flock
+            self._lock = None
+
+    def _check_meta(self) -> None:
+        fingerprint = self.plan.fingerprint()
+        if self.meta_path.exists():
+            try:
+                meta = json.loads(self.meta_path.read_text())
+            except (OSError, ValueError) as exc:
+                raise SweepError(f"{self.meta_path}: unreadable ({exc}); not resuming") from None
+            if meta.get("format") != FORMAT:
+                raise SweepError(f"{self.meta_path}: not a {FORMAT} folder "
+                                 f"(format {meta.get('format')!r})")
+            if meta.get("fingerprint") != fingerprint:
+                diff = _differences(meta.get("settings", {}), self.plan.settings())
+                raise SweepError(f"--out {self.path}: made with different settings ({diff}); "
+                                 f"use another --out or remove the folder")
+            self.meta = meta
+            return
+        foreign = sorted(p.name for p in self.path.iterdir()
+                         if p.name not in {self.LOCK} and not p.name.startswith("."))
+        if foreign:
+            raise SweepError(f"--out {self.path}: folder is not empty and has no meta.json "
+                             f"(found {', '.join(foreign[:3])}); use a new folder")
+        self.meta = {}
+
+    def _recover_results(self) -> set:
+        """Drop a torn last line left by a crash, then read the finished keys."""
+        path = self.results_path
+        if not path.exists():
+            return set()
+        with open(path, "rb+") as fh:
+            data = fh.read()
+            if data and not data.endswith(b"\n"):
+                fh.truncate(data.rfind(b"\n") + 1)  # a torn line is a run in flight
+        _, rows = read_results(path, expect_columns=self.plan.columns)
+        return {row_key(row, self.plan.vary_names) for row in rows}
+
+    def _start_session(self, command, executor, extra_versions) -> None:
+        plan = self.plan
+        meta = self.meta or {
+            "format": FORMAT,
+            "fingerprint": plan.fingerprint(),
+            "settings": plan.settings(),
+            "config": plan.base.to_dict(),
+            "master_seed": plan.master_seed,
+            "seeding": SEEDING,
+            "started": _now(),
+            "sessions": [],
+        }
+        meta["plan"] = {
+            "populations": list(plan.populations),
+            "runs": plan.runs,
+            "vary": {name: [value_text(v) for v in values] for name, values in plan.vary},
+            "group_size": plan.group_size,
+            "planned_runs": len(plan.keys()),
+        }
+        meta["git"] = git_commit()
+        meta["versions"] = package_versions(extra_versions)
+        self._session = {
+            "started": _now(), "finished": None, "status": "running",
+            "command": list(command) if command is not None else None,
+            "executor": executor, "git_commit": meta["git"]["commit"],
+            "runs_done_before": len(self.done), "runs_finished": 0,
+        }
+        meta["sessions"].append(self._session)
+        meta["status"] = "running"
+        meta["finished"] = None
+        self.meta = meta
+        self._write_meta()
+
+    def _write_meta(self) -> None:
+        _atomic_write_text(self.meta_path, json.dumps(self.meta, indent=2) + "\n")
+
+    # -- writing ---------------------------------------------------------------------
+    def _write_line(self, cells) -> None:
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow(cells)
+        self._fh.write(buf.getvalue())  # one write per line: a crash tears at most one
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def append(self, rows) -> int:
+        """Append finished rows (skipping keys already present); returns how many."""
+        written = 0
+        for row in rows:
+            key = row_key(row, self.plan.vary_names)
+            if key in self.done:
+                continue
+            self._write_line([format_cell(row[c]) for c in self.plan.columns])
+            self.done.add(key)
+            written += 1
+        self._session["runs_finished"] += written
+        return written
+
+    @property
+    def runs_finished(self) -> int:
+        """Runs appended by this session."""
+        return self._session.get("runs_finished", 0)
+
+    def complete(self) -> bool:
+        return set(self.plan.keys()) <= self.done
+
+    def close(self, status: str) -> None:
+        """Close results.csv, sort it if the plan is complete, record the session's end."""
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+        try:
+            if status == "complete":
+                self._rewrite_sorted()
+            self._session["finished"] = _now()
+            self._session["status"] = status
+            self.meta["status"] = status
+            self.meta["finished"] = self._session["finished"]
+            self._write_meta()
+        finally:
+            self._release_lock()
+
+    def _rewrite_sorted(self) -> None:
+        header, rows = read_results(self.results_path, expect_columns=self.plan.columns)
+        unique = {}
+        for row in rows:
+            unique.setdefault(row_key(row, self.plan.vary_names), row)
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(header)
+        for key in sorted(unique, key=_sort_key):
+            writer.writerow([format_cell(unique[key][c]) for c in header])
+        _atomic_write_text(self.results_path, buf.getvalue())
+
+
+# --------------------------------------------------------------------------------------
+# Executors: each yields (task, rows) as tasks finish
+# --------------------------------------------------------------------------------------
+@contextlib.contextmanager
+def one_blas_thread_env():
+    """Processes started inside this block get one BLAS/OpenMP thread."""
+    saved = {name: os.environ.get(name) for name in ONE_THREAD_ENV}
+    os.environ.update({name: "1" for name in ONE_THREAD_ENV})
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def serial_results(tasks):
+    """Run the tasks in this process, in order."""
+    for task in tasks:
+        yield task, run_task(task)
+
+
+def _init_pool_worker() -> None:
+    # Ctrl-C reaches the whole process group; only the parent handles it.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _limit_blas_threads()
+
+
+def _stop_pool(executor, kill: bool) -> None:
+    if not kill:
+        executor.shutdown(wait=True)
+        return
+    processes = list(getattr(executor, "_processes", {}).values())
+    executor.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:  # runs in flight are lost anyway; do not wait for them
+        if proc.is_alive():
+            proc.terminate()
+    for proc in processes:
+        proc.join(timeout=5)
+
+
+def pool_results(tasks, workers: int, retries: int = 2):
+    """Run the tasks on a local process pool; restart it if a worker process dies.
+
+    A pool whose worker dies fails every task in flight; those tasks go to a new
+    pool, at most ``retries`` times per sweep.
+    """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    pending = {id(t): t for t in tasks}
+    restarts = 0
+    context = multiprocessing.get_context("spawn")  # fresh interpreters read the env below
+    with one_blas_thread_env():
+        while pending:
+            executor = ProcessPoolExecutor(max_workers=min(workers, len(pending)),
+                                           mp_context=context,
+                                           initializer=_init_pool_worker)
+            kill = True
+            try:
+                futures = {executor.submit(run_task, t): t for t in pending.values()}
+                broken = None
+                for fut in as_completed(futures):
+                    try:
+                        rows = fut.result()
+                    except BrokenProcessPool as exc:
+                        broken = exc
+                        break
+                    task = futures[fut]
+                    del pending[id(task)]
+                    yield task, rows
+                if broken is not None:
+                    for fut, task in futures.items():  # keep what finished before the crash
+                        if (id(task) in pending and fut.done() and not fut.cancelled()
+                                and fut.exception() is None):
+                            del pending[id(task)]
+                            yield task, fut.result()
+                    restarts += 1
+                    if restarts > retries:
+                        raise SweepError(f"worker processes died {restarts} times "
+                                         f"(last: {broken}); finished runs are kept, rerun "
+                                         f"the same command to resume") from None
+                else:
+                    kill = False
+            finally:
+                _stop_pool(executor, kill)
+
+
+def dask_results(tasks, address: str, workers: int, retries: int = 2):
+    """Run the tasks on a Dask distributed cluster (``local`` starts a LocalCluster).
+
+    Workers of a remote cluster must be able to import this repository's modules
+    (run them with the repository on ``PYTHONPATH``, or install it with pip).
+    """
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise SweepError("--dask needs Dask distributed, an optional extra: "
+                         "pip install -e '.[dask]'") from None
+    import logging
+
+    cluster = None
+    with one_blas_thread_env():
+        try:
+            if address == "local":
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                       processes=True, dashboard_address=None,
+                                       silence_logs=logging.ERROR)
+                client = Client(cluster)
+            else:
+                client = Client(address, timeout="20s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            if cluster is not None:
+                cluster.close()
+            raise SweepError(f"--dask {address}: cannot reach the scheduler ({exc})") from None
+    futures = {}
+    try:
+        for task in tasks:
+            key = f"flocking-run-{task.population}-{task.runs[0]}-{id(task):x}"
+            futures[client.submit(run_task, task, key=key, retries=retries, pure=False)] = task
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
+    finally:
+        with contextlib.suppress(Exception):
+            client.cancel(list(futures))
+        with contextlib.suppress(Exception):
+            client.close()
+        if cluster is not None:
+            with contextlib.suppress(Exception):
+                cluster.close()
+
+
+# --------------------------------------------------------------------------------------
+# A whole sweep
+# --------------------------------------------------------------------------------------
+@dataclass
+class Outcome:
+    """What one invocation did."""
+
+    status: str                 # "complete", "interrupted" (Ctrl-C) or "partial"
+    planned: int                # runs in the plan
+    done_before: int            # planned runs already in the folder
+    finished: int               # runs finished by this invocation
+    wall_s: float
+    executor: str
+    rows_in_folder: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+def _progress(total, initial, quiet):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit="run", file=sys.stderr, disable=quiet,
+                dynamic_ncols=True, smoothing=0.1, desc="sweep")
+
+
+def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
+            quiet: bool = False, retries: int = 2, command=None) -> Outcome:
+    """Run the plan's unfinished runs into folder ``out``; resumable and crash-safe.
+
+    Parameters
+    ----------
+    plan : Plan
+    out : path of the results folder
+    workers : int, processes (1 = in this process); with ``dask="local"``, workers
+    dask : None, ``"local"`` or a scheduler address such as ``tcp://host:8786``
+    quiet : bool, no progress bar
+    retries : int, retries of failed tasks (Dask) or pool restarts (local)
+    command : list of str, recorded in meta.json
+
+    Returns
+    -------
+    Outcome; a Ctrl-C (KeyboardInterrupt) ends with status ``"interrupted"``
+    after keeping every finished run.
+    """
+    if workers < 1:
+        raise SweepError(f"--workers: must be >= 1, got {workers}")
+    plan.preflight()
+    if dask:
+        executor = f"dask {dask}" + (f" ({workers} workers)" if dask == "local" else "")
+    elif workers > 1:
+        executor = f"process pool ({workers} workers)"
+    else:
+        executor = "in-process"
+    folder = ResultsFolder(out, plan)
+    extra = ("dask", "distributed") if dask else ()
+    folder.open(command, executor, extra)
+    planned = plan.keys()
+    done_before = sum(key in folder.done for key in planned)
+    tasks = plan.tasks(folder.done)
+    t0 = time.perf_counter()
+    status = "failed"
+    bar = _progress(len(planned), done_before, quiet)
+    successes = 0
+    try:
+        if not tasks:
+            results = iter(())
+        elif dask:
+            results = dask_results(tasks, dask, workers, retries)
+        elif workers > 1 and len(tasks) > 1:
+            results = pool_results(tasks, workers, retries)
+        else:
+            results = serial_results(tasks)
+        try:
+            for task, rows in results:
+                folder.append(rows)
+                successes += sum(bool(r["success"]) for r in rows)
+                finished = folder.runs_finished
+                bar.set_postfix_str(f"n={task.population}, reached {successes}/{finished}",
+                                    refresh=False)
+                bar.update(len(rows))
+        finally:
+            if hasattr(results, "close"):
+                results.close()
+        status = "complete" if folder.complete() else "partial"
+    except KeyboardInterrupt:
+        status = "interrupted"
+    finally:
+        bar.close()
+        folder.close(status)
+    return Outcome(status, len(planned), done_before, folder.runs_finished, time.perf_counter() - t0,
+                   executor, len(folder.done))
