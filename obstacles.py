@@ -310,3 +310,521 @@ def make_patches(polygons, color="blue", **kwargs):
     kwargs.setdefault("alpha", 0.85)
     return [Polygon(np.asarray(p), closed=True, facecolor=color, edgecolor=color, **kwargs)
             for p in polygons]
+
+
+# --------------------------------------------------------------------------------------
+# Scenario files: a small TOML writer (tomllib only reads)
+# --------------------------------------------------------------------------------------
+def toml_value(value) -> str:
+    """One TOML value: bool, int, float, str, list or (inline) table of those.
+
+    >>> toml_value({"rect": [1, 2.5, 3, 4]})
+    '{rect = [1, 2.5, 3, 4]}'
+    """
+    import math
+
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)                      # shortest text that reads back exactly
+    if isinstance(value, (np.integer, np.floating, np.bool_)):
+        return toml_value(value.item())
+    if isinstance(value, str):
+        out = ['"']
+        for ch in value:
+            if ch in '"\\':
+                out.append("\\" + ch)
+            elif ch == "\n":
+                out.append("\\n")
+            elif ch == "\t":
+                out.append("\\t")
+            elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+                out.append(f"\\u{ord(ch):04x}")
+            else:
+                out.append(ch)
+        out.append('"')
+        return "".join(out)
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{_toml_key(k)} = {toml_value(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} {value!r} as TOML")
+
+
+def _toml_key(key: str) -> str:
+    import re
+
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else toml_value(str(key))
+
+
+def _toml_assignment(key: str, value, width: int = 88) -> str:
+    """``key = value``; a long array is written one item per line."""
+    line = f"{_toml_key(key)} = {toml_value(value)}"
+    if len(line) <= width or not isinstance(value, (list, tuple)) or not value:
+        return line
+    items = "".join(f"    {toml_value(v)},\n" for v in value)
+    return f"{_toml_key(key)} = [\n{items}]"
+
+
+def toml_dumps(data: dict) -> str:
+    """A TOML document for ``data``: plain keys first, then one ``[table]`` per sub-dict.
+
+    Reads back with ``tomllib.loads`` as ``data`` (tuples become lists).
+    """
+    plain = {k: v for k, v in data.items() if not isinstance(v, dict)}
+    tables = {k: v for k, v in data.items() if isinstance(v, dict)}
+    lines = [_toml_assignment(k, v) for k, v in plain.items()]
+    for name, table in tables.items():
+        if any(isinstance(v, dict) for v in table.values()):
+            raise TypeError(f"{name}: nested tables are not supported by this writer")
+        lines += ["", f"[{_toml_key(name)}]"] + [_toml_assignment(k, v) for k, v in table.items()]
+    return "\n".join(lines) + "\n"
+
+
+def obstacle_spec(ob, where: str = "obstacle") -> dict:
+    """An obstacle as a scenario file writes it: ``{"rect": [x, y, w, h]}`` or
+    ``{"polygon": [[x, y], ...]}``, from any form config.py accepts."""
+    if isinstance(ob, dict):
+        if set(ob) == {"rect"}:
+            ob = ob["rect"]
+        elif set(ob) == {"polygon"}:
+            return {"polygon": [[float(x), float(y)] for x, y in ob["polygon"]]}
+        else:
+            raise ObstacleError(f"{where}: an obstacle table needs exactly one key, 'rect' "
+                                f"or 'polygon', got {sorted(ob)}")
+    seq = list(ob)
+    if len(seq) == 4 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                             for v in seq):
+        return {"rect": [float(v) for v in seq]}
+    try:
+        return {"polygon": [[float(p[0]), float(p[1])] for p in seq]}
+    except (TypeError, IndexError, ValueError):
+        raise ObstacleError(f"{where}: expected a rectangle [x, y, w, h] or a list of "
+                            f"[x, y] vertices, got {ob!r}") from None
+
+
+def spec_vertices(spec: dict) -> np.ndarray:
+    """Vertices (k, 2) of an :func:`obstacle_spec`, in config.py's order for rectangles."""
+    if "rect" in spec:
+        x, y, w, h = spec["rect"]
+        return np.array([(x, y), (x + w, y), (x + w, y + h), (x, y + h)], dtype=float)
+    return np.asarray(spec["polygon"], dtype=float).reshape(-1, 2)
+
+
+def _value_end(text: str, pos: int) -> int:
+    """End offset of the TOML value starting at or after ``pos`` (brackets, strings, comments)."""
+    depth, i, n = 0, pos, len(text)
+    started = False
+    while i < n:
+        ch = text[i]
+        if ch in "\"'":
+            quote = ch
+            i += 1
+            while i < n and text[i] != quote:
+                i += 2 if (quote == '"' and text[i] == "\\") else 1
+        elif ch == "#":
+            while i < n and text[i] != "\n":
+                i += 1
+            continue
+        elif ch in "[{":
+            depth += 1
+            started = True
+        elif ch in "]}":
+            depth -= 1
+            if depth == 0:
+                return i + 1
+        elif ch == "\n" and depth == 0 and started is False and text[pos:i].strip():
+            return i
+        i += 1
+    return n
+
+
+def replace_toml_key(text: str, key: str, value, table: str | None = None) -> str:
+    """``text`` with the value of ``key`` (top level, or in ``[table]``) replaced.
+
+    Comments and every other line stay as they are; a missing key is added at the
+    end of its table.
+    """
+    import re
+
+    lines = text.splitlines(keepends=True)
+    offsets, total = [], 0
+    for line in lines:
+        offsets.append(total)
+        total += len(line)
+    current = None                                   # the table the line belongs to
+    section_end = None
+    key_re = re.compile(rf"\s*{re.escape(key)}\s*=")
+    for number, line in enumerate(lines):
+        header = re.match(r"\s*\[\s*([^\]\s]+)\s*\]", line)
+        if header and not line.lstrip().startswith("[["):
+            if current == table and section_end is None:
+                section_end = offsets[number]
+            current = header.group(1)
+            continue
+        if current == table and key_re.match(line):
+            start = offsets[number]
+            equals = text.index("=", start) + 1
+            end = _value_end(text, equals)
+            return text[:start] + _toml_assignment(key, value) + text[end:]
+    if section_end is None:
+        section_end = len(text)
+    head = text[:section_end]
+    if head and not head.endswith("\n"):
+        head += "\n"
+    return head + _toml_assignment(key, value) + "\n" + text[section_end:]
+
+
+def save_scenario_obstacles(path, specs, description: str | None = None) -> str:
+    """Write ``specs`` (see :func:`obstacle_spec`) as the ``obstacles`` of a scenario file.
+
+    An existing file keeps its other keys and its comments: only the ``obstacles``
+    assignment is rewritten (if the edit cannot be verified, the file is rewritten
+    whole from its data, which keeps every key but drops comments). A new file
+    gets ``description`` and ``obstacles``. Written atomically. Returns a note
+    saying what was done.
+    """
+    import os
+
+    from config import tomllib            # tomli on Python 3.10
+
+    specs = [obstacle_spec(s, f"obstacles[{i}]") for i, s in enumerate(specs)]
+    note = f"saved {len(specs)} obstacles to {path}"
+    if os.path.exists(path):
+        with open(path, "rb") as fh:
+            text = fh.read().decode("utf-8")
+        data = tomllib.loads(text) if text.strip() else {}
+        table = "scenario" if set(data) == {"scenario"} else None
+        expected = dict(data)
+        if table:
+            expected["scenario"] = dict(data["scenario"], obstacles=specs)
+        else:
+            expected["obstacles"] = specs
+        try:
+            new_text = replace_toml_key(text, "obstacles", specs, table)
+            ok = tomllib.loads(new_text) == expected
+        except (tomllib.TOMLDecodeError, ValueError):
+            ok = False
+        if not ok:
+            new_text = toml_dumps(expected)
+            note += " (rewritten whole: its comments could not be kept)"
+    else:
+        new_text = toml_dumps({"description": description or "Obstacles drawn with "
+                               "obstacles.py --draw", "obstacles": specs})
+    directory = os.path.dirname(os.path.abspath(path))
+    tmp = os.path.join(directory, f".{os.path.basename(path)}.partial-{os.getpid()}")
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(new_text)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise ObstacleError(f"{path}: cannot write: {exc.strerror or exc}") from None
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return note
+
+
+# --------------------------------------------------------------------------------------
+# Drawing obstacles with the mouse
+# --------------------------------------------------------------------------------------
+EDITOR_HELP = ("left click: add vertex   right click: remove last vertex   Enter: close polygon\n"
+               "r: rectangle mode (two corners)   w: save   Escape: quit")
+
+
+class ObstacleEditor:
+    """Draw obstacles with the mouse on a matplotlib axes showing the arena.
+
+    Left click adds a vertex, right click removes the last one, Enter closes the
+    polygon, ``r`` toggles rectangle mode (two clicks give opposite corners),
+    ``w`` saves to the scenario file, Escape quits. A new obstacle is kept only
+    if :func:`validate_obstacles` accepts it together with the others; otherwise
+    its message is shown and the vertices stay, to be fixed with right clicks.
+    Built on ``mpl_connect`` callbacks, so it works with synthetic events
+    headless (``plt.ginput`` hangs without a display).
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+    arena : (xmin, xmax, ymin, ymax), metres
+    obstacles : obstacles the scenario already has (any config.py form)
+    path : scenario file that ``w`` writes, or None
+    start_region, target, radius : checked by validation, and drawn
+    snap : float, metres; clicked coordinates are rounded to multiples of it (0: off)
+    echo : callable(str) or None; receives every message (default: print)
+
+    Attributes
+    ----------
+    specs : list of dict, the obstacles as the file will hold them
+    vertices : list of (x, y), the polygon being drawn
+    rect_mode : bool
+    message : str, the last message
+    """
+
+    def __init__(self, ax, arena, obstacles=(), path=None, start_region=None, target=None,
+                 radius=0.0, snap=0.01, echo=print):
+        from matplotlib.patches import Rectangle
+
+        self.ax = ax
+        self.canvas = ax.figure.canvas
+        self.arena = tuple(float(v) for v in arena)
+        self.path = path
+        self.start_region = start_region
+        self.target = target
+        self.radius = float(radius)
+        self.snap = float(snap)
+        self.echo = echo
+        self.specs = [obstacle_spec(ob, f"obstacles[{i}]") for i, ob in enumerate(obstacles)]
+        self.vertices: list = []
+        self.rect_mode = False
+        self.saved = True
+        self.closed = False
+        self.message = ""
+        self._patches: list = []
+
+        xmin, xmax, ymin, ymax = self.arena
+        ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, fill=False,
+                               edgecolor="black", linewidth=2))
+        if start_region is not None:
+            sx0, sx1, sy0, sy1 = start_region
+            ax.add_patch(Rectangle((sx0, sy0), sx1 - sx0, sy1 - sy0, fill=False,
+                                   edgecolor="red", linestyle="--"))
+        if target is not None:
+            ax.plot(*target, marker="*", color="green", markersize=14, linestyle="none")
+        pad = 0.03 * max(xmax - xmin, ymax - ymin)
+        ax.set_xlim(xmin - pad, xmax + pad)
+        ax.set_ylim(ymin - pad, ymax + pad)
+        ax.set_aspect("equal")
+        ax.grid(True, linewidth=0.4)
+        ax.set_title(EDITOR_HELP, fontsize=8)
+        (self._line,) = ax.plot([], [], "-o", color="red", markersize=4)
+        self._status = ax.text(0.01, 0.01, "", transform=ax.transAxes, fontsize=8,
+                               va="bottom", bbox={"facecolor": "white", "alpha": 0.8})
+        self._redraw_obstacles()
+        self._cids = [self.canvas.mpl_connect("button_press_event", self.on_click),
+                      self.canvas.mpl_connect("key_press_event", self.on_key)]
+        try:
+            validate_obstacles(self.polygons, self.arena, start_region, target, self.radius)
+            self._say(f"{len(self.specs)} obstacles; polygon mode")
+        except ObstacleError as exc:
+            self._say(f"warning: the file's obstacles are not valid: {exc}")
+
+    @property
+    def polygons(self) -> list:
+        """Every accepted obstacle as a (k, 2) vertex array, metres."""
+        return [spec_vertices(s) for s in self.specs]
+
+    # ----- events ----------------------------------------------------------------------
+    def on_click(self, event) -> None:
+        if event.inaxes is not self.ax or event.xdata is None:
+            return
+        toolbar = getattr(self.canvas, "toolbar", None)
+        if toolbar is not None and getattr(toolbar, "mode", ""):
+            return                                   # zooming or panning, not drawing
+        button = getattr(event.button, "value", event.button)
+        if button == 1:
+            self.add_vertex(event.xdata, event.ydata)
+        elif button == 3:
+            self.remove_vertex()
+
+    def on_key(self, event) -> None:
+        key = (event.key or "").lower()
+        if key == "enter":
+            self.close_polygon()
+        elif key == "r":
+            self.toggle_rect_mode()
+        elif key == "w":
+            self.save()
+        elif key == "escape":
+            self.quit()
+
+    # ----- actions ---------------------------------------------------------------------
+    def add_vertex(self, x: float, y: float) -> None:
+        """Add a vertex at (x, y), metres; the second corner completes a rectangle."""
+        self.vertices.append((self._snapped(x), self._snapped(y)))
+        if self.rect_mode and len(self.vertices) == 2:
+            (x0, y0), (x1, y1) = self.vertices
+            spec = {"rect": [min(x0, x1), min(y0, y1), round(abs(x1 - x0), 10),
+                             round(abs(y1 - y0), 10)]}
+            if spec["rect"][2] <= 0 or spec["rect"][3] <= 0:
+                self._say("a rectangle needs two corners with different x and y")
+                self.vertices.pop()
+            else:
+                self._accept(spec)
+        else:
+            self._say(f"{len(self.vertices)} vertices")
+        self._redraw_pending()
+
+    def remove_vertex(self) -> None:
+        if self.vertices:
+            self.vertices.pop()
+            self._say(f"{len(self.vertices)} vertices")
+        else:
+            self._say("no vertex to remove")
+        self._redraw_pending()
+
+    def close_polygon(self) -> None:
+        """Close the polygon being drawn and keep it if it is valid."""
+        if self.rect_mode:
+            self._say("rectangle mode: click two opposite corners ('r' for polygons)")
+            return
+        self._accept({"polygon": [list(v) for v in self.vertices]})
+        self._redraw_pending()
+
+    def toggle_rect_mode(self) -> None:
+        self.rect_mode = not self.rect_mode
+        self.vertices = []
+        self._redraw_pending()
+        self._say("rectangle mode: click two opposite corners" if self.rect_mode
+                  else "polygon mode: click vertices, Enter closes")
+
+    def save(self) -> bool:
+        """Write the obstacles to the scenario file; True when written."""
+        if self.path is None:
+            self._say("no scenario file to save to")
+            return False
+        try:
+            note = save_scenario_obstacles(self.path, self.specs)
+        except (ObstacleError, OSError) as exc:
+            self._say(f"not saved: {exc}")
+            return False
+        self.saved = True
+        self._say(note)
+        return True
+
+    def quit(self) -> None:
+        import matplotlib.pyplot as plt
+
+        if not self.saved:
+            self._say("quit without saving the latest obstacles")
+        for cid in self._cids:
+            self.canvas.mpl_disconnect(cid)
+        self.closed = True
+        plt.close(self.ax.figure)
+
+    # ----- helpers ---------------------------------------------------------------------
+    def _snapped(self, v: float) -> float:
+        v = float(v)
+        return round(round(v / self.snap) * self.snap, 10) if self.snap > 0 else v
+
+    def _accept(self, spec: dict) -> bool:
+        candidate = self.polygons + [spec_vertices(spec)]
+        try:
+            validate_obstacles(candidate, self.arena, self.start_region, self.target,
+                               self.radius)
+        except ObstacleError as exc:
+            self._say(f"refused: {exc}")
+            if "rect" in spec:
+                self.vertices = []
+            return False
+        self.specs.append(spec)
+        self.vertices = []
+        self.saved = False
+        self._redraw_obstacles()
+        kind = "rectangle" if "rect" in spec else "polygon"
+        self._say(f"obstacles[{len(self.specs) - 1}]: {kind} added ('w' saves)")
+        return True
+
+    def _say(self, text: str) -> None:
+        self.message = text
+        self._status.set_text(text)
+        if self.echo is not None:
+            self.echo(text)
+        self.canvas.draw_idle()
+
+    def _redraw_pending(self) -> None:
+        v = np.asarray(self.vertices, dtype=float).reshape(-1, 2)
+        self._line.set_data(v[:, 0], v[:, 1])
+        self.canvas.draw_idle()
+
+    def _redraw_obstacles(self) -> None:
+        for patch in self._patches:
+            patch.remove()
+        self._patches = make_patches(self.polygons)
+        for patch in self._patches:
+            self.ax.add_patch(patch)
+        self.canvas.draw_idle()
+
+
+def _interactive_backend() -> bool:
+    import matplotlib
+
+    backend = matplotlib.get_backend().lower()
+    try:
+        from matplotlib.backends import BackendFilter, backend_registry
+
+        names = backend_registry.list_builtin(BackendFilter.INTERACTIVE)
+    except ImportError:  # matplotlib < 3.9
+        from matplotlib import rcsetup
+
+        names = rcsetup.interactive_bk
+    return backend in {n.lower() for n in names} or backend.startswith("module://")
+
+
+def draw_main(path: str, snap: float = 0.01) -> int:
+    """``python obstacles.py --draw FILE``: edit a scenario's obstacles with the mouse."""
+    import os
+    import sys
+
+    import config
+
+    raw_obstacles = []
+    if os.path.exists(path):
+        cfg = config.load_config(path)
+        data = config.read_scenario(path)
+        raw_obstacles = data.get("obstacles", [])
+        if "obstacles" not in data:
+            print(f"{path} has no obstacles: the drawing replaces config.py's default ones",
+                  file=sys.stderr)
+    else:
+        cfg = config.load_config()
+        print(f"{path} does not exist yet: 'w' creates it", file=sys.stderr)
+    if not isinstance(raw_obstacles, list):
+        raise ObstacleError(f"{path}: obstacles: expected a list, got {raw_obstacles!r}")
+    import matplotlib.pyplot as plt
+
+    if not _interactive_backend():
+        raise ObstacleError(f"--draw needs an interactive display, but matplotlib uses the "
+                            f"{plt.get_backend()!r} backend; run it on a desktop (or set "
+                            f"MPLBACKEND=TkAgg or QtAgg)")
+    fig, ax = plt.subplots(figsize=(7, 7))
+    manager = getattr(fig.canvas, "manager", None)
+    if manager is not None and getattr(manager, "key_press_handler_id", None) is not None:
+        # matplotlib's own keys ('r' resets the view, 'w' and 'q' close) would clash.
+        fig.canvas.mpl_disconnect(manager.key_press_handler_id)
+    # Keep a reference: the canvas holds its callbacks only weakly.
+    editor = ObstacleEditor(ax, cfg.arena, raw_obstacles, path, cfg.start_region, cfg.target,
+                            cfg.radius, snap)
+    plt.show()
+    if not editor.saved:
+        print(f"{path}: the latest obstacles were not saved", file=sys.stderr)
+    return 0
+
+
+def _main(argv=None) -> int:
+    import argparse
+    import sys
+
+    parser = argparse.ArgumentParser(prog="obstacles.py",
+                                     description="Obstacle geometry; --draw edits a scenario "
+                                                 "file's obstacles with the mouse.")
+    parser.add_argument("--draw", metavar="SCENARIO.toml", required=True,
+                        help="open the arena with the file's obstacles and draw more")
+    parser.add_argument("--snap", type=float, default=0.01, metavar="METRES",
+                        help="round clicked coordinates to multiples of this (default 0.01)")
+    args = parser.parse_args(argv)
+    try:
+        return draw_main(args.draw, args.snap)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())
