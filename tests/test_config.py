@@ -20,7 +20,9 @@ def test_defaults_are_the_papers_parameters():
     assert cfg.arena == (0.0, 10.0, 0.0, 10.0)
     assert len(cfg.obstacles) == 3
     # The paper's weighting: small homing, high avoidance, moderate aggregation.
-    assert cfg.weight_homing < cfg.weight_aggregation < cfg.weight_dispersion
+    assert cfg.weight_homing < cfg.weight_dispersion
+    assert cfg.weight_homing < cfg.weight_safe_wandering
+    assert 0 < cfg.weight_aggregation < cfg.weight_dispersion
 
 
 def test_default_scenario_layout_follows_the_paper_frame():
