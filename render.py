@@ -45,7 +45,7 @@ from config import ConfigError
 from obstacles import make_patches, split_vertices
 
 VIDEO_FORMATS = (".mp4", ".gif")
-SNAPSHOT_FORMATS = (".png", ".jpg", ".jpeg", ".pdf", ".svg")
+SNAPSHOT_FORMATS = (".png",)
 DEFAULT_SPEED = 6.0          # [simulated s per video s]: a default run (~150 s) -> ~25 s of video
 DEFAULT_FPS = 25             # [frames per video s]
 DEFAULT_SIZE = (800, 800)    # [px] width, height; made even for H.264
@@ -244,12 +244,15 @@ class Scene:
     background : Background
     fontsize : float, points, of the information labels
     legend : bool, draw a legend of robots, obstacles, landmarks and target
-    title : str, optional, prefix of the left label (a panel letter, say)
+    title : str, optional, prefix of the robots label (a panel letter, say)
+    moving_obstacles : bool, obstacles move (``draw`` gets their outlines each frame)
     """
 
     def __init__(self, ax, background: Background, *, fontsize: float = 11,
-                 legend: bool = True, title: str | None = None):
+                 legend: bool = True, title: str | None = None,
+                 moving_obstacles: bool = False):
         self.ax = ax
+        self.moving_obstacles = moving_obstacles
         self.bg = background
         self.fontsize = fontsize
         self.legend = legend
@@ -332,6 +335,13 @@ class Scene:
                                     va="bottom", fontsize=size)
         return [self.robots, self.time_label, self.status_label, *self.obstacle_patches]
 
+    def moving_artists(self) -> list:
+        """Artists that change between frames; everything else is background."""
+        moving = [self.robots, self.time_label, self.status_label]
+        if self.moving_obstacles:
+            moving.extend(self.obstacle_patches)
+        return moving
+
     def draw(self, t: float, pos: np.ndarray, arrival: float = math.nan,
              finished: bool = False, polygons=None) -> list:
         """Show the swarm at time ``t`` [s] with positions ``pos`` (n, 2), metres.
@@ -353,28 +363,108 @@ class Scene:
         return changed
 
 
+class _FrameCanvas(FigureCanvasAgg):
+    """Agg canvas that draws only when asked: ``draw_idle`` does nothing.
+
+    ``FuncAnimation.save`` calls ``draw_idle`` after every ``update()``, which on Agg
+    is a full redraw; frames here are drawn by :class:`FrameRenderer` instead.
+    """
+
+    def draw_idle(self, *args, **kwargs):
+        pass
+
+
 def make_figure(size=DEFAULT_SIZE) -> Figure:
     """A headless figure of ``size`` (width, height) pixels with one Axes for a Scene."""
     w, h = size
     fig = Figure(figsize=(w / DPI, h / DPI), dpi=DPI, facecolor="white")
-    FigureCanvasAgg(fig)
+    _FrameCanvas(fig)
     # Room above for two label lines, below for tick labels, x label and the legend.
     fig.add_axes([0.085, 0.105, 0.895, 0.815])
     return fig
 
 
 # --------------------------------------------------------------------------------------
-# A streaming GIF writer
+# Fast frames: the background once, then only what moves
 # --------------------------------------------------------------------------------------
+class FrameRenderer:
+    """Renders frames of a figure whose background never changes (blitting).
+
+    The first frame draws the whole figure with the moving artists hidden and
+    keeps that picture; every frame restores it and draws only the moving
+    artists, so a frame costs the robots and two labels rather than the axes,
+    ticks, grid, legend and obstacles again. Anything not in ``moving`` must stay
+    as ``init()`` drew it.
+    """
+
+    def __init__(self, fig, moving=()):
+        self.fig = fig
+        self.reset(moving)
+
+    def reset(self, moving) -> None:
+        """Forget the background; ``moving`` is the list of artists drawn every frame."""
+        self.moving = sorted(moving, key=lambda a: a.get_zorder())
+        self._background = None
+
+    def rgba(self) -> np.ndarray:
+        """The current frame, (height, width, 4) uint8, a view valid until the next call."""
+        canvas = self.fig.canvas
+        if self._background is None:
+            # Hidden, not "animated": a canvas that is saving draws animated artists.
+            for artist in self.moving:
+                artist.set_visible(False)
+            try:
+                canvas.draw()
+            finally:
+                for artist in self.moving:
+                    artist.set_visible(True)
+            self._background = canvas.copy_from_bbox(self.fig.bbox)
+        else:
+            canvas.restore_region(self._background)
+        renderer = canvas.get_renderer()
+        for artist in self.moving:
+            artist.draw(renderer)
+        return np.asarray(canvas.buffer_rgba())
+
+
+class PipeFFMpegWriter(animation.FFMpegWriter):
+    """matplotlib's FFMpegWriter fed by ``frame_source()`` instead of a full ``savefig``.
+
+    ``frame_source`` returns the frame as (height, width, 4) uint8 RGBA; frames are
+    piped to ffmpeg's stdin one at a time, never stored.
+    """
+
+    def __init__(self, frame_source, **kwargs):
+        super().__init__(**kwargs)
+        self.frame_source = frame_source
+
+    def grab_frame(self, **savefig_kwargs):
+        rgba = _checked_frame(self.frame_source(), self.frame_size)
+        self._proc.stdin.write(memoryview(rgba).cast("B"))
+
+
+def _checked_frame(rgba: np.ndarray, frame_size) -> np.ndarray:
+    h, w = rgba.shape[:2]
+    if (w, h) != tuple(frame_size):
+        raise VideoError(f"frame is {w} x {h} px but the video is {frame_size[0]} x "
+                         f"{frame_size[1]} px; the figure changed size while rendering")
+    return np.ascontiguousarray(rgba)
+
+
 class StreamingGifWriter(animation.AbstractMovieWriter):
     """GIF writer (Pillow) that encodes each frame as it arrives and keeps only one.
 
-    matplotlib's ``PillowWriter`` holds every frame until ``finish()``; this writer
-    takes a global palette from the first frame, maps later frames onto it and
-    writes only the rectangle that changed, so memory stays flat and files small.
-    Frame delays are whole hundredths of a second, spread so the average rate is
-    ``fps``.
+    matplotlib's ``PillowWriter`` (and Pillow's own ``save_all``) hold every frame
+    until the end; this writer takes a global palette from the first frame, maps
+    later frames onto it and writes only the rectangle that changed, so memory
+    stays flat and files stay small. Frame delays are whole hundredths of a
+    second, spread so the average rate is ``fps``. ``frame_source`` as for
+    :class:`PipeFFMpegWriter`.
     """
+
+    def __init__(self, frame_source, fps=DEFAULT_FPS, **kwargs):
+        super().__init__(fps=fps, **kwargs)
+        self.frame_source = frame_source
 
     def setup(self, fig, outfile, dpi=None):
         super().setup(fig, outfile, dpi=dpi)
@@ -390,10 +480,8 @@ class StreamingGifWriter(animation.AbstractMovieWriter):
     def grab_frame(self, **savefig_kwargs):
         from PIL import GifImagePlugin, Image
 
-        buf = io.BytesIO()
-        self.fig.savefig(buf, format="rgba", dpi=self.dpi, **savefig_kwargs)
-        rgb = Image.frombuffer("RGBA", self.frame_size, buf.getbuffer(), "raw", "RGBA", 0,
-                               1).convert("RGB")
+        rgba = _checked_frame(self.frame_source(), self.frame_size)
+        rgb = Image.frombuffer("RGBA", self.frame_size, rgba, "raw", "RGBA", 0, 1).convert("RGB")
         delay = self._delay_ms()
         if self._palette is None:
             frame = rgb.quantize(256, method=Image.Quantize.FASTOCTREE,
@@ -401,22 +489,13 @@ class StreamingGifWriter(animation.AbstractMovieWriter):
             header, _ = GifImagePlugin.getheader(frame, info={"loop": 0, "duration": delay})
             self._file.write(b"".join(header))
             self._palette = frame
-            offset = (0, 0)
-            crop = frame
+            box = (0, 0, *frame.size)
         else:
             frame = rgb.quantize(palette=self._palette, dither=Image.Dither.NONE)
-            now = np.asarray(frame)
-            rows = np.flatnonzero((now != self._previous).any(axis=1))
-            if len(rows):
-                cols = np.flatnonzero((now[rows[0]:rows[-1] + 1] != self._previous[
-                    rows[0]:rows[-1] + 1]).any(axis=0))
-                box = (int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1)
-            else:  # unchanged: a 1-pixel frame keeps the frame count and timing
-                box = (0, 0, 1, 1)
-            crop = frame.crop(box)
-            offset = box[:2]
+            box = _changed_box(np.asarray(frame), self._previous)
         self._previous = np.asarray(frame)
-        self._file.write(b"".join(GifImagePlugin.getdata(crop, offset, duration=delay)))
+        crop = frame if box == (0, 0, *frame.size) else frame.crop(box)
+        self._file.write(b"".join(GifImagePlugin.getdata(crop, box[:2], duration=delay)))
         self._count += 1
 
     def finish(self):
@@ -427,53 +506,85 @@ class StreamingGifWriter(animation.AbstractMovieWriter):
             self._file.close()
 
 
+def _changed_box(now: np.ndarray, before: np.ndarray) -> tuple:
+    """Bounding box (left, top, right, bottom) of pixels that differ; 1 px if none."""
+    diff = now != before
+    rows = np.flatnonzero(diff.any(axis=1))
+    if not len(rows):  # unchanged: a 1-pixel frame keeps the frame count and timing
+        return (0, 0, 1, 1)
+    cols = np.flatnonzero(diff[rows[0]:rows[-1] + 1].any(axis=0))
+    return (int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1)
+
+
 # --------------------------------------------------------------------------------------
 # Frames: what FuncAnimation's init() and update() do
 # --------------------------------------------------------------------------------------
 class _Snapshot:
-    """Saves one frame as an image: the frame nearest ``at`` seconds, else the last."""
+    """Saves one frame as a PNG: the frame nearest ``at`` seconds, else the last."""
 
-    def __init__(self, path, at, frame_dt: float, fig):
+    def __init__(self, path, at, frame_dt: float, renderer: FrameRenderer):
         self.path = path
         self.at = at
         self.frame_dt = frame_dt
-        self.fig = fig
+        self.renderer = renderer
         self.saved = path is None
 
     def offer(self, t: float, last: bool) -> None:
         if self.saved:
             return
         if last or (self.at is not None and t >= self.at - 0.5 * self.frame_dt):
-            _atomic_write(self.path, functools.partial(self.fig.savefig, dpi=self.fig.dpi))
+            from PIL import Image
+
+            image = Image.fromarray(np.array(self.renderer.rgba()[..., :3]))
+            _atomic_write(self.path, functools.partial(image.save, format="PNG"))
             self.saved = True
 
 
 class _Progress:
-    """A tqdm bar of frames on stderr (silent when quiet) showing simulated time."""
+    """A tqdm bar of frames on stderr (silent when quiet) showing simulated time.
 
-    def __init__(self, total: int | None, label: str, quiet: bool, on_frame=None):
+    A live run's frame count is unknown until the task is done, so its bar counts
+    frames and shows the simulated time against the time cap instead of a percentage.
+    """
+
+    def __init__(self, total: int | None, label: str, quiet: bool, on_frame=None,
+                 cap: float | None = None):
         from tqdm import tqdm
 
         self.on_frame = on_frame
         self.count = 0
+        self.cap = cap
+        interactive = hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
         self.bar = tqdm(total=total, desc=label, unit="frame", file=sys.stderr,
-                        disable=quiet, dynamic_ncols=True, leave=True)
+                        disable=quiet, dynamic_ncols=True, leave=True,
+                        mininterval=0.1 if interactive else 5.0)
 
     def frame(self, t: float) -> None:
-        self.bar.set_postfix_str(f"t={t:.1f} s", refresh=False)
-        self.bar.update(1)
         self.count += 1
+        if not self.bar.disable:
+            cap = f" of at most {self.cap:.0f} s" if self.cap else ""
+            self.bar.set_postfix_str(f"t={t:.1f} s{cap}", refresh=False)
+            self.bar.update(1)
         if self.on_frame is not None:
             self.on_frame(t)
 
     def close(self) -> None:
-        if not self.bar.disable and self.bar.total not in (None, self.bar.n):
-            self.bar.total = self.bar.n  # the run ended before the time cap
-            self.bar.refresh()
         self.bar.close()
 
 
-class LiveFrames:
+class _Frames:
+    """What both kinds of video share: ``init()`` draws the background once."""
+
+    scene: Scene
+    renderer: FrameRenderer
+
+    def init(self) -> list:
+        artists = self.scene.init()
+        self.renderer.reset(self.scene.moving_artists())
+        return artists
+
+
+class LiveFrames(_Frames):
     """FuncAnimation callbacks for a run in progress.
 
     ``init()`` draws the background once; ``update(frame)`` advances the runner by
@@ -482,9 +593,11 @@ class LiveFrames:
     is not known in advance.
     """
 
-    def __init__(self, runner, scene: Scene, k: int, snapshot: _Snapshot, progress):
+    def __init__(self, runner, scene: Scene, renderer: FrameRenderer, k: int,
+                 snapshot: _Snapshot, progress: _Progress):
         self.runner = runner
         self.scene = scene
+        self.renderer = renderer
         self.k = k
         self.snapshot = snapshot
         self.progress = progress
@@ -495,9 +608,6 @@ class LiveFrames:
         while not self.runner.done:
             frame += 1
             yield frame
-
-    def init(self) -> list:
-        return self.scene.init()
 
     def update(self, frame: int) -> list:
         runner = self.runner
@@ -512,36 +622,37 @@ class LiveFrames:
 
 
 def frame_indices(t: np.ndarray, frame_dt: float) -> np.ndarray:
-    """Indices into recorded times ``t`` (T,) nearest to 0, dt, 2 dt, ... and the end."""
+    """Indices into recorded times ``t`` (T,) nearest to t0, t0 + dt, ... and the last.
+
+    One index per frame; a trajectory recorded more coarsely than ``frame_dt``
+    repeats samples, so the video still plays at the requested speed.
+    """
     t = np.asarray(t, dtype=float)
-    span = t[-1] - t[0]
-    times = t[0] + frame_dt * np.arange(int(math.floor(span / frame_dt + 1e-9)) + 1)
-    j = np.clip(np.searchsorted(t, times), 1, len(t) - 1) if len(t) > 1 else np.zeros(
-        len(times), dtype=int)
-    if len(t) > 1:
-        j = np.where(np.abs(t[j - 1] - times) <= np.abs(t[j] - times), j - 1, j)
+    times = t[0] + frame_dt * np.arange(int(math.floor((t[-1] - t[0]) / frame_dt + 1e-9)) + 1)
+    if len(t) == 1:
+        return np.zeros(1, dtype=np.int64)
+    j = np.clip(np.searchsorted(t, times), 1, len(t) - 1)
+    j = np.where(np.abs(t[j - 1] - times) <= np.abs(t[j] - times), j - 1, j)
     if j[-1] != len(t) - 1:
         j = np.append(j, len(t) - 1)
     return j
 
 
-class ReplayFrames:
+class ReplayFrames(_Frames):
     """FuncAnimation callbacks for a recorded trajectory: frame i shows sample index[i]."""
 
-    def __init__(self, traj: dict, scene: Scene, index: np.ndarray, snapshot: _Snapshot,
-                 progress):
+    def __init__(self, traj: dict, scene: Scene, renderer: FrameRenderer,
+                 index: np.ndarray, snapshot: _Snapshot, progress: _Progress):
         self.t = np.asarray(traj["t"], dtype=float)
         self.positions = traj["positions"]
         self.arrival = float(traj.get("time_to_target", math.nan))
         self.moving = traj.get("obstacle_vertices_t")
         self.sizes = np.asarray(traj["obstacle_sizes"], dtype=np.int64)
         self.scene = scene
+        self.renderer = renderer
         self.index = index
         self.snapshot = snapshot
         self.progress = progress
-
-    def init(self) -> list:
-        return self.scene.init()
 
     def update(self, frame: int) -> list:
         j = int(self.index[frame])
@@ -566,7 +677,10 @@ def _temp_name(path: str) -> str:
 
 
 def _atomic_write(path: str, write) -> None:
-    """``write(tmp)`` to a temporary name beside ``path``, then rename; no half files."""
+    """``write(tmp)`` to a temporary name beside ``path``, then rename; no half files.
+
+    The temporary file is removed whatever goes wrong (errors, Ctrl-C).
+    """
     tmp = _temp_name(path)
     try:
         write(tmp)
@@ -583,26 +697,19 @@ def _ffmpeg_reason(exc: subprocess.CalledProcessError) -> str:
     return lines[-1] if lines else f"exit status {exc.returncode}"
 
 
-def _save_animation(anim, fig, output: str, fps: int) -> None:
-    """Stream every frame of ``anim`` to ``output`` (.mp4 or .gif) through a temp file."""
+def make_writer(output: str, fps: int, frame_source):
+    """The movie writer for ``output``'s extension and the rcParams it needs.
+
+    MP4: ffmpeg, codec h264 with ``-pix_fmt yuv420p`` (browsers reject yuv444p) and
+    the index at the front (``+faststart``) so browsers start playing at once.
+    GIF: :class:`StreamingGifWriter`.
+    """
     if output.lower().endswith(".mp4"):
-        writer = animation.FFMpegWriter(
-            fps=fps, codec="h264",
-            extra_args=["-pix_fmt", "yuv420p", "-movflags", "+faststart"],
-            metadata={"comment": "flocking-sim"})
-        rc = {"animation.ffmpeg_path": find_ffmpeg()}
-    else:
-        writer = StreamingGifWriter(fps=fps)
-        rc = {}
-
-    def write(tmp):
-        try:
-            with mpl.rc_context(rc):
-                anim.save(tmp, writer=writer, dpi=fig.dpi)
-        except subprocess.CalledProcessError as exc:
-            raise VideoError(f"{output}: ffmpeg failed: {_ffmpeg_reason(exc)}") from None
-
-    _atomic_write(output, write)
+        writer = PipeFFMpegWriter(frame_source, fps=fps, codec="h264",
+                                  extra_args=["-pix_fmt", "yuv420p",
+                                              "-movflags", "+faststart"])
+        return writer, {"animation.ffmpeg_path": find_ffmpeg()}
+    return StreamingGifWriter(frame_source, fps=fps), {}
 
 
 def _prepare(output, speed, fps, snapshot, size):
@@ -622,15 +729,16 @@ def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snap
 
     Parameters
     ----------
-    runner : flocking_sim.Runner, not yet advanced; ``update()`` advances it
+    runner : flocking_sim.Runner; ``update()`` advances it until ``runner.done``
     output : str, ``.mp4`` or ``.gif`` path, or None to write only the snapshot
     speed : float, simulated seconds per video second (default ``DEFAULT_SPEED``);
-        frames are taken every ``steps_per_frame(speed, dt, fps)`` steps
-    fps : int, video frames per second
+        a frame is taken every ``steps_per_frame(speed, dt, fps)`` steps
+    fps : int, video frames per second (default ``DEFAULT_FPS``)
     quiet : bool, no progress bar
-    snapshot : str, optional, image path for one frame (``.png``)
-    snapshot_at : float, optional, seconds: the frame nearest this time (default last)
-    size : (width, height) pixels, made even
+    snapshot : str, optional, ``.png`` path for one frame
+    snapshot_at : float, optional, seconds: the frame nearest this time (default the
+        last frame, also used when the run ends earlier)
+    size : (width, height), pixels, rounded up to even numbers
     on_frame : callable(t), optional, called after each frame with its time [s]
 
     The caller asks ``runner.result()`` afterwards.
@@ -640,13 +748,13 @@ def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snap
     k = steps_per_frame(speed, dt, fps)
     fig = make_figure(size)
     scene = Scene(fig.axes[0], Background.from_runner(runner))
-    remaining = max(0, runner.max_steps - runner.state.steps)
-    label = os.path.basename(output) if output else "simulating"
-    progress = _Progress(math.ceil(remaining / k) + 1, label, quiet, on_frame)
-    frames = LiveFrames(runner, scene, k, _Snapshot(snapshot, snapshot_at, k * dt, fig),
-                        progress)
+    renderer = FrameRenderer(fig)
+    progress = _Progress(None, os.path.basename(output) if output else "simulating", quiet,
+                         on_frame, cap=runner.max_steps * dt)
+    frames = LiveFrames(runner, scene, renderer, k,
+                        _Snapshot(snapshot, snapshot_at, k * dt, renderer), progress)
     try:
-        _film(fig, frames, frames.frames, output, fps)
+        _film(fig, frames, frames.frames, output, fps, renderer)
     finally:
         progress.close()
     return progress.count
@@ -654,52 +762,64 @@ def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snap
 
 def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=False,
                   snapshot=None, snapshot_at=None, size=DEFAULT_SIZE, on_frame=None) -> int:
-    """Film a recorded trajectory (same look as :func:`render_run`); returns the frames.
+    """Film a recorded trajectory with the look of :func:`render_run`; returns the frames.
 
-    ``traj`` is a trajectory dict (``flocking_sim.load_trajectory``). ``output`` may be
-    None to write only the ``snapshot`` image. Other parameters as :func:`render_run`;
-    a trajectory with ``obstacle_vertices_t`` (T, V, 2) shows moving obstacles.
+    ``traj`` is a trajectory dict (``flocking_sim.load_trajectory`` or
+    ``RunResult.trajectory``); frames show the samples nearest to every
+    ``speed / fps`` simulated seconds, and the last sample. ``output`` may be None
+    to write only the ``snapshot``. A trajectory with ``obstacle_vertices_t``
+    (T, V, 2) shows its obstacles moving. Other parameters as :func:`render_run`.
     """
     output, speed, fps, snapshot, size = _prepare(output, speed, fps, snapshot, size)
     if output is None and snapshot is None:
-        raise VideoError("render_replay: nothing to write (no output and no snapshot)")
+        raise VideoError("replay: nothing to write (no video output and no snapshot)")
     t = np.asarray(traj["t"], dtype=float)
     if len(t) == 0:
-        raise VideoError("the trajectory has no recorded states")
+        raise VideoError("replay: the trajectory has no recorded states")
     frame_dt = speed / fps
+    index = frame_indices(t, frame_dt)
+    if output is None:  # one picture: the frame nearest snapshot_at, else the last
+        pick = -1 if snapshot_at is None else int(np.argmin(np.abs(t[index] - snapshot_at)))
+        index, snapshot_at, quiet = index[[pick]], None, True
     fig = make_figure(size)
-    scene = Scene(fig.axes[0], Background.from_trajectory(traj))
-    if output is None:  # one picture only: the sample nearest snapshot_at, else the last
-        index = frame_indices(t, frame_dt)
-        if snapshot_at is not None:
-            index = index[np.argmin(np.abs(t[index] - snapshot_at))][None]
-        else:
-            index = index[-1:]
-        quiet = True
-    else:
-        index = frame_indices(t, frame_dt)
+    background = Background.from_trajectory(traj)
+    scene = Scene(fig.axes[0], background,
+                  moving_obstacles="obstacle_vertices_t" in traj)
+    renderer = FrameRenderer(fig)
     progress = _Progress(len(index), os.path.basename(output) if output else "snapshot",
                          quiet, on_frame)
-    frames = ReplayFrames(traj, scene, index,
-                          _Snapshot(snapshot, None if output is None else snapshot_at,
-                                    frame_dt, fig), progress)
+    frames = ReplayFrames(traj, scene, renderer, index,
+                          _Snapshot(snapshot, snapshot_at, frame_dt, renderer), progress)
     try:
-        _film(fig, frames, len(index), output, fps)
+        _film(fig, frames, len(index), output, fps, renderer)
     finally:
         progress.close()
     return progress.count
 
 
-def _film(fig, frames, frame_source, output, fps) -> None:
-    """Run ``frames.init`` once and ``frames.update`` per frame, streaming to ``output``."""
-    if output is None:  # no video: the same callbacks, without an animation writer
+def _film(fig, frames: _Frames, frame_source, output, fps: int, renderer) -> None:
+    """FuncAnimation of ``frames`` streamed to ``output`` through a temporary file.
+
+    ``frame_source`` is FuncAnimation's ``frames``: a frame count or a generator
+    function. With no ``output`` the same callbacks run without a writer.
+    """
+    if output is None:
         frames.init()
-        seq = frame_source() if callable(frame_source) else range(frame_source)
-        for frame in seq:
+        for frame in (frame_source() if callable(frame_source) else range(frame_source)):
             frames.update(frame)
         return
     anim = animation.FuncAnimation(fig, frames.update, frames=frame_source,
-                                   init_func=frames.init,
-                                   cache_frame_data=False, blit=False, repeat=False,
-                                   interval=1000.0 / fps)
-    _save_animation(anim, fig, output, fps)
+                                   init_func=frames.init, cache_frame_data=False,
+                                   repeat=False, interval=1000.0 / fps)
+    writer, rc = make_writer(output, fps, renderer.rgba)
+
+    def write(tmp):
+        try:
+            with mpl.rc_context(rc):
+                anim.save(tmp, writer=writer, dpi=fig.dpi)
+        except subprocess.CalledProcessError as exc:
+            raise VideoError(f"{output}: ffmpeg failed: {_ffmpeg_reason(exc)}") from None
+        except BrokenPipeError:
+            raise VideoError(f"{output}: ffmpeg stopped before the end of the video") from None
+
+    _atomic_write(output, write)

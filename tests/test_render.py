@@ -1,0 +1,266 @@
+"""Video rendering: files read back (frames, size, codec, pixel format), replay, errors."""
+
+import math
+import os
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import config
+import flocking_sim as fs
+import render
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FPS = 25
+SPEED = 6.0               # simulated s per video s -> 24 steps (0.24 s) per frame at dt 0.01
+MAX_TIME = 2.0            # s: frames at 0, 0.24, ..., 1.92 and the last state at 2.0
+EXPECTED_FRAMES = 1 + math.ceil(MAX_TIME / 0.24)
+
+
+def small_cfg(**overrides):
+    return config.load_config(overrides={"robots": 5, "max_time": MAX_TIME, **overrides})
+
+
+def probe(path):
+    """(codec, pix_fmt, width, height, frames) of a video, read back with ffmpeg."""
+    import imageio_ffmpeg
+
+    exe = render.find_ffmpeg()
+    info = subprocess.run([exe, "-hide_banner", "-i", str(path)], capture_output=True,
+                          text=True).stderr
+    m = re.search(r"Video: (\w+).*?, (\w+)(?:\(\w+\))?, (\d+)x(\d+)", info)
+    assert m, info
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(str(path))
+    return m.group(1), m.group(2), int(m.group(3)), int(m.group(4)), frames
+
+
+def no_leftovers(directory):
+    return [f for f in os.listdir(directory) if ".partial-" in f]
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """A short recorded run saved to .npz and loaded back."""
+    result = fs.run(small_cfg(), record=True)
+    path = tmp_path_factory.mktemp("traj") / "run.npz"
+    fs.save_trajectory(str(path), result.trajectory)
+    return fs.load_trajectory(str(path))
+
+
+def test_live_mp4_frames_size_codec_pixel_format(tmp_path):
+    out = tmp_path / "run.mp4"
+    runner = fs.Runner(small_cfg(), record=False)
+    n = render.render_run(runner, str(out), speed=SPEED, fps=FPS, quiet=True, snapshot=None,
+                          snapshot_at=None)
+    assert runner.done and runner.state.t == pytest.approx(MAX_TIME)
+    assert n == EXPECTED_FRAMES
+    codec, pix_fmt, w, h, frames = probe(out)
+    assert (codec, pix_fmt, w, h, frames) == ("h264", "yuv420p", 800, 800, n)
+    assert no_leftovers(tmp_path) == []
+
+
+def test_live_gif_frames_and_timing(tmp_path):
+    out = tmp_path / "run.gif"
+    runner = fs.Runner(small_cfg(), record=False)
+    n = render.render_run(runner, str(out), speed=SPEED, fps=FPS, quiet=True, snapshot=None,
+                          snapshot_at=None)
+    with Image.open(out) as gif:
+        assert gif.size == (800, 800)
+        assert gif.n_frames == n == EXPECTED_FRAMES
+        durations = []
+        for i in range(gif.n_frames):
+            gif.seek(i)
+            durations.append(gif.info["duration"])
+        gif.seek(n - 1)
+        last = np.asarray(gif.convert("RGB"))
+    assert sum(durations) == pytest.approx(1000 * n / FPS, abs=10)
+    red = (last[..., 0] > 200) & (last[..., 1] < 60) & (last[..., 2] < 60)
+    assert red.sum() > 5 * 50          # five robots of ~13 px diameter are visible
+
+
+def test_replay_of_saved_trajectory_matches_live_look(tmp_path, recorded):
+    out = tmp_path / "replay.mp4"
+    n = render.render_replay(recorded, str(out), speed=SPEED, fps=FPS, quiet=True,
+                             snapshot=str(tmp_path / "replay_last.png"), snapshot_at=None)
+    assert n == EXPECTED_FRAMES
+    assert probe(out) == ("h264", "yuv420p", 800, 800, n)
+    # The same run filmed live ends on the same picture.
+    runner = fs.Runner(small_cfg(), record=False)
+    render.render_run(runner, None, speed=SPEED, fps=FPS, quiet=True,
+                      snapshot=str(tmp_path / "live_last.png"), snapshot_at=None)
+    replay = np.asarray(Image.open(tmp_path / "replay_last.png"))
+    live = np.asarray(Image.open(tmp_path / "live_last.png"))
+    assert replay.shape == (800, 800, 3)
+    assert np.array_equal(replay, live)
+
+
+def test_replay_snapshot_only_at_a_time(tmp_path, recorded):
+    first, last = tmp_path / "early.png", tmp_path / "last.png"
+    render.render_replay(recorded, None, speed=SPEED, fps=FPS, quiet=True,
+                         snapshot=str(first), snapshot_at=0.0)
+    render.render_replay(recorded, None, speed=SPEED, fps=FPS, quiet=True,
+                         snapshot=str(last), snapshot_at=None)
+    a, b = np.asarray(Image.open(first)), np.asarray(Image.open(last))
+    assert a.shape == b.shape == (800, 800, 3)
+    assert not np.array_equal(a, b)
+    assert no_leftovers(tmp_path) == []
+
+
+def one_robot_trajectory(pos, radius, polygons_t=None):
+    """A two-sample trajectory of one robot at ``pos`` in a 10 m x 10 m arena."""
+    traj = {"t": np.array([0.0, 1.0]), "positions": np.array([[pos], [pos]], dtype=float),
+            "velocities": np.zeros((2, 1, 2)), "radius": np.array(radius),
+            "bounds": np.array([0.0, 10.0, 0.0, 10.0]),
+            "obstacle_vertices": np.zeros((0, 2)), "obstacle_sizes": np.zeros(0, np.int64),
+            "target": np.array([9.0, 1.0]), "route": np.zeros((0, 2)),
+            "strategy": np.array("waypoints"), "target_tolerance": np.array(0.5),
+            "seed": np.array(0), "success": np.array(False), "time_to_target": np.array(np.nan)}
+    if polygons_t is not None:
+        traj["obstacle_vertices"] = polygons_t[0]
+        traj["obstacle_sizes"] = np.array([len(polygons_t[0])])
+        traj["obstacle_vertices_t"] = polygons_t
+    return traj
+
+
+def red_mask(rgb):
+    return (rgb[..., 0] > 150) & (rgb[..., 1] < 90) & (rgb[..., 2] < 90)
+
+
+def test_robots_are_drawn_at_true_size():
+    radius = 0.5
+    traj = one_robot_trajectory((5.0, 5.0), radius)
+    fig = render.make_figure()
+    scene = render.Scene(fig.axes[0], render.Background.from_trajectory(traj), legend=False)
+    renderer = render.FrameRenderer(fig)
+    scene.init()
+    renderer.reset(scene.moving_artists())
+    scene.draw(0.0, traj["positions"][0])
+    rgb = renderer.rgba()[..., :3]
+    ys, xs = np.nonzero(red_mask(rgb))
+    ax = fig.axes[0]
+    px_per_m = (ax.transData.transform((1.0, 0.0)) - ax.transData.transform((0.0, 0.0)))[0]
+    assert np.ptp(xs) + 1 == pytest.approx(2 * radius * px_per_m, abs=2)
+    assert np.ptp(ys) + 1 == pytest.approx(2 * radius * px_per_m, abs=2)
+    centre = ax.transData.transform((5.0, 5.0))
+    assert xs.mean() == pytest.approx(centre[0], abs=1.5)
+    assert (fig.bbox.height - ys.mean()) == pytest.approx(centre[1], abs=1.5)
+    assert isinstance(scene.robots, render.EllipseCollection)   # one collection
+
+
+def test_moving_obstacles_follow_the_trajectory(tmp_path):
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    polygons_t = np.stack([square + (1.0, 1.0), square + (6.0, 1.0)])  # (T, V, 2)
+    traj = one_robot_trajectory((5.0, 8.0), 0.105, polygons_t)
+    out = tmp_path / "moved.png"
+    render.render_replay(traj, None, speed=SPEED, fps=FPS, quiet=True, snapshot=str(out),
+                         snapshot_at=None)
+    rgb = np.asarray(Image.open(out)).astype(int)
+    fig = render.make_figure()
+    render.Scene(fig.axes[0], render.Background.from_trajectory(traj)).init()
+    to_px = fig.axes[0].transData.transform
+
+    def is_blue(x, y):
+        px, py = to_px((x, y))
+        r, g, b = rgb[int(round(fig.bbox.height - py)), int(round(px))]
+        return b > 150 and r < 100 and g < 100
+
+    assert is_blue(6.5, 1.5) and not is_blue(1.5, 1.5)
+
+
+def test_frame_indices_cover_the_run_and_end_on_the_last_sample():
+    t = np.arange(0, 201) * 0.01                   # 2 s at dt
+    idx = render.frame_indices(t, 0.24)
+    assert list(t[idx[:-1]]) == pytest.approx(list(np.arange(9) * 0.24))
+    assert idx[-1] == 200
+    coarse = np.arange(0, 5) * 0.5                 # recorded every 0.5 s: samples repeat
+    assert list(render.frame_indices(coarse, 0.24)) == [0, 0, 1, 1, 2, 2, 3, 3, 4]
+
+
+def test_steps_per_frame_follows_speed():
+    assert render.steps_per_frame(6.0, 0.01, 25) == 24
+    assert render.steps_per_frame(0.01, 0.01, 25) == 1
+
+
+def test_check_output_rejects_unknown_extension_and_missing_directory(tmp_path):
+    with pytest.raises(render.VideoError, match=r"\.mp4, \.gif") as err:
+        render.check_output(str(tmp_path / "video.avi"))
+    assert isinstance(err.value, config.ConfigError)
+    with pytest.raises(render.VideoError, match="does not exist"):
+        render.check_output(str(tmp_path / "missing" / "video.mp4"))
+    render.check_output(str(tmp_path / "video.GIF"))
+
+
+def test_mp4_without_any_ffmpeg_says_how_to_fix(monkeypatch):
+    monkeypatch.setattr(render.shutil, "which", lambda name: None)
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)   # import fails
+    render.find_ffmpeg.cache_clear()
+    try:
+        with pytest.raises(render.VideoError) as err:
+            render.check_output("video.mp4")
+    finally:
+        render.find_ffmpeg.cache_clear()
+    message = str(err.value)
+    assert "\n" not in message
+    assert "no ffmpeg" in message and "pip install imageio-ffmpeg" in message
+
+
+def test_bad_rates_and_snapshot_names_are_errors(tmp_path):
+    runner = fs.Runner(small_cfg(), record=False)
+    with pytest.raises(render.VideoError, match="--speed"):
+        render.render_run(runner, str(tmp_path / "a.mp4"), speed=0, fps=FPS, quiet=True,
+                          snapshot=None, snapshot_at=None)
+    with pytest.raises(render.VideoError, match="GIF"):
+        render.render_run(runner, str(tmp_path / "a.gif"), speed=None, fps=100, quiet=True,
+                          snapshot=None, snapshot_at=None)
+    with pytest.raises(render.VideoError, match=r"\.png"):
+        render.render_run(runner, str(tmp_path / "a.gif"), speed=None, fps=FPS, quiet=True,
+                          snapshot=str(tmp_path / "a.bmp"), snapshot_at=None)
+    assert runner.state.steps == 0          # nothing was simulated
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("ext", [".mp4", ".gif"])
+def test_failure_mid_video_leaves_no_file(tmp_path, ext):
+    runner = fs.Runner(small_cfg(), record=False)
+    advance = runner.advance
+    calls = []
+
+    def failing_advance(k):
+        calls.append(k)
+        if len(calls) == 3:
+            raise RuntimeError("boom")
+        return advance(k)
+
+    runner.advance = failing_advance
+    with pytest.raises(RuntimeError, match="boom"):
+        render.render_run(runner, str(tmp_path / f"half{ext}"), speed=SPEED, fps=FPS,
+                          quiet=True, snapshot=None, snapshot_at=None)
+    assert os.listdir(tmp_path) == []
+
+
+def run_cli(*args, cwd):
+    return subprocess.run([sys.executable, os.path.join(ROOT, "flocking_sim.py"), *args],
+                          cwd=cwd, capture_output=True, text=True, timeout=120)
+
+
+def test_cli_unknown_extension_is_one_error_line(tmp_path):
+    proc = run_cli("--output", "x.avi", "--max-time", "1", cwd=tmp_path)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:")
+    assert ".mp4" in lines[0] and ".gif" in lines[0]
+    assert os.listdir(tmp_path) == []
+
+
+def test_cli_writes_a_gif(tmp_path):
+    (tmp_path / "tmp").mkdir()
+    proc = run_cli("--robots", "5", "--max-time", "2", "--output", "tmp/x.gif", "--quiet",
+                   cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    with Image.open(tmp_path / "tmp" / "x.gif") as gif:
+        assert gif.format == "GIF" and gif.n_frames == EXPECTED_FRAMES
+    assert os.listdir(tmp_path / "tmp") == ["x.gif"]
