@@ -820,17 +820,23 @@ def pool_results(tasks, workers: int, retries: int = 2):
                 _stop_pool(executor, kill)
 
 
+def require_dask() -> None:
+    """Raise a SweepError saying how to install Dask if it is missing."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise SweepError("--dask needs Dask distributed, an optional extra: "
+                         "pip install -e '.[dask]'") from None
+
+
 def dask_results(tasks, address: str, workers: int, retries: int = 2):
     """Run the tasks on a Dask distributed cluster (``local`` starts a LocalCluster).
 
     Workers of a remote cluster must be able to import this repository's modules
     (run them with the repository on ``PYTHONPATH``, or install it with pip).
     """
-    try:
-        from distributed import Client, LocalCluster, as_completed
-    except ImportError:
-        raise SweepError("--dask needs Dask distributed, an optional extra: "
-                         "pip install -e '.[dask]'") from None
+    require_dask()
+    from distributed import Client, LocalCluster, as_completed
     import logging
 
     cluster = None
@@ -909,6 +915,8 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
     """
     if workers < 1:
         raise SweepError(f"--workers: must be >= 1, got {workers}")
+    if dask:
+        require_dask()
     plan.preflight()
     if dask:
         executor = f"dask {dask}" + (f" ({workers} workers)" if dask == "local" else "")
