@@ -85,6 +85,15 @@ OBSTACLES = (
     ((7.6, 5.0), (8.8, 5.2), (8.6, 6.4), (7.5, 6.0)),  # O3: across the right-hand leg
 )
 
+# Moving obstacles (the paper's "dynamic conditions making the obstacles change their
+# position every so often"). Each entry names an obstacle by its index in OBSTACLES:
+#   {"index": 0, "rule": "bounce", "velocity": (0.05, 0.0)}   # [m/s], bounces off
+#       walls, other obstacles and robots
+#   {"index": 2, "rule": "jump", "period": 30.0}              # [s], jumps to a random
+#       free place every period
+# An obstacle never moves onto a robot: a move that would is not made.
+MOVING_OBSTACLES = ()
+
 # --------------------------------------------------------------------------------------
 # Navigation
 # --------------------------------------------------------------------------------------
@@ -157,6 +166,7 @@ class Config:
     arena: tuple
     start_region: tuple
     obstacles: tuple
+    moving_obstacles: tuple
     strategy: str
     target: tuple
     route: tuple
@@ -276,7 +286,45 @@ def _coerce(name: str, value, where: str):
         return tuple(_point(p, f"{label}[{i}]") for i, p in enumerate(value))
     if name == "obstacles":
         return _obstacles(value, label)
+    if name == "moving_obstacles":
+        return _moving(value, label)
     return value
+
+
+MOVING_RULES = ("bounce", "jump")
+
+
+def _moving(value, label):
+    """Moving-obstacle entries in canonical form: dicts with index, rule, velocity, period."""
+    if isinstance(value, Mapping) or not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{label}: expected a list of tables, got {value!r}")
+    out = []
+    for i, entry in enumerate(value):
+        where = f"{label}[{i}]"
+        if not isinstance(entry, Mapping):
+            raise ConfigError(f"{where}: expected a table like {{index = 0, rule = 'bounce', "
+                              f"velocity = [0.05, 0.0]}}, got {entry!r}")
+        unknown = set(entry) - {"index", "rule", "velocity", "period"}
+        if unknown:
+            raise ConfigError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}")
+        index = entry.get("index")
+        if not isinstance(index, int) or isinstance(index, bool) or index < 0:
+            raise ConfigError(f"{where}: index: expected an obstacle index >= 0, got {index!r}")
+        rule = entry.get("rule")
+        if rule not in MOVING_RULES:
+            raise ConfigError(f"{where}: rule: expected one of {', '.join(MOVING_RULES)}, "
+                              f"got {rule!r}")
+        item = {"index": index, "rule": rule}
+        if rule == "bounce":
+            item["velocity"] = _point(entry.get("velocity"), f"{where}: velocity")
+        else:
+            period = entry.get("period")
+            if not _is_number(period) or not math.isfinite(period) or period <= 0:
+                raise ConfigError(f"{where}: period: expected a number of seconds > 0, "
+                                  f"got {period!r}")
+            item["period"] = float(period)
+        out.append(item)
+    return tuple(out)
 
 
 def _numbers(value, count, label, shape):
@@ -359,6 +407,13 @@ def validate(cfg: Config, where: str = "config") -> None:
         if not (xmin < xmax and ymin < ymax):
             raise ConfigError(f"{where}: {name}: need xmin < xmax and ymin < ymax, "
                               f"got {getattr(cfg, name)}")
+    indices = [m["index"] for m in cfg.moving_obstacles]
+    for i, m in enumerate(cfg.moving_obstacles):
+        if m["index"] >= len(cfg.obstacles):
+            raise ConfigError(f"{where}: moving_obstacles[{i}]: index: no obstacle "
+                              f"{m['index']} (there are {len(cfg.obstacles)})")
+    if len(set(indices)) != len(indices):
+        raise ConfigError(f"{where}: moving_obstacles: an obstacle is listed twice")
     if cfg.avoidance_distance <= 2 * cfg.radius:
         raise ConfigError(f"{where}: avoidance_distance: must exceed the robot diameter "
                           f"{2 * cfg.radius:g} m, got {cfg.avoidance_distance:g}")

@@ -32,7 +32,7 @@ import config as config_module
 from behaviors import Neighbourhood, Surroundings, flocking_velocity, neighbourhood, surroundings
 from config import Config, ConfigError
 from navigation import make_strategy, strategy_names, STRATEGY_HELP
-from obstacles import ObstacleSet, validate_obstacles, wall_clearance
+from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clearance
 
 TRAJECTORY_FORMAT = "flocking-sim-trajectory-1"
 
@@ -69,6 +69,9 @@ class State:
     speeds : (n,) float, m/s, each robot's cruising speed (multiplier x max speed)
     pair_dist : (n (n - 1) / 2,) float, metres, condensed ``pdist(pos)``
     env : behaviors.Surroundings of ``pos`` (walls and obstacles as sensed)
+    obstacles : obstacles.ObstacleSet where the obstacles are now (``world.obstacles``
+        unless some move)
+    obstacle_vel : (k, 2) float, m/s, velocity of each bouncing obstacle (0 otherwise)
     min_separation : float, metres, smallest centre distance now
     min_clearance : float, metres, smallest gap from a robot's edge to a wall or obstacle
 
@@ -86,6 +89,8 @@ class State:
     env: Surroundings
     min_separation: float
     min_clearance: float
+    obstacles: ObstacleSet
+    obstacle_vel: np.ndarray
 
 
 def make_world(cfg: Config) -> World:
@@ -166,13 +171,19 @@ def init_state(cfg: Config, world: World, rng: np.random.Generator) -> State:
     env = surroundings(pos, world.obstacles, world.arena)
     sep = float(pair_dist.min()) if n > 1 else math.inf
     clear = float(env.clearance(cfg.radius).min())
-    return State(0.0, 0, pos, vel, nav, speeds, pair_dist, env, sep, clear)
+    obstacle_vel = np.zeros((len(world.obstacles), 2))
+    for m in cfg.moving_obstacles:
+        if m["rule"] == "bounce":
+            obstacle_vel[m["index"]] = m["velocity"]
+    return State(0.0, 0, pos, vel, nav, speeds, pair_dist, env, sep, clear,
+                 world.obstacles, obstacle_vel)
 
 
 # --------------------------------------------------------------------------------------
 # One step
 # --------------------------------------------------------------------------------------
-def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius: float):
+def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius: float,
+              obstacles: ObstacleSet | None = None):
     """Move every robot by ``vel * dt`` unless that breaks the safety invariant.
 
     A robot whose move would bring its centre within 2 x radius of another robot,
@@ -191,9 +202,10 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
     scale = None
     diameter = 2.0 * radius
     move = vel * dt
+    obstacles = world.obstacles if obstacles is None else obstacles
     while True:
         new = pos + move if scale is None else pos + scale[:, None] * move
-        env = surroundings(new, world.obstacles, world.arena)
+        env = surroundings(new, obstacles, world.arena)
         pair_dist = pdist(new)
         bad = env.boundary_dist < radius
         close_pairs = pair_dist < diameter
@@ -211,15 +223,90 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
 
 def step(state: State, cfg: Config, world: World, rng: np.random.Generator) -> State:
     """Advance the swarm by one time step ``cfg.dt``: ``step(state) -> state``."""
+    obstacles, obstacle_vel = state.obstacles, state.obstacle_vel
+    if cfg.moving_obstacles:
+        obstacles, obstacle_vel = move_obstacles(state, cfg, world, rng)
     attractor, nav = world.strategy.attractors(state.pos, state.nav)
     nb = neighbourhood(state.pos, cfg.sensing_range, cfg.avoidance_distance, state.pair_dist)
     desired = flocking_velocity(state.vel, attractor, state.speeds, nb, state.env, cfg, rng)
-    new, pair_dist, env = safe_move(state.pos, desired, cfg.dt, world, cfg.radius)
+    new, pair_dist, env = safe_move(state.pos, desired, cfg.dt, world, cfg.radius, obstacles)
     vel = (new - state.pos) / cfg.dt
     steps = state.steps + 1
     sep = float(pair_dist.min()) if len(new) > 1 else math.inf
     clear = float(env.boundary_dist.min()) - cfg.radius
-    return State(steps * cfg.dt, steps, new, vel, nav, state.speeds, pair_dist, env, sep, clear)
+    return State(steps * cfg.dt, steps, new, vel, nav, state.speeds, pair_dist, env, sep, clear,
+                 obstacles, obstacle_vel)
+
+
+# --------------------------------------------------------------------------------------
+# Moving obstacles
+# --------------------------------------------------------------------------------------
+def obstacle_fits(polygon: np.ndarray, index: int, polygons, pos: np.ndarray, cfg: Config,
+                  target: np.ndarray) -> bool:
+    """Whether obstacle ``index`` may stand at ``polygon`` (k, 2) given robots at ``pos``.
+
+    It must lie inside the arena, stay disjoint from every other obstacle, leave
+    every robot at least a radius from its boundary (and none inside it), and
+    leave room for a robot at the target.
+    """
+    xmin, xmax, ymin, ymax = cfg.arena
+    if (polygon[:, 0].min() < xmin or polygon[:, 0].max() > xmax
+            or polygon[:, 1].min() < ymin or polygon[:, 1].max() > ymax):
+        return False
+    single = ObstacleSet.from_vertices([polygon])
+    probe = np.vstack([pos, target[None, :]])
+    if single.clearance(probe).min() < cfg.radius * (1 + 1e-9):
+        return False
+    return not any(polygons_touch(polygon, other)
+                   for j, other in enumerate(polygons) if j != index)
+
+
+def move_obstacles(state: State, cfg: Config, world: World, rng: np.random.Generator):
+    """Move the configured obstacles one step; returns (ObstacleSet, obstacle_vel).
+
+    ``bounce``: translate by velocity x dt; a move that would leave the arena or
+    touch another obstacle or a robot is not made, and the velocity is reflected
+    instead (first one component, then the other, then both). ``jump``: every
+    ``period`` seconds, jump to a random free place (up to 50 tries; otherwise
+    stay). Robots are checked at their current positions, and the robot move of
+    the same step is checked against the moved obstacles, so no overlap can arise.
+    """
+    polygons = list(state.obstacles.polygons)
+    vel = state.obstacle_vel.copy()
+    moved = False
+    steps = state.steps + 1
+    for m in cfg.moving_obstacles:
+        i = m["index"]
+        if m["rule"] == "bounce":
+            v = vel[i]
+            for trial in (v, v * [-1.0, 1.0], v * [1.0, -1.0], -v):
+                candidate = polygons[i] + trial * cfg.dt
+                if obstacle_fits(candidate, i, polygons, state.pos, cfg, world.target):
+                    polygons[i] = candidate
+                    vel[i] = trial
+                    moved = True
+                    break
+            else:
+                vel[i] = -v
+        else:
+            every = max(1, int(round(m["period"] / cfg.dt)))
+            if steps % every:
+                continue
+            xmin, xmax, ymin, ymax = cfg.arena
+            poly = polygons[i]
+            low, high = poly.min(axis=0), poly.max(axis=0)
+            size = high - low
+            for _ in range(50):
+                corner = np.array([rng.uniform(xmin, xmax - size[0]),
+                                   rng.uniform(ymin, ymax - size[1])])
+                candidate = poly - low + corner
+                if obstacle_fits(candidate, i, polygons, state.pos, cfg, world.target):
+                    polygons[i] = candidate
+                    moved = True
+                    break
+    if not moved:
+        return state.obstacles, vel
+    return ObstacleSet.from_vertices(polygons), vel
 
 
 # --------------------------------------------------------------------------------------
@@ -291,6 +378,7 @@ class Runner:
         self.min_clearance = self.state.min_clearance
         self.violations = 0
         self._times, self._positions, self._velocities = [], [], []
+        self._obstacle_vertices = []
         self._check(self.state)
         if record:
             self._keep(self.state)
@@ -307,6 +395,8 @@ class Runner:
         self._times.append(s.t)
         self._positions.append(s.pos)
         self._velocities.append(s.vel)
+        if self.cfg.moving_obstacles:
+            self._obstacle_vertices.append(s.obstacles.vertex_arrays()[0])
 
     def _check(self, s: State) -> None:
         cfg = self.cfg
@@ -365,7 +455,11 @@ class Runner:
     def trajectory_arrays(self, summary: dict) -> dict:
         cfg, world = self.cfg, self.world
         vertices, sizes = world.obstacles.vertex_arrays()
+        extra = {}
+        if cfg.moving_obstacles:
+            extra["obstacle_vertices_t"] = np.asarray(self._obstacle_vertices)
         return {
+            **extra,
             "format": np.array(TRAJECTORY_FORMAT),
             "t": np.asarray(self._times),
             "positions": np.asarray(self._positions),

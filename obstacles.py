@@ -259,7 +259,7 @@ def validate_obstacles(obstacles, arena, start_region=None, target=None, radius=
         polys.append(v)
     for i in range(len(polys)):
         for j in range(i + 1, len(polys)):
-            if _polygons_touch(polys[i], polys[j]):
+            if polygons_touch(polys[i], polys[j]):
                 raise ObstacleError(f"{label}[{j}]: overlaps or touches {label}[{i}] "
                                     f"(obstacles must be disjoint)")
     obs = ObstacleSet.from_vertices(polys)
@@ -279,7 +279,8 @@ def validate_obstacles(obstacles, arena, start_region=None, target=None, radius=
                                 f"{tuple(start_region)}")
 
 
-def _polygons_touch(p, q) -> bool:
+def polygons_touch(p, q) -> bool:
+    """Two polygons (k, 2) share a point: edges cross, or one lies inside the other."""
     for i in range(len(p)):
         a, b = p[i], p[(i + 1) % len(p)]
         for j in range(len(q)):

@@ -222,3 +222,43 @@ def test_console_script_is_installed_and_runs():
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["robots"] == 3
+
+
+def test_moving_obstacles_move_and_never_overlap_robots_or_each_other():
+    from obstacles import polygons_touch, split_vertices
+
+    cfg = config.load_config(overrides={
+        "robots": 20, "max_time": 40.0,
+        "moving_obstacles": [{"index": 0, "rule": "bounce", "velocity": [0.15, -0.1]},
+                             {"index": 2, "rule": "jump", "period": 5.0}]})
+    result = fs.run(cfg, seed=2)
+    traj = result.trajectory
+    assert result.summary["violations"] == 0
+    frames = traj["obstacle_vertices_t"]
+    assert frames.shape == (len(traj["t"]), len(traj["obstacle_vertices"]), 2)
+    sizes = traj["obstacle_sizes"]
+    first, last = split_vertices(frames[0], sizes), split_vertices(frames[-1], sizes)
+    assert not np.allclose(first[0], last[0])            # the bouncing one moved
+    assert not np.allclose(first[2], last[2])            # the jumping one jumped
+    np.testing.assert_array_equal(first[1], last[1])     # the static one did not
+    # Jumps happen only at multiples of the period.
+    moved = np.any(np.diff(frames[:, 8:12], axis=0) != 0, axis=(1, 2))
+    assert set(np.flatnonzero(moved) + 1) <= {k for k in range(len(frames)) if k % 500 == 0}
+    for k in range(0, len(frames), 5):
+        polys = split_vertices(frames[k], sizes)
+        obstacles = ObstacleSet.from_vertices(polys)
+        assert obstacles.clearance(traj["positions"][k]).min() >= cfg.radius, k
+        assert not polygons_touch(polys[0], polys[1]) and not polygons_touch(polys[0], polys[2])
+        assert not polygons_touch(polys[1], polys[2])
+
+
+@pytest.mark.parametrize("moving, message", [
+    ([{"index": 7, "rule": "jump", "period": 3}], r"moving_obstacles\[0\]: index: no obstacle 7"),
+    ([{"index": 0, "rule": "spin"}], r"moving_obstacles\[0\]: rule: expected one of"),
+    ([{"index": 0, "rule": "jump", "period": 0}], r"moving_obstacles\[0\]: period"),
+    ([{"index": 0, "rule": "bounce"}], r"moving_obstacles\[0\]: velocity"),
+    ([{"index": 0, "rule": "bounce", "velocity": [1, 0], "colour": "red"}], "unknown key"),
+])
+def test_moving_obstacle_config_errors(moving, message):
+    with pytest.raises(config.ConfigError, match=message):
+        config.load_config(overrides={"moving_obstacles": moving})
