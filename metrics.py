@@ -30,12 +30,13 @@ Example
 from __future__ import annotations
 
 import csv
+import functools
 import math
 import os
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial.distance import pdist
 
@@ -93,6 +94,13 @@ def cohesion_radius(pos: np.ndarray) -> float:
     return float(np.hypot(off[:, 0], off[:, 1]).max())
 
 
+@functools.lru_cache(maxsize=64)
+def _pairs(n: int):
+    """Row and column of each entry of a condensed distance vector, int32 (cached)."""
+    i, j = np.triu_indices(n, 1)
+    return i.astype(np.int32), j.astype(np.int32)
+
+
 def fragments(pos: np.ndarray, sensing_range: float, dist: np.ndarray | None = None) -> int:
     """Number of connected components of the sensing graph.
 
@@ -109,10 +117,13 @@ def fragments(pos: np.ndarray, sensing_range: float, dist: np.ndarray | None = N
         return n
     if dist is None:
         dist = pdist(pos)
-    i, j = np.triu_indices(n, 1)
+    rows, cols = _pairs(n)
     linked = dist <= sensing_range
-    graph = coo_matrix((np.ones(int(linked.sum()), dtype=np.int8),
-                        (i[linked], j[linked])), shape=(n, n)).tocsr()
+    # Upper-triangle CSR built directly (rows are already sorted): far cheaper
+    # than a COO round trip, which matters when a recorder calls this often.
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(rows[linked], minlength=n), out=indptr[1:])
+    graph = csr_matrix((np.ones(int(indptr[-1])), cols[linked], indptr), shape=(n, n))
     count, _ = connected_components(graph, directed=False)
     return int(count)
 
@@ -191,7 +202,8 @@ def lattice_deviation(pos: np.ndarray, spacing: float, sensing_range: float) -> 
 
 
 def flock_metrics(pos: np.ndarray, vel: np.ndarray, sensing_range: float,
-                  geometry=None, radius: float = 0.0, target=None) -> dict:
+                  geometry=None, radius: float = 0.0, target=None,
+                  min_clearance: float | None = None) -> dict:
     """Every metric of one instant, sharing one ``pdist``.
 
     Parameters
@@ -203,6 +215,8 @@ def flock_metrics(pos: np.ndarray, vel: np.ndarray, sensing_range: float,
         clearance is NaN
     radius : float, metres, robot body radius (for clearance)
     target : (2,) float, metres, optional; without it ``centroid_to_target_m`` is NaN
+    min_clearance : float, metres, optional; the clearance when the caller already
+        knows it (the simulator's state carries it), instead of recomputing it
 
     Returns
     -------
@@ -213,6 +227,8 @@ def flock_metrics(pos: np.ndarray, vel: np.ndarray, sensing_range: float,
     dist = pdist(pos) if len(pos) > 1 else None
     speed = np.hypot(vel[:, 0], vel[:, 1])
     centroid = pos.mean(axis=0) if len(pos) else np.full(2, math.nan)
+    if min_clearance is None:
+        min_clearance = clearance(pos, geometry, radius) if geometry is not None else math.nan
     to_target = (float(np.hypot(*(centroid - np.asarray(target, dtype=float))))
                  if target is not None else math.nan)
     return {
@@ -220,8 +236,7 @@ def flock_metrics(pos: np.ndarray, vel: np.ndarray, sensing_range: float,
         "cohesion_radius_m": cohesion_radius(pos),
         "fragments": fragments(pos, sensing_range, dist),
         "min_separation_m": min_separation(pos, dist),
-        "min_clearance_m": (clearance(pos, geometry, radius) if geometry is not None
-                            else math.nan),
+        "min_clearance_m": float(min_clearance),
         "mean_speed_mps": float(speed.mean()) if len(speed) else math.nan,
         "moving_fraction": float((speed > STOPPED_SPEED).mean()) if len(speed) else math.nan,
         "centroid_x_m": float(centroid[0]),
@@ -269,14 +284,16 @@ class MetricsRecorder:
         self._last_recorded = None  # steps of the latest recorded row
 
     def __call__(self, state) -> None:
-        self._last = (state.t, state.steps, state.pos, state.vel)
+        # The simulator's state already carries its clearance; reuse it when present.
+        self._last = (state.t, state.steps, state.pos, state.vel,
+                      getattr(state, "min_clearance", None))
         if self._last_recorded is None or state.steps % self.every == 0:
             self._record(*self._last)
 
-    def _record(self, t, steps, pos, vel) -> None:
+    def _record(self, t, steps, pos, vel, min_clearance=None) -> None:
         row = {"t_s": float(t), "step": int(steps)}
         row.update(flock_metrics(pos, vel, self.sensing_range, self.geometry, self.radius,
-                                 self.target))
+                                 self.target, min_clearance))
         self._rows.append(row)
         self._last_recorded = steps
 
