@@ -244,7 +244,7 @@ class Scene:
     background : Background
     fontsize : float, points, of the information labels
     legend : bool, draw a legend of robots, obstacles, landmarks and target
-    title : str, optional, prefix of the robots label (a panel letter, say)
+    title : str, optional, prefix of the time label (a panel letter, say)
     moving_obstacles : bool, obstacles move (``draw`` gets their outlines each frame)
     """
 
@@ -259,6 +259,7 @@ class Scene:
         self.title = title
         self.robots = None
         self.obstacle_patches = []
+        self.legend_handles = []
 
     def init(self) -> list:
         """Draw the background and create the moving artists; returns the artists."""
@@ -306,6 +307,7 @@ class Scene:
         handles.append(Line2D([], [], linestyle="none", marker="*", markersize=12,
                               markerfacecolor=TARGET_COLOUR, markeredgecolor="black",
                               markeredgewidth=0.6, label="target"))
+        self.legend_handles = handles
         if self.legend:
             ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.075),
                       ncol=len(handles), frameon=False, fontsize=self.fontsize - 2,
@@ -323,8 +325,6 @@ class Scene:
         size = self.fontsize
         upper, lower = 1.062, 1.014
         who = f"{bg.n_robots} robots"
-        if self.title:
-            who = f"{self.title}   {who}"
         ax.text(1.0, upper, who, transform=ax.transAxes, ha="right", va="bottom",
                 fontsize=size)
         ax.text(1.0, lower, f"strategy: {bg.strategy}", transform=ax.transAxes,
@@ -351,7 +351,8 @@ class Scene:
         they move. Returns the artists that changed.
         """
         self.robots.set_offsets(np.asarray(pos))
-        self.time_label.set_text(f"t = {t:.1f} s")
+        prefix = f"{self.title}  " if self.title else ""
+        self.time_label.set_text(f"{prefix}t = {t:.1f} s")
         reached = math.isfinite(arrival) and t >= arrival - 1e-9
         self.status_label.set_text(status_text(t, arrival, finished))
         self.status_label.set_color(TARGET_COLOUR if reached else "black")
@@ -615,7 +616,10 @@ class LiveFrames(_Frames):
             runner.advance(self.k)
         state = runner.state
         arrival = runner.arrivals[runner.cfg.completion]
-        artists = self.scene.draw(state.t, state.pos, arrival, runner.done)
+        polygons = None
+        if self.scene.moving_obstacles:
+            polygons = state.obstacles.polygons
+        artists = self.scene.draw(state.t, state.pos, arrival, runner.done, polygons)
         self.snapshot.offer(state.t, runner.done)
         self.progress.frame(state.t)
         return artists
@@ -656,13 +660,13 @@ class ReplayFrames(_Frames):
 
     def update(self, frame: int) -> list:
         j = int(self.index[frame])
-        last = frame == len(self.index) - 1
         polygons = None
         if self.moving is not None:
             polygons = split_vertices(np.asarray(self.moving[j]), self.sizes)
         t = float(self.t[j])
-        artists = self.scene.draw(t, self.positions[j], self.arrival, last, polygons)
-        self.snapshot.offer(t, last)
+        finished = j == len(self.t) - 1
+        artists = self.scene.draw(t, self.positions[j], self.arrival, finished, polygons)
+        self.snapshot.offer(t, frame == len(self.index) - 1)
         self.progress.frame(t)
         return artists
 
@@ -747,7 +751,8 @@ def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snap
     dt = runner.cfg.dt
     k = steps_per_frame(speed, dt, fps)
     fig = make_figure(size)
-    scene = Scene(fig.axes[0], Background.from_runner(runner))
+    scene = Scene(fig.axes[0], Background.from_runner(runner),
+                  moving_obstacles=bool(getattr(runner.cfg, "moving_obstacles", ())))
     renderer = FrameRenderer(fig)
     progress = _Progress(None, os.path.basename(output) if output else "simulating", quiet,
                          on_frame, cap=runner.max_steps * dt)
@@ -767,7 +772,7 @@ def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=Fals
     ``traj`` is a trajectory dict (``flocking_sim.load_trajectory`` or
     ``RunResult.trajectory``); frames show the samples nearest to every
     ``speed / fps`` simulated seconds, and the last sample. ``output`` may be None
-    to write only the ``snapshot``. A trajectory with ``obstacle_vertices_t``
+    to write only the ``snapshot``: the recorded sample nearest ``snapshot_at``. A trajectory with ``obstacle_vertices_t``
     (T, V, 2) shows its obstacles moving. Other parameters as :func:`render_run`.
     """
     output, speed, fps, snapshot, size = _prepare(output, speed, fps, snapshot, size)
@@ -777,10 +782,11 @@ def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=Fals
     if len(t) == 0:
         raise VideoError("replay: the trajectory has no recorded states")
     frame_dt = speed / fps
-    index = frame_indices(t, frame_dt)
-    if output is None:  # one picture: the frame nearest snapshot_at, else the last
-        pick = -1 if snapshot_at is None else int(np.argmin(np.abs(t[index] - snapshot_at)))
-        index, snapshot_at, quiet = index[[pick]], None, True
+    if output is None:  # one picture: the sample nearest snapshot_at, else the last
+        pick = len(t) - 1 if snapshot_at is None else int(np.argmin(np.abs(t - snapshot_at)))
+        index, snapshot_at, quiet = np.array([pick]), None, True
+    else:
+        index = frame_indices(t, frame_dt)
     fig = make_figure(size)
     background = Background.from_trajectory(traj)
     scene = Scene(fig.axes[0], background,

@@ -151,24 +151,39 @@ def test_robots_are_drawn_at_true_size():
     assert isinstance(scene.robots, render.EllipseCollection)   # one collection
 
 
-def test_moving_obstacles_follow_the_trajectory(tmp_path):
+def blue_at(png, background, points):
+    """Whether the pixel of each (x, y) metres in a default-size snapshot is obstacle blue."""
+    rgb = np.asarray(Image.open(png)).astype(int)
+    fig = render.make_figure()
+    render.Scene(fig.axes[0], background).init()
+    px = fig.axes[0].transData.transform(np.asarray(points, dtype=float))
+    rows = np.round(fig.bbox.height - px[:, 1]).astype(int)
+    r, g, b = rgb[rows, np.round(px[:, 0]).astype(int)].T
+    return list((b > 150) & (r < 100) & (g < 100))
+
+
+def test_replay_draws_moving_obstacles_where_the_trajectory_has_them(tmp_path):
     square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
     polygons_t = np.stack([square + (1.0, 1.0), square + (6.0, 1.0)])  # (T, V, 2)
     traj = one_robot_trajectory((5.0, 8.0), 0.105, polygons_t)
     out = tmp_path / "moved.png"
     render.render_replay(traj, None, speed=SPEED, fps=FPS, quiet=True, snapshot=str(out),
                          snapshot_at=None)
-    rgb = np.asarray(Image.open(out)).astype(int)
-    fig = render.make_figure()
-    render.Scene(fig.axes[0], render.Background.from_trajectory(traj)).init()
-    to_px = fig.axes[0].transData.transform
+    assert blue_at(out, render.Background.from_trajectory(traj),
+                   [(6.5, 1.5), (1.5, 1.5)]) == [True, False]
 
-    def is_blue(x, y):
-        px, py = to_px((x, y))
-        r, g, b = rgb[int(round(fig.bbox.height - py)), int(round(px))]
-        return b > 150 and r < 100 and g < 100
 
-    assert is_blue(6.5, 1.5) and not is_blue(1.5, 1.5)
+def test_live_video_draws_moving_obstacles_where_they_are(tmp_path):
+    cfg = small_cfg(moving_obstacles=[{"index": 0, "rule": "bounce", "velocity": [0.5, 0.0]}])
+    runner = fs.Runner(cfg, record=False)
+    start = runner.world.obstacles.polygons[0].mean(axis=0)
+    out = tmp_path / "moving.png"
+    render.render_run(runner, None, speed=SPEED, fps=FPS, quiet=True, snapshot=str(out),
+                      snapshot_at=None)
+    end = runner.state.obstacles.polygons[0].mean(axis=0)
+    assert end[0] - start[0] > 0.5                  # it moved more than half its width
+    assert blue_at(out, render.Background.from_runner(runner), [end, start - (0.45, 0)]) \
+        == [True, False]
 
 
 def test_frame_indices_cover_the_run_and_end_on_the_last_sample():
