@@ -421,7 +421,7 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
         ax_cap = None
     handles = []
     top, bottom = 0.0, math.inf
-    max_runs = 1
+    max_capped = 1
     for si, skey in enumerate(series_keys):
         colour = SERIES_COLOURS[si % len(SERIES_COLOURS)] if k > 1 else "#4c72b0"
         members = [r for r in rows if tuple(str(r[s]) for s in series_names) == skey]
@@ -431,17 +431,23 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
             if not at:
                 continue
             pos = where[t] + (si - (k - 1) / 2) * (slot / k)
-            max_runs = max(max_runs, len(at))
+            max_capped = max(max_capped, sum(1 for r in at if not r["success"]))
             times = [r["time_to_target_s"] for r in at if r["success"]]
             n_capped = sum(1 for r in at if not r["success"])
             if ax_cap is not None:
                 ax_cap.bar(pos, n_capped, width=width, color="#c0392b" if k == 1 else colour,
                            alpha=0.75, hatch=None if k == 1 else "//", edgecolor="white")
-                ax_cap.text(pos, n_capped, f"{n_capped}/{len(at)}", ha="center",
-                            va="bottom", fontsize=7, color="#333333")
-            if times:
+                if n_capped:
+                    ax_cap.text(pos, n_capped, f"{n_capped}/{len(at)}", ha="center",
+                                va="bottom", fontsize=7, color="#333333")
+            if not times:  # say so where the box would be, rather than leave a gap
+                ax.text(pos, 0.5, "no run reached\nthe target", rotation=90, ha="center",
+                        va="center", fontsize=7, color="#c0392b",
+                        transform=ax.get_xaxis_transform())
+            else:
                 b = box_stats(times)
-                stats.append({"med": b["median_s"], "q1": b["q1_s"], "q3": b["q3_s"],
+                stats.append({"med": b["median_s"], "mean": b["mean_s"],
+                              "q1": b["q1_s"], "q3": b["q3_s"],
                               "whislo": b["whisker_low_s"], "whishi": b["whisker_high_s"],
                               "fliers": b["fliers"], "label": t})
                 positions.append(pos)
@@ -449,7 +455,9 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
                 bottom = min(bottom, b["min_s"])
         if stats:
             ax.bxp(stats, positions=positions, widths=width, patch_artist=True,
-                   showfliers=True, manage_ticks=False,
+                   showfliers=True, showmeans=True, manage_ticks=False,
+                   meanprops={"marker": "D", "markersize": 4, "markerfacecolor": "white",
+                              "markeredgecolor": "black"},
                    boxprops={"facecolor": colour, "alpha": 0.35, "edgecolor": colour},
                    medianprops={"color": "black", "linewidth": 2},
                    whiskerprops={"color": colour}, capprops={"color": colour},
@@ -476,6 +484,8 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
         Patch(facecolor="#4c72b0" if k == 1 else "lightgray", alpha=0.35,
               edgecolor="gray", label="quartiles Q1 to Q3 (successful runs)"),
         Line2D([], [], color="black", linewidth=2, label="median"),
+        Line2D([], [], color="black", marker="D", markersize=4, markerfacecolor="white",
+               linestyle="none", label="mean (the least-squares fit follows means)"),
         Line2D([], [], color="gray", label=f"whiskers (furthest run within {WHISKER:g} IQR)"),
         Line2D([], [], color="gray", marker="o", markerfacecolor="none", linestyle="none",
                label="outliers"),
@@ -505,7 +515,7 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
     head = ax_cap if ax_cap is not None else ax
     head.set_title(f"{title}\n{sub}", fontsize=11)
     if ax_cap is not None:
-        ax_cap.set_ylim(0, max_runs * 1.35)
+        ax_cap.set_ylim(0, max_capped * 1.45)
         ax_cap.set_ylabel("hit the\ntime cap", fontsize=8)
         ax_cap.tick_params(axis="y", labelsize=7)
         ax_cap.yaxis.set_major_locator(MaxNLocator(nbins=3, integer=True))
@@ -514,8 +524,8 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
         cap_text = f"{cap:g} s " if cap else ""
         handles.append(Patch(facecolor="#c0392b" if k == 1 else "gray", alpha=0.75,
                              hatch=None if k == 1 else "//", edgecolor="white",
-                             label=f"runs that hit the {cap_text}time cap (censored; "
-                                   f"top strip, count/runs, not in the boxes)"))
+                             label=f"runs that hit the {cap_text}time cap (censored, "
+                                   f"not in the boxes)"))
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2,
               fontsize=8, frameon=False)
     fig.savefig(path, bbox_inches="tight")  # "tight" keeps the legend below the axes
