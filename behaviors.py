@@ -7,6 +7,12 @@ contributions of shape (n, 2), dimensionless (1 = full speed), which
 
 A robot uses only what it senses: the relative positions and velocities of
 robots within ``sensing_range``, and the walls and obstacles around it.
+
+Every function also accepts a batch of independent runs: positions of shape
+(B, n, 2) give results of shape (B, n, 2). The arithmetic on each run is the same
+element by element as for a single (n, 2) run (distances are differences,
+squares and a square root, as ``pdist`` computes them), so a run gives bitwise
+the same result alone or in a batch; tests/test_batch.py checks it.
 """
 
 from __future__ import annotations
@@ -30,7 +36,9 @@ class Neighbourhood:
     neighbours : (n, n) float, 1 where j is within sensing range of i (never i itself)
     close : (n, n) bool, j closer than the avoidance distance to i (never i)
     count : (n,) float, number of neighbours of each robot
-    nearest : (n,) int, index of each robot's nearest other robot (itself when alone)
+    nearest : (n,) int, index of each robot's nearest other robot (0 when alone)
+
+    With a batch of runs every array gains a leading axis B.
     """
 
     pos: np.ndarray
@@ -42,29 +50,46 @@ class Neighbourhood:
 
     def offsets_to(self, index: np.ndarray) -> np.ndarray:
         """Vectors from each robot i to robot ``index[i]``, (n, 2) metres."""
-        return self.pos[index] - self.pos
+        return np.take_along_axis(self.pos, index[..., None], axis=-2) - self.pos
+
+    def dist_to(self, index: np.ndarray) -> np.ndarray:
+        """Distance from each robot i to robot ``index[i]``, (n,) metres."""
+        return np.take_along_axis(self.dist, index[..., None], axis=-1)[..., 0]
+
+
+def pair_distances(pos: np.ndarray) -> np.ndarray:
+    """Full distance matrices of positions (B, n, 2): (B, n, n), metres.
+
+    The same arithmetic as ``scipy.spatial.distance.pdist``: sqrt(dx * dx + dy * dy).
+    """
+    dx = pos[..., :, None, 0] - pos[..., None, :, 0]
+    dy = pos[..., :, None, 1] - pos[..., None, :, 1]
+    return np.sqrt(dx * dx + dy * dy)
 
 
 def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: float,
                   pair_dist: np.ndarray | None = None) -> Neighbourhood:
     """Pairwise distances and neighbour masks for positions ``pos`` (n, 2), metres.
 
-    ``pair_dist`` may pass the condensed ``pdist(pos)`` when it is already known.
+    ``pair_dist`` may pass the distances when already known: the condensed
+    ``pdist(pos)`` for one run, or the (B, n, n) matrices for a batch.
     """
-    n = len(pos)
-    if n > 1:
-        dist = squareform(pdist(pos) if pair_dist is None else pair_dist)
-        # The diagonal is 0 and sensing_range > 0, so mask it out explicitly.
-        masked = dist.copy()
-        np.fill_diagonal(masked, np.inf)
-        nearest = np.argmin(masked, axis=1)
+    n = pos.shape[-2]
+    if pos.ndim == 2:
+        if n > 1:
+            dist = squareform(pdist(pos) if pair_dist is None else pair_dist)
+        else:
+            dist = np.zeros((n, n))
     else:
-        dist = np.zeros((n, n))
-        masked = np.full((n, n), np.inf)
-        nearest = np.zeros(n, dtype=np.int64)
+        dist = pair_distances(pos) if pair_dist is None else pair_dist
+    # The diagonal is 0 and sensing_range > 0, so mask it out explicitly.
+    masked = dist.copy()
+    diagonal = np.arange(n)
+    masked[..., diagonal, diagonal] = np.inf
+    nearest = np.argmin(masked, axis=-1) if n > 1 else np.zeros(pos.shape[:-1], dtype=np.int64)
     neighbours = (masked <= sensing_range).astype(float)
     close = masked < avoidance_distance
-    return Neighbourhood(pos, dist, neighbours, close, neighbours.sum(axis=1), nearest)
+    return Neighbourhood(pos, dist, neighbours, close, neighbours.sum(axis=-1), nearest)
 
 
 WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
@@ -81,6 +106,8 @@ class Surroundings:
     obstacle_normal : (n, 2) float, unit vector from that boundary point to the robot
     boundary_dist : (n,) float, metres to the nearest wall or obstacle
     boundary_normal : (n, 2) float, unit vector pointing away from it
+
+    With a batch of runs every array gains a leading axis B.
     """
 
     walls: np.ndarray
@@ -99,40 +126,49 @@ class Surroundings:
 
 def surroundings(pos: np.ndarray, obstacles: ObstacleSet, arena) -> Surroundings:
     """Distances and normals to walls and obstacles for positions ``pos`` (n, 2)."""
-    n = len(pos)
     xmin, xmax, ymin, ymax = arena
-    x, y = pos[:, 0], pos[:, 1]
-    walls = np.column_stack([x - xmin, xmax - x, y - ymin, ymax - y])
-    w = np.argmin(walls, axis=1)
-    boundary_dist = walls[np.arange(n), w]
+    x, y = pos[..., 0], pos[..., 1]
+    walls = np.stack([x - xmin, xmax - x, y - ymin, ymax - y], axis=-1)
+    w = np.argmin(walls, axis=-1)
+    boundary_dist = np.take_along_axis(walls, w[..., None], axis=-1)[..., 0]
     boundary_normal = WALL_NORMALS[w]
     if len(obstacles):
-        odist, closest = obstacles.nearest(pos)
-        onormal = _unit(pos - closest)
+        flat = pos.reshape(-1, 2)
+        odist, closest = obstacles.nearest(flat)
+        odist = odist.reshape(pos.shape[:-1])
+        onormal = _unit(pos - closest.reshape(pos.shape))
         nearer = odist < boundary_dist
         boundary_dist = np.where(nearer, odist, boundary_dist)
-        boundary_normal = np.where(nearer[:, None], onormal, boundary_normal)
+        boundary_normal = np.where(nearer[..., None], onormal, boundary_normal)
     else:
-        odist = np.full(n, np.inf)
-        onormal = np.zeros((n, 2))
+        odist = np.full(pos.shape[:-1], np.inf)
+        onormal = np.zeros(pos.shape)
     return Surroundings(walls, odist, onormal, boundary_dist, boundary_normal)
 
 
 def _norm(vectors: np.ndarray) -> np.ndarray:
-    """Row norms of (n, 2) vectors, (n,)."""
-    return np.sqrt(vectors[:, 0] * vectors[:, 0] + vectors[:, 1] * vectors[:, 1])
+    """Norms of (..., 2) vectors, (...,)."""
+    x, y = vectors[..., 0], vectors[..., 1]
+    return np.sqrt(x * x + y * y)
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
-    """Row-wise unit vectors of (n, 2) vectors; zero rows stay zero."""
-    norm = _norm(vectors)[:, None]
+    """Unit vectors of (..., 2) vectors; zero vectors stay zero."""
+    norm = _norm(vectors)[..., None]
     return np.divide(vectors, norm, out=np.zeros_like(vectors), where=norm > 0)
 
 
 def _clip_norm(vectors: np.ndarray, limit: float = 1.0) -> np.ndarray:
-    norm = _norm(vectors)[:, None]
+    norm = _norm(vectors)[..., None]
     scale = np.divide(limit, norm, out=np.ones_like(norm), where=norm > limit)
     return vectors * scale
+
+
+def _uniform(rng, shape) -> np.ndarray:
+    """Uniform [0, 1) draws of ``shape``: one Generator for one run, or one per run."""
+    if isinstance(rng, np.random.Generator):
+        return rng.random(shape)
+    return np.stack([g.random(shape[1:]) for g in rng])
 
 
 # --------------------------------------------------------------------------------------
@@ -145,12 +181,11 @@ def aggregation_velocity(nb: Neighbourhood, avoidance_distance: float) -> np.nda
     linearly to zero at it, so aggregation never pushes robots into each other.
     """
     # sum_j a_ij (p_j - p_i) = A @ p - deg * p, with no (n, n, 2) offsets array.
-    total = nb.neighbours @ nb.pos - nb.count[:, None] * nb.pos
-    centroid = np.divide(total, nb.count[:, None], out=np.zeros_like(total),
-                         where=nb.count[:, None] > 0)
-    gap = _norm(centroid)
-    strength = np.clip(gap / avoidance_distance, 0.0, 1.0)
-    return _unit(centroid) * strength[:, None]
+    count = nb.count[..., None]
+    total = nb.neighbours @ nb.pos - count * nb.pos
+    centroid = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
+    strength = np.clip(_norm(centroid) / avoidance_distance, 0.0, 1.0)
+    return _unit(centroid) * strength[..., None]
 
 
 def dispersion_velocity(nb: Neighbourhood, radius: float, avoidance_distance: float) -> np.ndarray:
@@ -166,14 +201,14 @@ def dispersion_velocity(nb: Neighbourhood, radius: float, avoidance_distance: fl
     weight = np.zeros_like(nb.dist)
     d = nb.dist[push]
     weight[push] = (avoidance_distance - d) / (span * d)
-    return weight.sum(axis=1)[:, None] * nb.pos - weight @ nb.pos
+    return weight.sum(axis=-1)[..., None] * nb.pos - weight @ nb.pos
 
 
 def following_velocity(nb: Neighbourhood, vel: np.ndarray, max_speed: float) -> np.ndarray:
     """Mean velocity of the neighbours within sensing range, in units of max speed, (n, 2)."""
+    count = nb.count[..., None]
     total = nb.neighbours @ vel
-    mean = np.divide(total, nb.count[:, None], out=np.zeros_like(total),
-                     where=nb.count[:, None] > 0)
+    mean = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
     return mean / max_speed
 
 
@@ -183,56 +218,56 @@ def homing_velocity(pos: np.ndarray, attractor: np.ndarray) -> np.ndarray:
     ``attractor`` is (n, 2), metres; a row of NaN means the navigation strategy
     gives that robot no attractor (it senses no landmark), so homing is zero.
     """
-    has = np.isfinite(attractor).all(axis=1)
-    delta = np.where(has[:, None], attractor - pos, 0.0)
+    has = np.isfinite(attractor).all(axis=-1)
+    delta = np.where(has[..., None], attractor - pos, 0.0)
     return _unit(delta)
 
 
 def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
-                            avoidance_distance: float, rng: np.random.Generator) -> np.ndarray:
+                            avoidance_distance: float, rng) -> np.ndarray:
     """Keep clear of walls and obstacles; escape in a random safe direction, (n, 2).
 
     Walls and obstacle boundaries closer than the avoidance distance push the robot
     away (strength 0 at the avoidance distance, 1 at contact). When a possible
     collision is detected (a robot, wall or obstacle within half of the avoidance
     margin), the robot also moves in a random direction that does not close the gap
-    to that nearest threat: the paper's rule. One uniform draw per robot per step.
+    to that nearest threat: the paper's rule. One uniform draw per robot per step
+    from ``rng`` (a Generator, or one Generator per run for a batch).
     """
-    n = len(nb.pos)
-    rows = np.arange(n)
+    n = nb.pos.shape[-2]
     span = avoidance_distance - radius
     wall_push = np.clip((avoidance_distance - env.walls) / span, 0.0, None)
-    push = np.column_stack([wall_push[:, 0] - wall_push[:, 1], wall_push[:, 2] - wall_push[:, 3]])
+    push = np.stack([wall_push[..., 0] - wall_push[..., 1],
+                     wall_push[..., 2] - wall_push[..., 3]], axis=-1)
     strength = np.clip((avoidance_distance - env.obstacle_dist) / span, 0.0, None)
-    push += strength[:, None] * env.obstacle_normal
+    push += strength[..., None] * env.obstacle_normal
 
     # The nearest threat, measured as the free gap between bodies.
     boundary_gap = env.boundary_dist - radius
     if n > 1:
-        robot_gap = nb.dist[rows, nb.nearest] - 2.0 * radius
+        robot_gap = nb.dist_to(nb.nearest) - 2.0 * radius
         robot_away = _unit(-nb.offsets_to(nb.nearest))
     else:
-        robot_gap = np.full(n, np.inf)
-        robot_away = np.zeros((n, 2))
+        robot_gap = np.full(boundary_gap.shape, np.inf)
+        robot_away = np.zeros(nb.pos.shape)
     robot_first = robot_gap < boundary_gap
     gap = np.where(robot_first, robot_gap, boundary_gap)
-    away = np.where(robot_first[:, None], robot_away, env.boundary_normal)
+    away = np.where(robot_first[..., None], robot_away, env.boundary_normal)
 
-    angle = rng.random(n) * (2.0 * np.pi)
-    escape = np.column_stack([np.cos(angle), np.sin(angle)])
-    closing = escape[:, 0] * away[:, 0] + escape[:, 1] * away[:, 1]
+    angle = _uniform(rng, nb.pos.shape[:-1]) * (2.0 * np.pi)
+    escape = np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+    closing = escape[..., 0] * away[..., 0] + escape[..., 1] * away[..., 1]
     # Reflect directions that would close the gap into the safe half-plane.
-    escape -= (2.0 * np.minimum(closing, 0.0))[:, None] * away
+    escape -= (2.0 * np.minimum(closing, 0.0))[..., None] * away
     danger = gap < 0.5 * (avoidance_distance - 2.0 * radius)
-    return push + np.where(danger[:, None], escape, 0.0)
+    return push + np.where(danger[..., None], escape, 0.0)
 
 
 # --------------------------------------------------------------------------------------
 # Flocking = weighted sum
 # --------------------------------------------------------------------------------------
 def flocking_velocity(vel: np.ndarray, attractor: np.ndarray, speeds: np.ndarray,
-                      nb: Neighbourhood, env: Surroundings, cfg,
-                      rng: np.random.Generator) -> np.ndarray:
+                      nb: Neighbourhood, env: Surroundings, cfg, rng) -> np.ndarray:
     """Desired velocity of every robot, (n, 2), m/s, before the safety check.
 
     The five behaviours are weighted by ``cfg.weight_*``, summed, limited to unit
@@ -249,22 +284,22 @@ def flocking_velocity(vel: np.ndarray, attractor: np.ndarray, speeds: np.ndarray
     total += cfg.weight_safe_wandering * safe_wandering_velocity(
         nb, env, cfg.radius, cfg.avoidance_distance, rng)
     total = slide_along_boundary(total, env, cfg.avoidance_distance)
-    return _clip_norm(total, 1.0) * speeds[:, None]
+    return _clip_norm(total, 1.0) * speeds[..., None]
 
 
 def slide_along_boundary(total: np.ndarray, env: Surroundings, avoidance_distance: float):
     """Turn the part of ``total`` (n, 2) that points into a near boundary along it."""
     normal = env.boundary_normal
-    into = total[:, 0] * normal[:, 0] + total[:, 1] * normal[:, 1]
+    into = total[..., 0] * normal[..., 0] + total[..., 1] * normal[..., 1]
     near = (env.boundary_dist < avoidance_distance) & (into < 0)
     if not near.any():
         return total
-    tangent = total - into[:, None] * normal
+    tangent = total - into[..., None] * normal
     tnorm = _norm(tangent)
     size = _norm(total)
     # Head-on there is no tangential part to keep: turn a quarter clockwise.
-    default = np.column_stack([normal[:, 1], -normal[:, 0]])
-    direction = np.where((tnorm > 1e-3 * np.maximum(size, 1e-12))[:, None],
+    default = np.stack([normal[..., 1], -normal[..., 0]], axis=-1)
+    direction = np.where((tnorm > 1e-3 * np.maximum(size, 1e-12))[..., None],
                          _unit(tangent), default)
-    slid = direction * np.minimum(size, 1.0)[:, None]
-    return np.where(near[:, None], slid, total)
+    slid = direction * np.minimum(size, 1.0)[..., None]
+    return np.where(near[..., None], slid, total)

@@ -316,14 +316,46 @@ ARRIVALS = ("centroid", "first", "fraction", "all")
 
 
 def arrival_flags(pos: np.ndarray, cfg: Config, target: np.ndarray) -> dict:
-    """Which completion rules hold for positions ``pos`` (n, 2): dict of bool."""
-    d = np.linalg.norm(pos - target, axis=1)
+    """Which completion rules hold for positions ``pos`` (n, 2): dict of bool.
+
+    For a batch (B, n, 2) each value is a (B,) bool array instead.
+    """
+    d = np.linalg.norm(pos - target, axis=-1)
     inside = d <= cfg.target_region_radius
+    centroid = np.linalg.norm(pos.mean(axis=-2) - target, axis=-1) <= cfg.target_tolerance
+    flags = {
+        "centroid": centroid,
+        "first": (d <= cfg.target_tolerance).any(axis=-1),
+        "fraction": inside.mean(axis=-1) >= cfg.completion_fraction,
+        "all": inside.all(axis=-1),
+    }
+    if pos.ndim == 2:
+        return {k: bool(v) for k, v in flags.items()}
+    return flags
+
+
+def run_summary(cfg: Config, seed: int, arrivals: dict, t: float, steps: int,
+                min_separation: float, min_clearance: float, violations: int,
+                wall_s: float) -> dict:
+    """The summary dict of one run (the ``--json`` line)."""
+    success = not math.isnan(arrivals[cfg.completion])
     return {
-        "centroid": bool(np.linalg.norm(pos.mean(axis=0) - target) <= cfg.target_tolerance),
-        "first": bool((d <= cfg.target_tolerance).any()),
-        "fraction": bool(inside.mean() >= cfg.completion_fraction),
-        "all": bool(inside.all()),
+        "robots": cfg.robots,
+        "seed": seed,
+        "strategy": cfg.strategy,
+        "completion": cfg.completion,
+        "success": success,
+        "time_to_target_s": arrivals[cfg.completion] if success else math.nan,
+        "first_arrival_s": arrivals["first"],
+        "centroid_arrival_s": arrivals["centroid"],
+        "fraction_arrival_s": arrivals["fraction"],
+        "all_arrived_s": arrivals["all"],
+        "sim_time_s": t,
+        "steps": steps,
+        "min_separation_m": min_separation,
+        "min_clearance_m": min_clearance,
+        "violations": violations,
+        "wall_s": wall_s,
     }
 
 
@@ -425,26 +457,10 @@ class Runner:
 
     def result(self) -> RunResult:
         """Summary (and trajectory, if recorded) of the run so far."""
-        cfg, state = self.cfg, self.state
-        success = not math.isnan(self.arrivals[cfg.completion])
-        summary = {
-            "robots": cfg.robots,
-            "seed": self.seed,
-            "strategy": cfg.strategy,
-            "completion": cfg.completion,
-            "success": success,
-            "time_to_target_s": self.arrivals[cfg.completion] if success else math.nan,
-            "first_arrival_s": self.arrivals["first"],
-            "centroid_arrival_s": self.arrivals["centroid"],
-            "fraction_arrival_s": self.arrivals["fraction"],
-            "all_arrived_s": self.arrivals["all"],
-            "sim_time_s": state.t,
-            "steps": state.steps,
-            "min_separation_m": self.min_separation,
-            "min_clearance_m": self.min_clearance,
-            "violations": self.violations,
-            "wall_s": time.perf_counter() - self._wall0,
-        }
+        state = self.state
+        summary = run_summary(self.cfg, self.seed, self.arrivals, state.t, state.steps,
+                              self.min_separation, self.min_clearance, self.violations,
+                              time.perf_counter() - self._wall0)
         trajectory = None
         if self.record:
             if self._times[-1] != state.t:
@@ -453,30 +469,36 @@ class Runner:
         return RunResult(summary, trajectory, state)
 
     def trajectory_arrays(self, summary: dict) -> dict:
-        cfg, world = self.cfg, self.world
-        vertices, sizes = world.obstacles.vertex_arrays()
         extra = {}
-        if cfg.moving_obstacles:
+        if self.cfg.moving_obstacles:
             extra["obstacle_vertices_t"] = np.asarray(self._obstacle_vertices)
-        return {
-            **extra,
-            "format": np.array(TRAJECTORY_FORMAT),
-            "t": np.asarray(self._times),
-            "positions": np.asarray(self._positions),
-            "velocities": np.asarray(self._velocities),
-            "radius": np.array(cfg.radius),
-            "bounds": np.asarray(cfg.arena, dtype=float),
-            "obstacle_vertices": vertices,
-            "obstacle_sizes": sizes,
-            "target": world.target.copy(),
-            "route": np.asarray(cfg.route, dtype=float).reshape(-1, 2),
-            "strategy": np.array(cfg.strategy),
-            "sensing_range": np.array(cfg.sensing_range),
-            "target_tolerance": np.array(cfg.target_tolerance),
-            "seed": np.array(self.seed),
-            "success": np.array(summary["success"]),
-            "time_to_target": np.array(summary["time_to_target_s"]),
-        }
+        return trajectory_dict(self.cfg, self.world, self._times, self._positions,
+                               self._velocities, summary, extra)
+
+
+def trajectory_dict(cfg: Config, world: World, times, positions, velocities, summary: dict,
+                    extra: dict | None = None) -> dict:
+    """The arrays of a trajectory file (see the README for the format)."""
+    vertices, sizes = world.obstacles.vertex_arrays()
+    return {
+        **(extra or {}),
+        "format": np.array(TRAJECTORY_FORMAT),
+        "t": np.asarray(times),
+        "positions": np.asarray(positions),
+        "velocities": np.asarray(velocities),
+        "radius": np.array(cfg.radius),
+        "bounds": np.asarray(cfg.arena, dtype=float),
+        "obstacle_vertices": vertices,
+        "obstacle_sizes": sizes,
+        "target": world.target.copy(),
+        "route": np.asarray(cfg.route, dtype=float).reshape(-1, 2),
+        "strategy": np.array(cfg.strategy),
+        "sensing_range": np.array(cfg.sensing_range),
+        "target_tolerance": np.array(cfg.target_tolerance),
+        "seed": np.array(summary["seed"]),
+        "success": np.array(summary["success"]),
+        "time_to_target": np.array(summary["time_to_target_s"]),
+    }
 
 
 def run(cfg: Config, seed: int | None = None, record: bool = True, record_every: int | None = None,

@@ -1,0 +1,238 @@
+"""Batched replicates: many independent runs of one scenario stepped as one array.
+
+A sweep runs hundreds of replicates of the same population. Stepping them one
+at a time pays numpy's per-call overhead once per run and step; stepping B runs
+together as arrays of shape (B, n, 2) pays it once per step for all of them.
+Each run keeps its own random generator, finished runs drop out of the batch, and
+every run gives bitwise the same result as :func:`flocking_sim.run` with the same
+seed (the behaviours use the same element-wise arithmetic at any batch size;
+tests/test_batch.py checks success, arrival times and trajectories).
+
+    results = run_batch(cfg, seeds=[11, 12, 13, 14])    # list of RunResult
+
+Moving obstacles, and strategies whose state is not per robot, run each
+replicate's navigation separately but still share the batched behaviours.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from behaviors import Surroundings, flocking_velocity, neighbourhood, pair_distances, surroundings
+from config import Config, ConfigError
+from flocking_sim import (ARRIVALS, RunResult, arrival_flags, init_state, make_world,
+                          run_summary, trajectory_dict)
+from navigation import RouteStrategy
+from scipy.spatial.distance import squareform
+
+
+def batch_supported(cfg: Config) -> bool:
+    """Whether :func:`run_batch` can run this scenario (no moving obstacles)."""
+    return not cfg.moving_obstacles
+
+
+def _stack_env(envs) -> Surroundings:
+    return Surroundings(*(np.stack([getattr(e, f) for e in envs]) for f in
+                          ("walls", "obstacle_dist", "obstacle_normal", "boundary_dist",
+                           "boundary_normal")))
+
+
+def _take_env(env: Surroundings, keep: np.ndarray) -> Surroundings:
+    return Surroundings(env.walls[keep], env.obstacle_dist[keep], env.obstacle_normal[keep],
+                        env.boundary_dist[keep], env.boundary_normal[keep])
+
+
+def safe_move_batch(pos: np.ndarray, vel: np.ndarray, dt: float, world, radius: float):
+    """:func:`flocking_sim.safe_move` for a batch: pos, vel (B, n, 2).
+
+    Returns new positions (B, n, 2), distance matrices (B, n, n) and Surroundings.
+    """
+    n = pos.shape[-2]
+    diameter = 2.0 * radius
+    move = vel * dt
+    scale = None
+    eye = np.eye(n, dtype=bool)
+    while True:
+        new = pos + move if scale is None else pos + scale[..., None] * move
+        env = surroundings(new, world.obstacles, world.arena)
+        dist = pair_distances(new)
+        bad = env.boundary_dist < radius
+        if n > 1:
+            bad |= ((dist < diameter) & ~eye).any(axis=-1)
+        if scale is None:
+            scale = np.ones(pos.shape[:-1])
+        bad &= scale > 0.0
+        if not bad.any():
+            return new, dist, env
+        scale[bad] = np.where(scale[bad] == 1.0, 0.5, 0.0)
+
+
+class BatchRunner:
+    """Step the runs with ``seeds`` together until each is done.
+
+    Parameters
+    ----------
+    cfg : Config
+    seeds : sequence of int, one run each
+    record : bool
+        Keep each run's trajectory (every ``record_every`` steps and the last state).
+    max_time : float, optional
+        Simulated-time cap in seconds (default ``cfg.max_time``).
+    """
+
+    def __init__(self, cfg: Config, seeds, record: bool = False,
+                 record_every: int | None = None, max_time: float | None = None):
+        if not batch_supported(cfg):
+            raise ConfigError("moving_obstacles: the batched engine does not support moving "
+                              "obstacles; run the replicates one at a time")
+        self.cfg = cfg
+        self.seeds = [int(s) for s in seeds]
+        self.record = record
+        self.record_every = cfg.record_every if record_every is None else int(record_every)
+        max_time = cfg.max_time if max_time is None else float(max_time)
+        self.max_steps = int(round(max_time / cfg.dt))
+        self._wall0 = time.perf_counter()
+        self.world = make_world(cfg)
+        self.rngs = [np.random.default_rng(s) for s in self.seeds]
+        states = [init_state(cfg, self.world, rng) for rng in self.rngs]
+        B = len(states)
+        n = cfg.robots
+        self.flat_nav = isinstance(self.world.strategy, RouteStrategy)
+        self.active = np.arange(B)
+        self.steps = 0
+        self.pos = np.stack([s.pos for s in states])
+        self.vel = np.stack([s.vel for s in states])
+        self.speeds = np.stack([s.speeds for s in states])
+        self.nav = np.stack([s.nav for s in states]) if self.flat_nav else [s.nav for s in states]
+        self.dist = (np.stack([squareform(s.pair_dist) for s in states]) if n > 1
+                     else np.zeros((B, n, n)))
+        self.env = _stack_env([s.env for s in states])
+        self.arrivals = np.full((B, len(ARRIVALS)), math.nan)
+        self.min_separation = np.array([s.min_separation for s in states])
+        self.min_clearance = np.array([s.min_clearance for s in states])
+        self.violations = np.zeros(B, dtype=np.int64)
+        self.results: list[RunResult | None] = [None] * B
+        self._traj = [([], [], []) for _ in range(B)]
+        self._check(np.array([s.min_separation for s in states]),
+                    np.array([s.min_clearance for s in states]))
+        if record:
+            for b in range(B):
+                self._keep(b, 0.0, self.pos[b], self.vel[b])
+        self._retire()
+
+    # ----------------------------------------------------------------------------------
+    def _keep(self, run: int, t: float, pos, vel) -> None:
+        times, positions, velocities = self._traj[run]
+        times.append(t)
+        positions.append(pos.copy())
+        velocities.append(vel.copy())
+
+    def _check(self, sep: np.ndarray, clear: np.ndarray) -> None:
+        """Arrivals and safety bookkeeping for the active runs, as Runner._check does."""
+        cfg = self.cfg
+        t = self.steps * cfg.dt
+        flags = arrival_flags(self.pos, cfg, self.world.target)
+        rows = self.active
+        for k, key in enumerate(ARRIVALS):
+            hit = flags[key] & np.isnan(self.arrivals[rows, k])
+            self.arrivals[rows[hit], k] = t
+        speed = np.linalg.norm(self.vel, axis=-1)
+        self.violations[rows] += (sep < 2 * cfg.radius).astype(np.int64)
+        self.violations[rows] += (clear < 0).astype(np.int64)
+        self.violations[rows] += (speed > cfg.max_speed * (1 + 1e-9)).sum(axis=-1)
+        self.min_separation[rows] = np.minimum(self.min_separation[rows], sep)
+        self.min_clearance[rows] = np.minimum(self.min_clearance[rows], clear)
+
+    def _retire(self) -> None:
+        """Finish runs whose completion rule holds or whose time is up; drop them."""
+        if len(self.active) == 0:
+            return
+        k = ARRIVALS.index(self.cfg.completion)
+        done = ~np.isnan(self.arrivals[self.active, k])
+        if self.steps >= self.max_steps:
+            done[:] = True
+        if not done.any():
+            return
+        t = self.steps * self.cfg.dt
+        share = (time.perf_counter() - self._wall0) / len(self.seeds)
+        for i in np.flatnonzero(done):
+            run = int(self.active[i])
+            arrivals = dict(zip(ARRIVALS, self.arrivals[run].tolist()))
+            summary = run_summary(self.cfg, self.seeds[run], arrivals, t, self.steps,
+                                  float(self.min_separation[run]),
+                                  float(self.min_clearance[run]),
+                                  int(self.violations[run]), share)
+            trajectory = None
+            if self.record:
+                times, _, _ = self._traj[run]
+                if times[-1] != t:
+                    self._keep(run, t, self.pos[i], self.vel[i])
+                trajectory = self._trajectory(run, summary)
+            self.results[run] = RunResult(summary, trajectory, None)
+        keep = ~done
+        self.active = self.active[keep]
+        self.pos, self.vel, self.speeds = self.pos[keep], self.vel[keep], self.speeds[keep]
+        self.dist = self.dist[keep]
+        self.env = _take_env(self.env, keep)
+        self.nav = self.nav[keep] if self.flat_nav else [v for v, k in zip(self.nav, keep) if k]
+        self.rngs = [g for g, k in zip(self.rngs, keep) if k]
+
+    @property
+    def done(self) -> bool:
+        return len(self.active) == 0
+
+    def _attractors(self):
+        strategy = self.world.strategy
+        if self.flat_nav:
+            B, n = self.pos.shape[:2]
+            attractor, nav = strategy.attractors(self.pos.reshape(B * n, 2),
+                                                 self.nav.reshape(B * n))
+            return attractor.reshape(B, n, 2), nav.reshape(B, n)
+        pairs = [strategy.attractors(p, v) for p, v in zip(self.pos, self.nav)]
+        return np.stack([a for a, _ in pairs]), [v for _, v in pairs]
+
+    def step(self) -> None:
+        """Advance every active run by one time step."""
+        cfg = self.cfg
+        attractor, self.nav = self._attractors()
+        nb = neighbourhood(self.pos, cfg.sensing_range, cfg.avoidance_distance, self.dist)
+        desired = flocking_velocity(self.vel, attractor, self.speeds, nb, self.env, cfg,
+                                    self.rngs)
+        new, self.dist, self.env = safe_move_batch(self.pos, desired, cfg.dt, self.world,
+                                                   cfg.radius)
+        self.vel = (new - self.pos) / cfg.dt
+        self.pos = new
+        self.steps += 1
+        n = self.pos.shape[1]
+        if n > 1:
+            masked = self.dist.copy()
+            idx = np.arange(n)
+            masked[:, idx, idx] = np.inf
+            sep = masked.min(axis=(1, 2))
+        else:
+            sep = np.full(len(self.active), math.inf)
+        clear = self.env.boundary_dist.min(axis=-1) - cfg.radius
+        self._check(sep, clear)
+        if self.record and self.steps % self.record_every == 0:
+            t = self.steps * cfg.dt
+            for i, run in enumerate(self.active):
+                self._keep(int(run), t, self.pos[i], self.vel[i])
+        self._retire()
+
+    def run(self) -> list:
+        while not self.done:
+            self.step()
+        return self.results
+
+    def _trajectory(self, run: int, summary: dict) -> dict:
+        times, positions, velocities = self._traj[run]
+        return trajectory_dict(self.cfg, self.world, times, positions, velocities, summary)
+
+
+def run_batch(cfg: Config, seeds, record: bool = False, record_every: int | None = None,
+              max_time: float | None = None) -> list:
+    """Run one replicate per seed, batched; returns a RunResult per seed, in order."""
+    return BatchRunner(cfg, seeds, record, record_every, max_time).run()

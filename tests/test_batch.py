@@ -1,0 +1,67 @@
+"""The batched replicate engine gives bitwise the same runs as running them one at a time."""
+
+import math
+
+import numpy as np
+import pytest
+
+import batch
+import config
+import flocking_sim as fs
+
+
+def same_summary(a: dict, b: dict) -> bool:
+    for key in a:
+        if key == "wall_s":
+            continue
+        va, vb = a[key], b[key]
+        if isinstance(va, float) and math.isnan(va):
+            if not (isinstance(vb, float) and math.isnan(vb)):
+                return False
+        elif va != vb:
+            return False
+    return True
+
+
+@pytest.mark.parametrize("robots, max_time, seeds", [
+    (5, 600.0, [1, 2, 3, 4]),              # full runs: they finish at different times
+    (12, 15.0, list(range(20, 28))),
+    (40, 6.0, [7, 8, 9]),
+    (1, 5.0, [0, 1]),
+])
+def test_batch_equals_single_runs_bitwise(robots, max_time, seeds):
+    cfg = config.load_config(overrides={"robots": robots, "max_time": max_time,
+                                        "speed_mode": "random"})
+    batched = batch.run_batch(cfg, seeds, record=True)
+    for seed, result in zip(seeds, batched):
+        single = fs.run(cfg, seed=seed)
+        assert same_summary(result.summary, single.summary), (seed, result.summary)
+        for key in ("t", "positions", "velocities"):
+            assert np.array_equal(result.trajectory[key], single.trajectory[key]), (seed, key)
+    if max_time == 600.0:
+        # Finished runs dropped out at their own arrival times, not the slowest one's.
+        times = {r.summary["steps"] for r in batched}
+        assert len(times) > 1 and all(r.summary["success"] for r in batched)
+
+
+def test_batch_result_does_not_depend_on_batch_mates():
+    cfg = config.load_config(overrides={"robots": 8, "max_time": 10.0})
+    alone = batch.run_batch(cfg, [42], record=True)[0]
+    together = batch.run_batch(cfg, [5, 42, 77], record=True)[1]
+    assert same_summary(alone.summary, together.summary)
+    assert np.array_equal(alone.trajectory["positions"], together.trajectory["positions"])
+
+
+def test_batch_waypoints_strategy_matches_too():
+    cfg = config.load_config(overrides={"robots": 6, "max_time": 12.0,
+                                        "strategy": "waypoints"})
+    for seed, result in zip([3, 4], batch.run_batch(cfg, [3, 4])):
+        assert same_summary(result.summary, fs.run(cfg, seed=seed, record=False).summary)
+
+
+def test_batch_refuses_moving_obstacles():
+    cfg = config.load_config(overrides={
+        "moving_obstacles": [{"index": 0, "rule": "jump", "period": 5.0}]})
+    assert not batch.batch_supported(cfg)
+    with pytest.raises(config.ConfigError, match="moving_obstacles"):
+        batch.run_batch(cfg, [1])
