@@ -22,8 +22,8 @@ sizes, so browsers and common players open them.
 from __future__ import annotations
 
 import functools
-import io
 import math
+import numbers
 import os
 import re
 import shutil
@@ -46,7 +46,7 @@ from obstacles import make_patches, split_vertices
 
 VIDEO_FORMATS = (".mp4", ".gif")
 SNAPSHOT_FORMATS = (".png",)
-DEFAULT_SPEED = 6.0          # [simulated s per video s]: a default run (~150 s) -> ~25 s of video
+DEFAULT_SPEED = 6.0          # [simulated s per video s]: a default run (80-150 s) -> 13-25 s
 DEFAULT_FPS = 25             # [frames per video s]
 DEFAULT_SIZE = (800, 800)    # [px] width, height; made even for H.264
 DPI = 100                    # [px per inch] only relates figure inches to pixels
@@ -106,12 +106,13 @@ def check_snapshot(path: str) -> None:
 
 
 def _has_h264_encoder(exe: str) -> bool:
+    """Whether ``exe`` lists a software H.264 encoder (hardware ones often fail)."""
     try:
         out = subprocess.run([exe, "-hide_banner", "-encoders"], capture_output=True,
                              text=True, timeout=20).stdout
     except (OSError, subprocess.SubprocessError):
         return False
-    return re.search(r"^\s*V\S*\s+\S+.*H\.264", out, re.MULTILINE) is not None
+    return re.search(r"^\s*V\S*\s+(libx264|libopenh264)\s", out, re.MULTILINE) is not None
 
 
 @functools.lru_cache(maxsize=None)
@@ -155,7 +156,7 @@ def _check_rates(output, speed, fps) -> tuple[float, int]:
         raise VideoError(f"--speed: must be a positive number of simulated seconds per "
                          f"video second, got {speed}")
     fps = DEFAULT_FPS if fps is None else fps
-    if isinstance(fps, float) and fps.is_integer():
+    if isinstance(fps, numbers.Real) and float(fps).is_integer():
         fps = int(fps)
     if not isinstance(fps, int) or fps < 1:
         raise VideoError(f"--fps: must be a positive integer, got {fps}")
@@ -189,7 +190,6 @@ class Background:
     target_tolerance : float, metres
     n_robots : int
     strategy : str
-    max_time : float, seconds, the run's time cap (NaN if unknown)
     """
 
     arena: tuple
@@ -200,7 +200,6 @@ class Background:
     target_tolerance: float
     n_robots: int
     strategy: str
-    max_time: float = math.nan
 
     @classmethod
     def from_runner(cls, runner) -> "Background":
@@ -210,7 +209,7 @@ class Background:
                    np.asarray(world.target, dtype=float),
                    np.asarray(cfg.route, dtype=float).reshape(-1, 2),
                    float(cfg.radius), float(cfg.target_tolerance), int(cfg.robots),
-                   str(cfg.strategy), runner.max_steps * cfg.dt)
+                   str(cfg.strategy))
 
     @classmethod
     def from_trajectory(cls, traj: dict) -> "Background":
@@ -285,7 +284,7 @@ class Scene:
             ax.add_patch(patch)
         handles = [Line2D([], [], linestyle="none", marker="o", markersize=7,
                           markerfacecolor=ROBOT_COLOUR, markeredgecolor=ROBOT_EDGE,
-                          label="robot"),
+                          label=f"robot (r = {bg.radius:g} m, to scale)"),
                    Patch(facecolor="blue", alpha=0.85, label="obstacle")]
         if bg.strategy in ROUTE_STRATEGIES and len(bg.route):
             path = np.vstack([bg.route, bg.target])

@@ -279,3 +279,38 @@ def test_cli_writes_a_gif(tmp_path):
     with Image.open(tmp_path / "tmp" / "x.gif") as gif:
         assert gif.format == "GIF" and gif.n_frames == EXPECTED_FRAMES
     assert os.listdir(tmp_path / "tmp") == ["x.gif"]
+
+
+def test_ffmpeg_failure_is_one_error_and_leaves_no_file(tmp_path, monkeypatch):
+    fake = tmp_path / "bin" / "ffmpeg"
+    fake.parent.mkdir()
+    fake.write_text("#!/bin/sh\necho 'fake encoder failure' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setattr(render, "find_ffmpeg", lambda: str(fake))
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    runner = fs.Runner(small_cfg(), record=False)
+    with pytest.raises(render.VideoError, match="ffmpeg failed: fake encoder failure"):
+        render.render_run(runner, str(out_dir / "x.mp4"), speed=SPEED, fps=FPS, quiet=True,
+                          snapshot=None, snapshot_at=None)
+    assert os.listdir(out_dir) == []
+
+
+@pytest.mark.parametrize("encoders, chosen", [
+    (" V....D libx264              libx264 H.264 / AVC (codec h264)", "system"),
+    (" V....D mpeg4                MPEG-4 part 2", "imageio"),
+])
+def test_system_ffmpeg_is_used_only_if_it_encodes_h264(tmp_path, monkeypatch, encoders,
+                                                       chosen):
+    import imageio_ffmpeg
+
+    fake = tmp_path / "ffmpeg"
+    fake.write_text(f"#!/bin/sh\necho 'Encoders:'\necho '{encoders}'\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{tmp_path}{os.pathsep}{os.environ.get('PATH', '')}")
+    render.find_ffmpeg.cache_clear()
+    try:
+        exe = render.find_ffmpeg()
+    finally:
+        render.find_ffmpeg.cache_clear()
+    assert exe == (str(fake) if chosen == "system" else imageio_ffmpeg.get_ffmpeg_exe())
