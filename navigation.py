@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import warnings
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -53,6 +54,10 @@ from obstacles import ObstacleSet, point_segment_distance, wall_clearance
 
 class NavigationError(ConfigError):
     """A strategy cannot be built for this scenario (unknown name, unreachable target)."""
+
+
+class StallWarning(RuntimeWarning):
+    """Robots following the potential field keep stalling: a local minimum they cannot leave."""
 
 
 # --------------------------------------------------------------------------------------
@@ -303,9 +308,15 @@ def grid_search(free: np.ndarray, start, goal, resolution: float = 1.0,
     closed = bytearray(size)
     s, t = sr * cols + sc, gr * cols + gc
     astar = heuristic == "octile"
+    if astar:
+        dr = np.abs(np.arange(rows) - gr)[:, None]
+        dc = np.abs(np.arange(cols) - gc)[None, :]
+        h = (resolution * ((dr + dc) + (_SQRT2 - 2.0) * np.minimum(dr, dc))).ravel().tolist()
     g[s] = 0.0
-    h0 = resolution * octile(sr - gr, sc - gc) if astar else 0.0
+    h0 = h[s] if astar else 0.0
     # Entries (f, -g, node): among equal f, prefer the deeper node (fewer expansions).
+    # A*'s f is rounded to 1e-9 m so that equally long paths tie exactly despite
+    # floating-point sums; that can change the returned cost by < 1e-9 m only.
     heap = [(h0, -0.0, s)]
     expanded = 0
     while heap:
@@ -331,7 +342,7 @@ def grid_search(free: np.ndarray, start, goal, resolution: float = 1.0,
             if gv < g[v]:
                 g[v] = gv
                 parent[v] = u
-                f = gv + resolution * octile(rr - gr, cc - gc) if astar else gv
+                f = round(gv + h[v], 9) if astar else gv
                 heapq.heappush(heap, (f, -gv, v))
     if not closed[t]:
         return SearchResult(np.zeros((0, 2), dtype=np.int64), math.inf, expanded)
@@ -655,7 +666,9 @@ class PotentialFieldStrategy:
     direction away from the nearest boundary, ``escape_distance x (1 + escapes)``
     away (cut short before the inflated obstacles), then follows the field
     again. Robots within ``jam radius`` of the target (where a packed flock of
-    n must wait its turn) never count as stalled.
+    n must wait its turn) never count as stalled. Stalls are counted per robot in
+    :class:`FieldState` and a :class:`StallWarning` is issued when one robot
+    has stalled ``warn_after`` times, so a run never hangs in a minimum silently.
 
     Random draws come from a counter-based generator (SplitMix64) keyed by
     ``seed`` and robot index and carried in :class:`FieldState`, so
@@ -677,6 +690,7 @@ class PotentialFieldStrategy:
     jam_spacing: float              # [m] spacing of a packed flock (avoidance distance)
     target_region_radius: float     # [m]
     seed: int
+    warn_after: int = 3             # escapes of one robot before a StallWarning
     name: str = "potential_field"
 
     @classmethod
@@ -803,6 +817,11 @@ class PotentialFieldStrategy:
             left[stalled] = self.stall_time + 2.0 * distance / self.max_speed
             since = np.where(stalled, 0.0, since)
             escapes = escapes + stalled
+            if (escapes[stalled] == self.warn_after).any():
+                # Constant text, so the warnings filter shows it once, not per robot.
+                warnings.warn(f"potential_field: robots keep stalling (one has escaped "
+                              f"{self.warn_after} times); the field may have a local minimum "
+                              f"that its escapes cannot leave", StallWarning, stacklevel=2)
         attractor = np.where((left > 0)[:, None], subgoal, field_goal)
         return attractor, FieldState(best, since, left, subgoal, escapes, key)
 
