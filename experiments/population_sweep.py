@@ -13,7 +13,26 @@ per run::
 The output folder gets results.csv (one row per run, appended as runs finish),
 summary.csv (one row per population), boxplot.png, fit.json and meta.json.
 Rerunning the same command resumes; Ctrl-C stops and keeps what finished.
-``experiments/plot_sweep.py DIR`` redraws the plots from a folder.
+Rerunning with more --runs or more populations extends the folder; summary,
+plot and fit cover every run in it. ``experiments/plot_sweep.py DIR`` redraws
+the plots from a folder.
+
+On a Dask cluster (``pip install -e '.[dask]'``), the same runs, the same rows::
+
+    python experiments/population_sweep.py --dask local --workers 4 --out results/paper
+    dask scheduler                                   # prints tcp://HOST:8786
+    PYTHONPATH=/path/to/repo dask worker tcp://HOST:8786 --nworkers 8 --nthreads 1
+    python experiments/population_sweep.py --dask tcp://HOST:8786 --out results/paper
+
+Workers must import this repository's modules (same checkout on PYTHONPATH, or
+``pip install -e .`` there). On SLURM, dask-jobqueue starts the workers as jobs;
+keep the Python session that owns the cluster open while the sweep runs::
+
+    from dask_jobqueue import SLURMCluster
+    cluster = SLURMCluster(cores=1, processes=1, memory="2GB", walltime="02:00:00",
+                           job_script_prologue=["export PYTHONPATH=/path/to/repo"])
+    cluster.scale(jobs=50)
+    print(cluster.scheduler_address)                 # give it to --dask
 """
 
 from __future__ import annotations

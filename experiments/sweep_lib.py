@@ -820,6 +820,21 @@ def pool_results(tasks, workers: int, retries: int = 2):
                 _stop_pool(executor, kill)
 
 
+@contextlib.contextmanager
+def _sigint_ignored():
+    """Ignore SIGINT inside the block (main thread only), then restore the handler."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def require_dask() -> None:
     """Raise a SweepError saying how to install Dask if it is missing."""
     try:
@@ -843,9 +858,13 @@ def dask_results(tasks, address: str, workers: int, retries: int = 2):
     with one_blas_thread_env():
         try:
             if address == "local":
-                cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                       processes=True, dashboard_address=None,
-                                       silence_logs=logging.ERROR)
+                # Worker processes started while SIGINT is ignored keep ignoring it:
+                # Ctrl-C reaches the whole process group, and only this process
+                # should act on it (by closing the cluster).
+                with _sigint_ignored():
+                    cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                           processes=True, dashboard_address=None,
+                                           silence_logs=logging.ERROR)
                 client = Client(cluster)
             else:
                 client = Client(address, timeout="20s")
