@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist, squareform
 
 from obstacles import ObstacleSet
@@ -55,6 +56,108 @@ class Neighbourhood:
     def dist_to(self, index: np.ndarray) -> np.ndarray:
         """Distance from each robot i to robot ``index[i]``, (n,) metres."""
         return np.take_along_axis(self.dist, index[..., None], axis=-1)[..., 0]
+
+    def neighbour_sum(self, values: np.ndarray) -> np.ndarray:
+        """sum_j neighbours_ij values_j for values (n, 2): (n, 2)."""
+        return self.neighbours @ values
+
+    def close_push(self, radius: float, avoidance_distance: float) -> np.ndarray:
+        """sum over close j of strength_ij * unit(p_i - p_j), strength linear from 0 at
+        the avoidance distance to 1 at contact: (n, 2)."""
+        span = avoidance_distance - 2.0 * radius
+        push = self.close & (self.dist > 0)
+        # weight_ij = strength_ij / d_ij, so sum_j weight_ij (p_i - p_j) sums unit pushes.
+        weight = np.zeros_like(self.dist)
+        d = self.dist[push]
+        weight[push] = (avoidance_distance - d) / (span * d)
+        return weight.sum(axis=-1)[..., None] * self.pos - weight @ self.pos
+
+
+@dataclass(frozen=True)
+class SparseNeighbourhood:
+    """The same neighbourhood as :class:`Neighbourhood`, as a list of pairs.
+
+    For big swarms, where an (n, n) matrix would not fit or pay: pairs within
+    sensing range come from a ``scipy.spatial.cKDTree``. One run only, (n, 2).
+
+    Attributes
+    ----------
+    pos : (n, 2) float, metres
+    i, j : (P,) int, every ordered pair of distinct robots within sensing range
+    d : (P,) float, metres, their distances
+    count : (n,) float, number of neighbours of each robot
+    nearest : (n,) int, each robot's nearest other robot within sensing range
+        (itself when it has none)
+    nearest_dist : (n,) float, metres, the distance to it (inf when it has none)
+    """
+
+    pos: np.ndarray
+    i: np.ndarray
+    j: np.ndarray
+    d: np.ndarray
+    count: np.ndarray
+    nearest: np.ndarray
+    nearest_dist: np.ndarray
+    avoidance_distance: float
+
+    def offsets_to(self, index: np.ndarray) -> np.ndarray:
+        return self.pos[index] - self.pos
+
+    def dist_to(self, index: np.ndarray) -> np.ndarray:
+        if index is self.nearest:
+            return self.nearest_dist
+        return _norm(self.pos[index] - self.pos)
+
+    def neighbour_sum(self, values: np.ndarray) -> np.ndarray:
+        return _scatter_add(self.i, values[self.j], len(self.pos))
+
+    def close_push(self, radius: float, avoidance_distance: float) -> np.ndarray:
+        span = avoidance_distance - 2.0 * radius
+        close = (self.d < avoidance_distance) & (self.d > 0)
+        i, j, d = self.i[close], self.j[close], self.d[close]
+        weight = (avoidance_distance - d) / (span * d)
+        terms = weight[:, None] * (self.pos[i] - self.pos[j])
+        return _scatter_add(i, terms, len(self.pos))
+
+
+def _scatter_add(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """out[k] = sum of values[p] over p with index[p] == k, for values (P, 2): (n, 2)."""
+    out = np.empty((n, 2))
+    out[:, 0] = np.bincount(index, values[:, 0], minlength=n)
+    out[:, 1] = np.bincount(index, values[:, 1], minlength=n)
+    return out
+
+
+def sparse_neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: float,
+                         tree=None) -> SparseNeighbourhood:
+    """:func:`neighbourhood` from a k-d tree: memory O(pairs), not O(n^2).
+
+    ``tree`` may pass a ``cKDTree`` already built on ``pos``.
+    """
+    n = len(pos)
+    if tree is None:
+        tree = cKDTree(pos)
+    pairs = tree.query_pairs(sensing_range, output_type="ndarray")
+    a, b = pairs[:, 0], pairs[:, 1]
+    dx = pos[a, 0] - pos[b, 0]
+    dy = pos[a, 1] - pos[b, 1]
+    d = np.sqrt(dx * dx + dy * dy)
+    keep = d <= sensing_range
+    a, b, d = a[keep], b[keep], d[keep]
+    i = np.concatenate([a, b])
+    j = np.concatenate([b, a])
+    dd = np.concatenate([d, d])
+    count = np.bincount(i, minlength=n).astype(float)
+    # Nearest robot from the pairs: only robots within sensing range can be a
+    # threat; a robot with none keeps itself (zero offset) and distance inf.
+    nearest_dist = np.full(n, np.inf)
+    np.minimum.at(nearest_dist, i, dd)
+    tie = dd == nearest_dist[i]
+    nearest = np.full(n, n, dtype=np.int64)
+    np.minimum.at(nearest, i[tie], j[tie])          # lowest index on ties, as argmin
+    alone = nearest == n
+    nearest[alone] = np.arange(n)[alone]
+    return SparseNeighbourhood(pos, i, j, dd, count, nearest, nearest_dist, avoidance_distance)
 
 
 def pair_distances(pos: np.ndarray) -> np.ndarray:
@@ -182,7 +285,7 @@ def aggregation_velocity(nb: Neighbourhood, avoidance_distance: float) -> np.nda
     """
     # sum_j a_ij (p_j - p_i) = A @ p - deg * p, with no (n, n, 2) offsets array.
     count = nb.count[..., None]
-    total = nb.neighbours @ nb.pos - count * nb.pos
+    total = nb.neighbour_sum(nb.pos) - count * nb.pos
     centroid = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
     strength = np.clip(_norm(centroid) / avoidance_distance, 0.0, 1.0)
     return _unit(centroid) * strength[..., None]
@@ -195,19 +298,13 @@ def dispersion_velocity(nb: Neighbourhood, radius: float, avoidance_distance: fl
     distance to 1 at contact (centre distance 2 x radius); pushes add up.
     Coincident robots give no direction here; safe wandering separates them.
     """
-    span = avoidance_distance - 2.0 * radius
-    push = nb.close & (nb.dist > 0)
-    # weight_ij = strength_ij / d_ij, so sum_j weight_ij (p_i - p_j) sums unit pushes.
-    weight = np.zeros_like(nb.dist)
-    d = nb.dist[push]
-    weight[push] = (avoidance_distance - d) / (span * d)
-    return weight.sum(axis=-1)[..., None] * nb.pos - weight @ nb.pos
+    return nb.close_push(radius, avoidance_distance)
 
 
 def following_velocity(nb: Neighbourhood, vel: np.ndarray, max_speed: float) -> np.ndarray:
     """Mean velocity of the neighbours within sensing range, in units of max speed, (n, 2)."""
     count = nb.count[..., None]
-    total = nb.neighbours @ vel
+    total = nb.neighbour_sum(vel)
     mean = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
     return mean / max_speed
 

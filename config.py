@@ -130,12 +130,18 @@ TARGET_REGION_RADIUS = 1.5                    # [m] the target region for "fract
 # Recording: keep every RECORD_EVERY-th step in the trajectory.
 RECORD_EVERY = 1
 
+# Neighbourhoods: "dense" (pdist + squareform, an n x n matrix), "sparse" (pairs
+# within sensing range from a k-d tree), or "auto": sparse above SPARSE_ABOVE robots.
+NEIGHBOURHOOD = "auto"
+SPARSE_ABOVE = 1000
+
 
 # --------------------------------------------------------------------------------------
 # The frozen config
 # --------------------------------------------------------------------------------------
 SPEED_MODES = ("constant", "random")
 COMPLETIONS = ("centroid", "first", "fraction", "all")
+NEIGHBOURHOODS = ("auto", "dense", "sparse")
 
 
 @dataclass(frozen=True)
@@ -181,6 +187,8 @@ class Config:
     completion_fraction: float
     target_region_radius: float
     record_every: int
+    neighbourhood: str
+    sparse_above: int
     extras: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     def to_dict(self) -> dict:
@@ -206,7 +214,7 @@ def _plain(value):
 _FIELD_NAMES = [f.name for f in dataclasses.fields(Config) if f.name != "extras"]
 
 # Expected kind of each field, used to check overrides.
-_INT_FIELDS = {"robots", "seed", "record_every"}
+_INT_FIELDS = {"robots", "seed", "record_every", "sparse_above"}
 _FLOAT_FIELDS = {
     "radius", "max_speed", "sensing_range", "avoidance_distance", "target_tolerance",
     "dt", "max_time", "speed_multiplier", "speed_multiplier_min",
@@ -215,7 +223,7 @@ _FLOAT_FIELDS = {
     "completion_fraction", "target_region_radius", "grid_resolution", "planner_margin",
     "pf_influence", "pf_repulsion_gain", "pf_stall_time",
 }
-_STR_FIELDS = {"robot_profile", "speed_mode", "strategy", "completion"}
+_STR_FIELDS = {"robot_profile", "speed_mode", "strategy", "completion", "neighbourhood"}
 _POINT_FIELDS = {"target"}
 _BOX_FIELDS = {"arena", "start_region"}
 _POINTS_FIELDS = {"route"}
@@ -227,7 +235,7 @@ _POSITIVE = {
     "grid_resolution", "pf_influence", "pf_stall_time",
 }
 _NON_NEGATIVE = {
-    "seed", "speed_multiplier_min", "weight_safe_wandering", "weight_following",
+    "seed", "speed_multiplier_min", "sparse_above", "weight_safe_wandering", "weight_following",
     "weight_aggregation", "weight_dispersion", "weight_homing", "planner_margin",
     "pf_repulsion_gain",
 }
@@ -239,6 +247,44 @@ _EXTRA_FIELDS: set[str] = set()
 def register_extra(name: str) -> None:
     """Let another module accept an extra config key (lower case) in ``extras``."""
     _EXTRA_FIELDS.add(name.lower())
+
+
+def scaled_overrides(robots: int, density: float = 1.0) -> dict:
+    """Overrides for the default scenario grown to start ``robots`` at ``density``.
+
+    Everything (arena, obstacles, start region, route, target) scales by one
+    factor, chosen so that the start region holds ``density`` robots per square
+    metre (never smaller than the default 10 m arena), so a big swarm has room
+    and meets the same layout. With the default start region (12.8 m^2 of the
+    100 m^2 arena), 10,000 robots at 1 per m^2 get a 280 m x 280 m arena.
+    Use: ``load_config(overrides=scaled_overrides(10000))``.
+    """
+    if robots < 1 or not density > 0:
+        raise ConfigError(f"scaled_overrides: need robots >= 1 and density > 0, "
+                          f"got {robots}, {density}")
+    xmin, xmax, ymin, ymax = ARENA
+    sx0, sx1, sy0, sy1 = START_REGION
+    start_area = (sx1 - sx0) * (sy1 - sy0)
+    k = max(1.0, math.sqrt(robots / (density * start_area)))
+    side = (xmax - xmin) * k
+
+    def sx(x):
+        return xmin + (x - xmin) * k
+
+    def sy(y):
+        return ymin + (y - ymin) * k
+
+    obstacles = []
+    for ob in _obstacles(OBSTACLES, "OBSTACLES"):
+        obstacles.append([[sx(x), sy(y)] for x, y in ob])
+    return {
+        "robots": robots,
+        "arena": [xmin, xmin + side, ymin, ymin + side],
+        "obstacles": obstacles,
+        "start_region": [sx(sx0), sx(sx1), sy(sy0), sy(sy1)],
+        "route": [[sx(x), sy(y)] for x, y in ROUTE],
+        "target": [sx(TARGET[0]), sy(TARGET[1])],
+    }
 
 
 def default_config() -> Config:
@@ -393,6 +439,9 @@ def validate(cfg: Config, where: str = "config") -> None:
     if cfg.completion not in COMPLETIONS:
         raise ConfigError(f"{where}: completion: unknown rule {cfg.completion!r}; "
                           f"choose one of {', '.join(COMPLETIONS)}")
+    if cfg.neighbourhood not in NEIGHBOURHOODS:
+        raise ConfigError(f"{where}: neighbourhood: unknown kind {cfg.neighbourhood!r}; "
+                          f"choose one of {', '.join(NEIGHBOURHOODS)}")
     if cfg.speed_multiplier > 1:
         raise ConfigError(f"{where}: speed_multiplier: must be in (0, 1], "
                           f"got {cfg.speed_multiplier}")

@@ -29,7 +29,10 @@ import numpy as np
 from scipy.spatial.distance import pdist
 
 import config as config_module
-from behaviors import Neighbourhood, Surroundings, flocking_velocity, neighbourhood, surroundings
+from scipy.spatial import cKDTree
+
+from behaviors import (Surroundings, flocking_velocity, neighbourhood, sparse_neighbourhood,
+                       surroundings)
 from config import Config, ConfigError
 from navigation import make_strategy, strategy_names, STRATEGY_HELP
 from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clearance
@@ -67,7 +70,8 @@ class State:
     vel : (n, 2) float, m/s (the velocity of the last move)
     nav : per-robot navigation state of the strategy, (n,) int for route strategies
     speeds : (n,) float, m/s, each robot's cruising speed (multiplier x max speed)
-    pair_dist : (n (n - 1) / 2,) float, metres, condensed ``pdist(pos)``
+    pair_dist : (n (n - 1) / 2,) float, metres, condensed ``pdist(pos)``; on the
+        sparse path (big swarms) the ``cKDTree`` of ``pos`` instead
     env : behaviors.Surroundings of ``pos`` (walls and obstacles as sensed)
     obstacles : obstacles.ObstacleSet where the obstacles are now (``world.obstacles``
         unless some move)
@@ -129,6 +133,8 @@ def place_robots(cfg: Config, world: World, rng: np.random.Generator) -> np.ndar
     and kept when they clear walls, obstacles and every robot already placed.
     """
     n = cfg.robots
+    if n > LATTICE_ABOVE:
+        return _place_on_lattice(cfg, world, rng)
     r = cfg.radius
     sx0, sx1, sy0, sy1 = cfg.start_region
     placed = np.empty((n, 2))
@@ -155,6 +161,41 @@ def place_robots(cfg: Config, world: World, rng: np.random.Generator) -> np.ndar
     return placed
 
 
+LATTICE_ABOVE = 2000
+
+
+def _place_on_lattice(cfg: Config, world: World, rng: np.random.Generator) -> np.ndarray:
+    """Big swarms: random free sites of a jittered square lattice, (n, 2) metres.
+
+    Sites are 2 x radius + 2 x jitter apart, so jittered robots never overlap; the
+    robots take a random subset of the free sites. O(n), where random sequential
+    addition is O(n^2).
+    """
+    n, r = cfg.robots, cfg.radius
+    sx0, sx1, sy0, sy1 = cfg.start_region
+    free_area = (sx1 - sx0) * (sy1 - sy0)
+    # Spacing that leaves some spare sites, never below 2.2 radii.
+    spacing = max(2.2 * r, math.sqrt(free_area / (1.3 * n)))
+    jitter = 0.5 * (spacing - 2.0 * r)
+    xs = np.arange(sx0 + r + jitter, sx1 - r - jitter + 1e-12, spacing)
+    ys = np.arange(sy0 + r + jitter, sy1 - r - jitter + 1e-12, spacing)
+    sites = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+    sites = sites[_clearances(sites, world, r + jitter) >= 0.0]
+    if len(sites) < n:
+        raise SimulationError(f"robots: could only place {len(sites)} of {n} robots without "
+                              f"overlap in the start region {cfg.start_region}; enlarge "
+                              f"start_region or use fewer robots")
+    chosen = sites[rng.choice(len(sites), size=n, replace=False)]
+    return chosen + rng.uniform(-jitter, jitter, size=(n, 2))
+
+
+def uses_sparse(cfg: Config) -> bool:
+    """Whether runs of ``cfg`` use the k-d tree neighbourhood instead of n x n matrices."""
+    if cfg.neighbourhood == "auto":
+        return cfg.robots > cfg.sparse_above
+    return cfg.neighbourhood == "sparse"
+
+
 def init_state(cfg: Config, world: World, rng: np.random.Generator) -> State:
     """Initial positions and velocities, random within the configured ranges."""
     pos = place_robots(cfg, world, rng)
@@ -167,9 +208,13 @@ def init_state(cfg: Config, world: World, rng: np.random.Generator) -> State:
     heading = rng.uniform(0.0, 2.0 * np.pi, n)
     vel = np.column_stack([np.cos(heading), np.sin(heading)]) * (speeds * rng.random(n))[:, None]
     nav = world.strategy.init(pos)
-    pair_dist = pdist(pos)
     env = surroundings(pos, world.obstacles, world.arena)
-    sep = float(pair_dist.min()) if n > 1 else math.inf
+    if uses_sparse(cfg):
+        pair_dist = cKDTree(pos)
+        sep = float(pair_dist.query(pos, k=2)[0][:, 1].min()) if n > 1 else math.inf
+    else:
+        pair_dist = pdist(pos)
+        sep = float(pair_dist.min()) if n > 1 else math.inf
     clear = float(env.clearance(cfg.radius).min())
     obstacle_vel = np.zeros((len(world.obstacles), 2))
     for m in cfg.moving_obstacles:
@@ -221,18 +266,68 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
         scale[bad] = np.where(scale[bad] == 1.0, 0.5, 0.0)
 
 
+def safe_move_sparse(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius: float,
+                     obstacles: ObstacleSet | None = None):
+    """:func:`safe_move` for big swarms: close pairs from a k-d tree, not pdist.
+
+    Returns new positions, the ``cKDTree`` of them (reused by the next step's
+    neighbourhood), the Surroundings, and the smallest centre distance.
+    """
+    n = len(pos)
+    scale = None
+    diameter = 2.0 * radius
+    move = vel * dt
+    obstacles = world.obstacles if obstacles is None else obstacles
+    # Pairs a little beyond contact, so the smallest separation comes for free.
+    probe = 2.0 * diameter
+    while True:
+        new = pos + move if scale is None else pos + scale[:, None] * move
+        env = surroundings(new, obstacles, world.arena)
+        tree = cKDTree(new)
+        bad = env.boundary_dist < radius
+        pairs = tree.query_pairs(probe, output_type="ndarray")
+        a, b = pairs[:, 0], pairs[:, 1]
+        dx = new[a, 0] - new[b, 0]
+        dy = new[a, 1] - new[b, 1]
+        d = np.sqrt(dx * dx + dy * dy)
+        hit = d < diameter
+        bad[a[hit]] = True
+        bad[b[hit]] = True
+        if scale is None:
+            scale = np.ones(n)
+        bad &= scale > 0.0
+        if not bad.any():
+            if len(d):
+                sep = float(d.min())
+            else:
+                sep = float(tree.query(new, k=2)[0][:, 1].min()) if n > 1 else math.inf
+            return new, tree, env, sep
+        scale[bad] = np.where(scale[bad] == 1.0, 0.5, 0.0)
+
+
 def step(state: State, cfg: Config, world: World, rng: np.random.Generator) -> State:
     """Advance the swarm by one time step ``cfg.dt``: ``step(state) -> state``."""
     obstacles, obstacle_vel = state.obstacles, state.obstacle_vel
     if cfg.moving_obstacles:
         obstacles, obstacle_vel = move_obstacles(state, cfg, world, rng)
     attractor, nav = world.strategy.attractors(state.pos, state.nav)
-    nb = neighbourhood(state.pos, cfg.sensing_range, cfg.avoidance_distance, state.pair_dist)
+    sparse = isinstance(state.pair_dist, cKDTree)
+    if sparse:
+        nb = sparse_neighbourhood(state.pos, cfg.sensing_range, cfg.avoidance_distance,
+                                  state.pair_dist)
+    else:
+        nb = neighbourhood(state.pos, cfg.sensing_range, cfg.avoidance_distance,
+                           state.pair_dist)
     desired = flocking_velocity(state.vel, attractor, state.speeds, nb, state.env, cfg, rng)
-    new, pair_dist, env = safe_move(state.pos, desired, cfg.dt, world, cfg.radius, obstacles)
+    if sparse:
+        new, pair_dist, env, sep = safe_move_sparse(state.pos, desired, cfg.dt, world,
+                                                    cfg.radius, obstacles)
+    else:
+        new, pair_dist, env = safe_move(state.pos, desired, cfg.dt, world, cfg.radius,
+                                        obstacles)
+        sep = float(pair_dist.min()) if len(new) > 1 else math.inf
     vel = (new - state.pos) / cfg.dt
     steps = state.steps + 1
-    sep = float(pair_dist.min()) if len(new) > 1 else math.inf
     clear = float(env.boundary_dist.min()) - cfg.radius
     return State(steps * cfg.dt, steps, new, vel, nav, state.speeds, pair_dist, env, sep, clear,
                  obstacles, obstacle_vel)
