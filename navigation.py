@@ -45,6 +45,7 @@ import heapq
 import math
 import warnings
 from dataclasses import dataclass, fields
+from typing import ClassVar
 
 import numpy as np
 
@@ -87,6 +88,9 @@ class RouteStrategy:
     reach: float
     sensing_range: float
     decay: float
+    # Each robot's attractor depends on that robot alone, so the robots of several
+    # replicates may be stacked into one call.
+    robots_independent: ClassVar[bool] = True
 
     @property
     def spacing(self) -> np.ndarray:
@@ -580,6 +584,7 @@ class PlannedRouteStrategy:
     plan: Plan
     points: np.ndarray
     visible: np.ndarray
+    robots_independent: ClassVar[bool] = True
 
     @classmethod
     def from_plan(cls, plan: Plan) -> "PlannedRouteStrategy":
@@ -671,8 +676,8 @@ class PotentialFieldStrategy:
     has stalled ``warn_after`` times, so a run never hangs in a minimum silently.
 
     Random draws come from a counter-based generator (SplitMix64) keyed by
-    ``seed`` and robot index and carried in :class:`FieldState`, so
-    ``attractors`` stays a pure function and runs are reproducible.
+    ``seed`` and each robot's start position and carried in :class:`FieldState`,
+    so ``attractors`` stays a pure function and runs are reproducible.
     """
 
     target: np.ndarray              # (2,) metres
@@ -692,6 +697,8 @@ class PotentialFieldStrategy:
     seed: int
     warn_after: int = 3             # escapes of one robot before a StallWarning
     name: str = "potential_field"
+    # The jam radius depends on the population, so replicates must not be stacked.
+    robots_independent: ClassVar[bool] = False
 
     @classmethod
     def from_config(cls, cfg, obstacles: ObstacleSet) -> "PotentialFieldStrategy":
@@ -702,11 +709,15 @@ class PotentialFieldStrategy:
                    cfg.target_region_radius, int(cfg.seed))
 
     def init(self, pos: np.ndarray) -> FieldState:
+        """Fresh per-robot state; each robot's random key comes from its start position
+        (so replicates differ, and permuting robots permutes their draws) and the seed."""
         n = len(pos)
         dist = np.linalg.norm(self.target - pos, axis=1)
-        key = (_U64(self.seed % 2 ** 64) * _U64(0x9E3779B97F4A7C15 % 2 ** 63)
-               + np.arange(n, dtype=np.uint64)) if n else np.zeros(0, dtype=np.uint64)
-        key, _ = _splitmix64(np.asarray(key, dtype=np.uint64))
+        bits = np.ascontiguousarray(pos, dtype=np.float64).view(np.uint64).reshape(n, 2)
+        with np.errstate(over="ignore"):
+            key = bits[:, 0] ^ (bits[:, 1] * _U64(0x9E3779B97F4A7C15)) ^ _U64(self.seed % 2 ** 64)
+        key, _ = _splitmix64(key)
+        key, _ = _splitmix64(key)
         return FieldState(dist, np.zeros(n), np.zeros(n), pos.astype(float).copy(),
                           np.zeros(n, dtype=np.int64), key)
 
@@ -913,7 +924,7 @@ def plot_scenario(cfg, path, plan: Plan | None = None, title: str | None = None)
     from obstacles import make_patches
 
     xmin, xmax, ymin, ymax = cfg.arena
-    fig, ax = plt.subplots(figsize=(3.2, 3.2 * (ymax - ymin) / (xmax - xmin)), dpi=100)
+    fig, ax = plt.subplots(figsize=(3.2, 3.2 * (ymax - ymin) / (xmax - xmin) + 0.5), dpi=100)
     if plan is not None:
         blocked = np.ma.masked_where(plan.grid.free, np.ones(plan.grid.shape))
         ax.imshow(blocked, origin="lower", extent=(xmin, xmax, ymin, ymax), cmap="Greys",
@@ -922,14 +933,15 @@ def plot_scenario(cfg, path, plan: Plan | None = None, title: str | None = None)
         ax.add_patch(patch)
     sx0, sx1, sy0, sy1 = cfg.start_region
     ax.add_patch(Rectangle((sx0, sy0), sx1 - sx0, sy1 - sy0, fill=False, edgecolor="red",
-                           linestyle="--", linewidth=1))
+                           linestyle="--", linewidth=1, label="start region"))
     route = np.array(list(cfg.route) + [cfg.target]).reshape(-1, 2)
     ax.plot(route[:, 0], route[:, 1], ":o", color="0.4", markersize=3, linewidth=1,
             label="route (waypoints, reactive)")
     if plan is not None:
         ax.plot(plan.waypoints[:, 0], plan.waypoints[:, 1], "-o", color="darkorange",
-                markersize=3, linewidth=1.5, label=f"{plan.algorithm} plan")
-    ax.plot(*cfg.target, marker="*", color="green", markersize=12, linestyle="none")
+                markersize=3, linewidth=1.5, label=f"{plan.algorithm} plan (grey: inflated)")
+    ax.plot(*cfg.target, marker="*", color="green", markersize=12, linestyle="none",
+            label="target")
     ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, fill=False,
                            edgecolor="black", linewidth=2))
     ax.set_xlim(xmin - 0.1, xmax + 0.1)
@@ -939,8 +951,9 @@ def plot_scenario(cfg, path, plan: Plan | None = None, title: str | None = None)
     ax.grid(True, linewidth=0.3)
     if title:
         ax.set_title(title, fontsize=8)
-    ax.legend(loc="lower left", fontsize=5, framealpha=0.8)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=6,
+               frameon=False)
     fig.savefig(path)
     plt.close(fig)
 

@@ -291,6 +291,25 @@ def test_robots_crowding_the_target_never_count_as_stalled():
     assert nav.escapes.sum() == 0
 
 
+@pytest.mark.parametrize("strategy", ["potential_field", "dijkstra", "astar"])
+def test_permuting_robots_permutes_attractors_and_state(strategy):
+    cfg = scenario("cluttered", strategy=strategy, robots=12)
+    world = fs.make_world(cfg)
+    state = fs.init_state(cfg, world, np.random.default_rng(3))
+    perm = np.random.default_rng(4).permutation(cfg.robots)
+    pos, nav = state.pos, world.strategy.init(state.pos)
+    pos_p, nav_p = pos[perm], world.strategy.init(pos[perm])
+    for _ in range(int(1.5 * cfg.pf_stall_time / cfg.dt)):   # long enough for escapes
+        a, nav = world.strategy.attractors(pos, nav)
+        a_p, nav_p = world.strategy.attractors(pos_p, nav_p)
+    np.testing.assert_array_equal(a_p, a[perm])
+    if strategy == "potential_field":
+        assert nav.escapes.sum() > 0                # robots that never move all stall
+        np.testing.assert_array_equal(nav_p.subgoal, nav[perm].subgoal)
+    else:
+        np.testing.assert_array_equal(nav_p, nav[perm])
+
+
 # --------------------------------------------------------------------------------------
 # Choosing a strategy
 # --------------------------------------------------------------------------------------
