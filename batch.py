@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -43,6 +44,16 @@ def _stack_env(envs) -> Surroundings:
 def _take_env(env: Surroundings, keep: np.ndarray) -> Surroundings:
     return Surroundings(env.walls[keep], env.obstacle_dist[keep], env.obstacle_normal[keep],
                         env.boundary_dist[keep], env.boundary_normal[keep])
+
+
+class RunView(NamedTuple):
+    """One run of a batch at one step, as ``on_step`` callbacks see it."""
+
+    t: float
+    steps: int
+    pos: np.ndarray
+    vel: np.ndarray
+    min_clearance: float
 
 
 def safe_move_batch(pos: np.ndarray, vel: np.ndarray, dt: float, world, radius: float):
@@ -81,10 +92,14 @@ class BatchRunner:
         Keep each run's trajectory (every ``record_every`` steps and the last state).
     max_time : float, optional
         Simulated-time cap in seconds (default ``cfg.max_time``).
+    on_step : sequence of callables, optional
+        One per seed, each called after every step of its run (and once at the
+        start) with a :class:`RunView` of that run, like ``Runner``'s ``on_step``.
     """
 
     def __init__(self, cfg: Config, seeds, record: bool = False,
-                 record_every: int | None = None, max_time: float | None = None):
+                 record_every: int | None = None, max_time: float | None = None,
+                 on_step=None):
         if not batch_supported(cfg):
             raise ConfigError("moving_obstacles: the batched engine does not support moving "
                               "obstacles; run the replicates one at a time")
@@ -115,12 +130,17 @@ class BatchRunner:
         self.min_clearance = np.array([s.min_clearance for s in states])
         self.violations = np.zeros(B, dtype=np.int64)
         self.results: list[RunResult | None] = [None] * B
+        self.on_step = list(on_step) if on_step is not None else None
+        if self.on_step is not None and len(self.on_step) != B:
+            raise ValueError(f"on_step: need one callable per seed ({B}), "
+                             f"got {len(self.on_step)}")
         self._traj = [([], [], []) for _ in range(B)]
         self._check(np.array([s.min_separation for s in states]),
                     np.array([s.min_clearance for s in states]))
         if record:
             for b in range(B):
                 self._keep(b, 0.0, self.pos[b], self.vel[b])
+        self._notify(self.min_clearance.copy())
         self._retire()
 
     # ----------------------------------------------------------------------------------
@@ -145,6 +165,13 @@ class BatchRunner:
         self.violations[rows] += (speed > cfg.max_speed * (1 + 1e-9)).sum(axis=-1)
         self.min_separation[rows] = np.minimum(self.min_separation[rows], sep)
         self.min_clearance[rows] = np.minimum(self.min_clearance[rows], clear)
+
+    def _notify(self, clear: np.ndarray) -> None:
+        if self.on_step is None:
+            return
+        t = self.steps * self.cfg.dt
+        for i, run in enumerate(self.active):
+            self.on_step[run](RunView(t, self.steps, self.pos[i], self.vel[i], float(clear[i])))
 
     def _retire(self) -> None:
         """Finish runs whose completion rule holds or whose time is up; drop them."""
@@ -220,6 +247,7 @@ class BatchRunner:
             t = self.steps * cfg.dt
             for i, run in enumerate(self.active):
                 self._keep(int(run), t, self.pos[i], self.vel[i])
+        self._notify(clear)
         self._retire()
 
     def run(self) -> list:
@@ -233,6 +261,6 @@ class BatchRunner:
 
 
 def run_batch(cfg: Config, seeds, record: bool = False, record_every: int | None = None,
-              max_time: float | None = None) -> list:
+              max_time: float | None = None, on_step=None) -> list:
     """Run one replicate per seed, batched; returns a RunResult per seed, in order."""
-    return BatchRunner(cfg, seeds, record, record_every, max_time).run()
+    return BatchRunner(cfg, seeds, record, record_every, max_time, on_step).run()

@@ -65,3 +65,17 @@ def test_batch_refuses_moving_obstacles():
     assert not batch.batch_supported(cfg)
     with pytest.raises(config.ConfigError, match="moving_obstacles"):
         batch.run_batch(cfg, [1])
+
+
+def test_batch_on_step_sees_what_a_single_run_sees():
+    import metrics
+
+    cfg = config.load_config(overrides={"robots": 10, "max_time": 8.0})
+    seeds = [4, 5, 6]
+    recorders = [metrics.MetricsRecorder(cfg, every=50) for _ in seeds]
+    batch.run_batch(cfg, seeds, on_step=recorders)
+    for seed, rec in zip(seeds, recorders):
+        single = metrics.MetricsRecorder(cfg, every=50)
+        fs.run(cfg, seed=seed, record=False, on_step=single)
+        assert rec.rows == single.rows
+        assert rec.summary() == single.summary()
