@@ -25,7 +25,7 @@ run is done, ``results.csv`` is rewritten (atomically) in key order.
 
 Executors: in-process (``workers == 1``), a process pool (``spawn`` start,
 one BLAS thread per worker, restarted if a worker dies), or a Dask
-distributed cluster with task retries.
+distributed cluster (:class:`DaskCluster`) with task retries.
 """
 
 from __future__ import annotations
@@ -272,10 +272,14 @@ class Plan:
     def preflight(self) -> None:
         """Build every cell's world and place its first run's robots: fail fast, exit 2."""
         for group in self.groups():
-            cfg = self.group_config(group)
+            label = ", ".join(f"{k}={value_text(v)}" for k, v in group.items())
+            try:
+                cfg = self.group_config(group)
+                flocking_sim.make_world(cfg)
+            except ConfigError as exc:
+                raise SweepError(f"{label}: {exc}" if label else str(exc)) from None
             for n in self.populations:
-                where = ", ".join([f"{k}={value_text(v)}" for k, v in group.items()]
-                                  + [f"population {n}"])
+                where = ", ".join(([label] if label else []) + [f"population {n}"])
                 try:
                     cell = cfg.replace(robots=n)
                     world = flocking_sim.make_world(cell)
@@ -554,6 +558,13 @@ class ResultsFolder:
         self._session: dict = {}
 
     # -- opening ---------------------------------------------------------------------
+    def check(self) -> None:
+        """Refuse a folder this plan must not write to; reads only, creates nothing."""
+        if self.path.exists() and not self.path.is_dir():
+            raise SweepError(f"--out {self.path}: exists and is not a folder")
+        if self.path.is_dir():
+            self._check_meta()
+
     def open(self, command=None, executor: str = "", extra_versions=()) -> set:
         """Create or resume the folder; return the keys of runs already finished."""
         if self.path.exists() and not self.path.is_dir():
@@ -844,49 +855,64 @@ def require_dask() -> None:
                          "pip install -e '.[dask]'") from None
 
 
-def dask_results(tasks, address: str, workers: int, retries: int = 2):
-    """Run the tasks on a Dask distributed cluster (``local`` starts a LocalCluster).
+class DaskCluster:
+    """A connection to a Dask cluster (``local`` starts a LocalCluster); close() ends it.
 
     Workers of a remote cluster must be able to import this repository's modules
     (run them with the repository on ``PYTHONPATH``, or install it with pip).
     """
-    require_dask()
-    from distributed import Client, LocalCluster, as_completed
-    import logging
 
-    cluster = None
-    with one_blas_thread_env():
+    def __init__(self, address: str, workers: int):
+        require_dask()
+        import logging
+
+        from distributed import Client, LocalCluster
+
+        self.address = address
+        self.cluster = None
+        with one_blas_thread_env():
+            try:
+                if address == "local":
+                    # Worker processes started while SIGINT is ignored keep ignoring
+                    # it: Ctrl-C reaches the whole process group, and only this
+                    # process should act on it (by closing the cluster).
+                    with _sigint_ignored():
+                        self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                                    processes=True, dashboard_address=None,
+                                                    silence_logs=logging.ERROR)
+                    self.client = Client(self.cluster)
+                else:
+                    self.client = Client(address, timeout="10s")
+            except (OSError, TimeoutError, ValueError) as exc:
+                self.close()
+                raise SweepError(f"--dask {address}: cannot reach the scheduler "
+                                 f"({exc})") from None
+
+    def results(self, tasks, retries: int = 2):
+        """Submit every task (retried ``retries`` times on failure); yield as they finish."""
+        from distributed import as_completed
+
+        futures = {}
         try:
-            if address == "local":
-                # Worker processes started while SIGINT is ignored keep ignoring it:
-                # Ctrl-C reaches the whole process group, and only this process
-                # should act on it (by closing the cluster).
-                with _sigint_ignored():
-                    cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                           processes=True, dashboard_address=None,
-                                           silence_logs=logging.ERROR)
-                client = Client(cluster)
-            else:
-                client = Client(address, timeout="20s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            if cluster is not None:
-                cluster.close()
-            raise SweepError(f"--dask {address}: cannot reach the scheduler ({exc})") from None
-    futures = {}
-    try:
-        for task in tasks:
-            key = f"flocking-run-{task.population}-{task.runs[0]}-{id(task):x}"
-            futures[client.submit(run_task, task, key=key, retries=retries, pure=False)] = task
-        for fut in as_completed(futures):
-            yield futures[fut], fut.result()
-    finally:
-        with contextlib.suppress(Exception):
-            client.cancel(list(futures))
-        with contextlib.suppress(Exception):
-            client.close()
-        if cluster is not None:
+            for task in tasks:
+                key = f"flocking-run-{task.population}-{task.runs[0]}-{id(task):x}"
+                futures[self.client.submit(run_task, task, key=key, retries=retries,
+                                           pure=False)] = task
+            for fut in as_completed(futures):
+                yield futures[fut], fut.result()
+        finally:
             with contextlib.suppress(Exception):
-                cluster.close()
+                self.client.cancel(list(futures))
+
+    def close(self) -> None:
+        client = getattr(self, "client", None)
+        if client is not None:
+            with contextlib.suppress(Exception):
+                client.close()
+        if self.cluster is not None:
+            with contextlib.suppress(Exception):
+                self.cluster.close()
+            self.cluster = None
 
 
 # --------------------------------------------------------------------------------------
@@ -944,8 +970,15 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
     else:
         executor = "in-process"
     folder = ResultsFolder(out, plan)
-    extra = ("dask", "distributed") if dask else ()
-    folder.open(command, executor, extra)
+    folder.check()                          # refuse a wrong folder before starting anything
+    cluster = DaskCluster(dask, workers) if dask else None
+    try:
+        extra = ("dask", "distributed") if dask else ()
+        folder.open(command, executor, extra)
+    except BaseException:
+        if cluster is not None:
+            cluster.close()
+        raise
     planned = plan.keys()
     done_before = sum(key in folder.done for key in planned)
     tasks = plan.tasks(folder.done)
@@ -956,8 +989,8 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
     try:
         if not tasks:
             results = iter(())
-        elif dask:
-            results = dask_results(tasks, dask, workers, retries)
+        elif cluster is not None:
+            results = cluster.results(tasks, retries)
         elif workers > 1 and len(tasks) > 1:
             results = pool_results(tasks, workers, retries)
         else:
@@ -979,5 +1012,7 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
     finally:
         bar.close()
         folder.close(status)
+        if cluster is not None:
+            cluster.close()
     return Outcome(status, len(planned), done_before, folder.runs_finished, time.perf_counter() - t0,
                    executor, len(folder.done))
