@@ -544,7 +544,6 @@ class ResultsFolder:
     RESULTS = "results.csv"
     META = "meta.json"
     LOCK = ".sweep.lock"
-    OWN_FILES = {RESULTS, META, LOCK, "summary.csv", "boxplot.png", "fit.json"}
 
     def __init__(self, path, plan: Plan):
         self.path = Path(path)

@@ -243,6 +243,20 @@ def test_a_folder_made_with_different_settings_is_refused(reference, tmp_path, c
     assert (out / "results.csv").read_text() == before
 
 
+def test_a_folder_in_use_by_another_sweep_is_refused(reference, tmp_path, capsys):
+    import fcntl
+    import shutil
+
+    out = tmp_path / "busy"
+    shutil.copytree(reference, out)
+    with open(out / ".sweep.lock", "a+") as held:            # another sweep holds the lock
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        assert sweep(out, runs="4") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "another sweep" in err[0]
+    assert len(rows_of(out)) == 6
+
+
 def test_a_folder_that_is_not_a_sweep_is_refused(tmp_path, capsys):
     out = tmp_path / "notes"
     out.mkdir()
