@@ -750,6 +750,8 @@ def _main(args) -> int:
             raise ConfigError("--replay: nothing to do with --no-video and no --snapshot")
         if output is not None:
             render.check_output(output)
+        if args.snapshot:
+            render.check_snapshot(args.snapshot)
         render.render_replay(traj, output, **_video_options(args))
         if output and not args.quiet:
             print(f"wrote {output}", file=sys.stderr)
@@ -768,10 +770,13 @@ def _main(args) -> int:
                               f"in .csv")
         recorder = metrics.MetricsRecorder(cfg)
     output = None if args.no_video else (args.output or "flocking.mp4")
-    if output is not None:
+    if output is not None or args.snapshot:
         import render
 
-        render.check_output(output)
+        if output is not None:
+            render.check_output(output)
+        if args.snapshot:
+            render.check_snapshot(args.snapshot)
     record = bool(args.save_trajectory) or (args.snapshot is not None and output is None)
     runner = Runner(cfg, record=record, on_step=recorder)
     if output is not None:
