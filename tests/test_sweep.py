@@ -7,7 +7,6 @@ runs fail (censored), which the files must show.
 
 import csv
 import json
-import math
 import os
 import signal
 import subprocess
