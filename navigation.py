@@ -33,7 +33,8 @@ Strategies
     when the strategy is built, by one shared heapq search: A* is the same search
     with the admissible octile heuristic, so both return paths of the same cost.
     The grid path is pruned by line of sight into a few waypoints, which the
-    flock follows; a robot moves on to the next waypoint as soon as it sees it.
+    flock follows; a robot moves on to the next waypoint as soon as it sees it
+    (in line of sight, within sensing range).
 
 Run ``python navigation.py --help`` for a demo that plans a scenario, prints the
 plan and optionally draws it.
@@ -530,37 +531,86 @@ def plan_route(cfg, obstacles: ObstacleSet | None = None, algorithm: str = "asta
                 _frozen(waypoints), result.cost, result.expanded)
 
 
-def visibility_maps(grid: OccupancyGrid, points: np.ndarray) -> np.ndarray:
-    """Which cells see each point, (m, rows, cols) bool.
+def subdivide(points: np.ndarray, max_gap: float) -> np.ndarray:
+    """``points`` (m, 2) with evenly spaced points added so no two are over ``max_gap`` apart."""
+    out = [points[:1]]
+    for a, b in zip(points[:-1], points[1:]):
+        pieces = max(1, int(math.ceil(np.linalg.norm(b - a) / max_gap - 1e-9)))
+        out.append(a + np.arange(1, pieces + 1)[:, None] / pieces * (b - a))
+    return np.concatenate(out)
 
-    A cell sees a point when the straight segment from the cell centre keeps the
-    grid's path clearance (looked up cell by cell, every half cell), ignoring the
-    first cell of the segment: a robot pushed close to an obstacle still sees
-    past it. Cells no robot can occupy see nothing.
+
+@dataclass(frozen=True)
+class VisibilityMaps:
+    """Which grid cells see each of m points, one square window per point.
+
+    Attributes
+    ----------
+    data : (total,) bool, every window flattened, one after the other
+    offset, row0, col0, height, width : (m,) int, where each window starts and its shape
+    """
+
+    data: np.ndarray
+    offset: np.ndarray
+    row0: np.ndarray
+    col0: np.ndarray
+    height: np.ndarray
+    width: np.ndarray
+
+    def sees(self, k: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """Whether cell ``cells[i]`` (row, col) sees point ``k[i]``, (n,) bool."""
+        r = cells[:, 0] - self.row0[k]
+        c = cells[:, 1] - self.col0[k]
+        inside = (r >= 0) & (r < self.height[k]) & (c >= 0) & (c < self.width[k])
+        index = self.offset[k] + np.where(inside, r * self.width[k] + c, 0)
+        return inside & self.data[index]
+
+
+def visibility_maps(grid: OccupancyGrid, points: np.ndarray, look: float) -> VisibilityMaps:
+    """Which cells see each point within ``look`` metres.
+
+    A cell sees a point when the point is at most ``look`` from the cell centre and
+    the straight segment between them keeps the grid's path clearance (looked up
+    cell by cell, at least every cell; blocked bands are wider than that), ignoring
+    the first cell of the segment: a robot pushed close to an obstacle still sees
+    past it. Cells no robot can occupy see nothing. The work per point is bounded
+    by ``look``, not by the arena size.
     """
     rows, cols = grid.shape
     res = grid.resolution
+    spacing = res if grid.path_clearance >= res else res / 2     # [m] between samples
     flat = grid.clearance.ravel()
-    cells = np.argwhere(grid.clearance >= 0.0)          # everywhere a robot centre may be
-    centres = grid.centres(cells)
-    out = np.zeros((len(points), rows, cols), dtype=bool)
-    for k, p in enumerate(np.asarray(points, dtype=float)):
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    span = int(math.ceil(look / res)) + 1
+    data, meta = [], []
+    total = 0
+    for p in points:
+        r, c = grid.cells(p[None, :])[0]
+        r0, r1 = max(r - span, 0), min(r + span + 1, rows)
+        c0, c1 = max(c - span, 0), min(c + span + 1, cols)
+        rr, cc = np.meshgrid(np.arange(r0, r1), np.arange(c0, c1), indexing="ij")
+        cells = np.column_stack([rr.ravel(), cc.ravel()])
+        centres = grid.centres(cells)
         delta = p - centres
         length = np.linalg.norm(delta, axis=1)
-        order = np.argsort(length)          # chunks of similar length need similar samples
-        for s in range(0, len(order), 2048):
-            chunk = order[s:s + 2048]
-            c, d, ln = centres[chunk], delta[chunk], length[chunk, None]
+        window = np.zeros(len(cells), dtype=bool)
+        cand = (length <= look) & (flat[cells[:, 0] * cols + cells[:, 1]] >= 0.0)
+        if cand.any():
+            d, ln = delta[cand], length[cand, None]
             unit = np.divide(d, ln, out=np.zeros_like(d), where=ln > 0)
-            t = np.arange(1, int(math.ceil(ln.max() / (res / 2))) + 2) * (res / 2)  # [m]
-            along = np.minimum(t[None, :], ln)                           # (C, S)
-            samples = c[:, None, :] + along[..., None] * unit[:, None, :]
+            t = np.arange(1, int(math.ceil(ln.max() / spacing)) + 2) * spacing   # [m]
+            along = np.minimum(t[None, :], ln)                                    # (C, S)
+            samples = centres[cand][:, None, :] + along[..., None] * unit[:, None, :]
             idx = grid.cells(samples.reshape(-1, 2))
-            clear = flat[idx[:, 0] * cols + idx[:, 1]].reshape(len(c), -1)
-            skip = along <= res                                          # the first cell
-            seen = np.all((clear >= grid.path_clearance) | skip, axis=1)
-            out[k, cells[chunk, 0], cells[chunk, 1]] = seen
-    return _frozen(out)
+            clear = flat[idx[:, 0] * cols + idx[:, 1]].reshape(len(d), -1)
+            skip = along <= res                                                   # first cell
+            window[cand] = np.all((clear >= grid.path_clearance) | skip, axis=1)
+        data.append(window)
+        meta.append((total, r0, c0, r1 - r0, c1 - c0))
+        total += len(window)
+    meta = np.array(meta, dtype=np.int64).reshape(-1, 5)
+    return VisibilityMaps(_frozen(np.concatenate(data) if data else np.zeros(0, dtype=bool)),
+                          *(_frozen(meta[:, j].copy()) for j in range(5)))
 
 
 @dataclass(frozen=True)
@@ -568,34 +618,30 @@ class PlannedRouteStrategy:
     """Follow the waypoints of a global plan, one route index per robot.
 
     Like :class:`RouteStrategy`, ``nav[i]`` is the index of the waypoint robot i
-    heads for, but a robot moves on as soon as it sees the next waypoint (the
-    straight line to it keeps the plan's clearance; looked up in precomputed
-    per-waypoint visibility maps, so a step costs O(n)). Moving on by distance
-    alone would cut the corners the planner went round.
+    heads for, but a robot moves on as soon as it sees the next waypoint: within
+    ``look`` metres (its sensing range) and in line of sight keeping the plan's
+    clearance, looked up in precomputed visibility maps, so a step costs O(n).
+    Moving on by distance alone would cut the corners the planner went round.
+    The plan's waypoints are subdivided so that consecutive ones are at most
+    ``look`` apart: a robot at one waypoint always sees the next.
 
     Attributes
     ----------
     plan : Plan
-    points : (m, 2) float, metres, the waypoints; the last one is the target
-    visible : (m, rows, cols) bool, cells that see each waypoint
+    points : (m, 2) float, metres, the subdivided waypoints; the last one is the target
+    visible : VisibilityMaps, cells that see each point
     """
 
     name: str
     plan: Plan
     points: np.ndarray
-    visible: np.ndarray
+    visible: VisibilityMaps
     robots_independent: ClassVar[bool] = True
 
     @classmethod
-    def from_plan(cls, plan: Plan) -> "PlannedRouteStrategy":
-        return cls(plan.algorithm, plan, plan.waypoints, visibility_maps(plan.grid,
-                                                                          plan.waypoints))
-
-    @property
-    def spacing(self) -> np.ndarray:
-        """Distance from each route point to the next, (m,) metres (inf for the last)."""
-        gaps = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
-        return np.append(gaps, np.inf)
+    def from_plan(cls, plan: Plan, look: float) -> "PlannedRouteStrategy":
+        points = _frozen(subdivide(plan.waypoints, look))
+        return cls(plan.algorithm, plan, points, visibility_maps(plan.grid, points, look))
 
     def init(self, pos: np.ndarray) -> np.ndarray:
         """Every robot starts heading for the plan's start: (n,) int."""
@@ -604,8 +650,7 @@ class PlannedRouteStrategy:
     def attractors(self, pos: np.ndarray, nav: np.ndarray):
         last = len(self.points) - 1
         nxt = np.minimum(nav + 1, last)
-        cell = self.plan.grid.cells(pos)
-        sees = self.visible[nxt, cell[:, 0], cell[:, 1]]
+        sees = self.visible.sees(nxt, self.plan.grid.cells(pos))
         nav = np.where((nav < last) & sees, nxt, nav)
         return self.points[nav].copy(), nav
 
@@ -861,7 +906,7 @@ def _plan_key(cfg, obstacles: ObstacleSet, algorithm: str):
     data = b"".join(np.ascontiguousarray(p, dtype=float).tobytes() for p in obstacles.polygons)
     return (algorithm, tuple(cfg.arena), tuple(cfg.start_region), tuple(cfg.target),
             float(cfg.radius), float(cfg.planner_margin), float(cfg.grid_resolution),
-            shapes, data)
+            float(cfg.sensing_range), shapes, data)
 
 
 _PLANNED: dict = {}        # memo of immutable planned strategies; sweeps rebuild worlds
@@ -871,7 +916,8 @@ def _planned_strategy(cfg, obstacles: ObstacleSet, algorithm: str) -> PlannedRou
     key = _plan_key(cfg, obstacles, algorithm)
     strategy = _PLANNED.get(key)
     if strategy is None:
-        strategy = PlannedRouteStrategy.from_plan(plan_route(cfg, obstacles, algorithm))
+        strategy = PlannedRouteStrategy.from_plan(plan_route(cfg, obstacles, algorithm),
+                                                  cfg.sensing_range)
         if len(_PLANNED) >= 16:
             _PLANNED.pop(next(iter(_PLANNED)))
         _PLANNED[key] = strategy

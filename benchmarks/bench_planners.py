@@ -58,7 +58,8 @@ def bench_config(name: str, cfg, repeats: int) -> list[dict]:
         search_s = _median_time(
             lambda: nv.grid_search(grid.free, start, goal, grid.resolution, heuristic), repeats)
         t0 = time.perf_counter()
-        full = nv.PlannedRouteStrategy.from_plan(nv.plan_route(cfg, obstacles, algorithm))
+        full = nv.PlannedRouteStrategy.from_plan(nv.plan_route(cfg, obstacles, algorithm),
+                                                  cfg.sensing_range)
         strategy_s = time.perf_counter() - t0
         rows.append({
             "scenario": name, "algorithm": algorithm, "resolution_m": cfg.grid_resolution,

@@ -210,16 +210,18 @@ def test_start_moves_to_the_nearest_free_cell_of_the_start_region():
 def test_planned_route_waits_for_the_gap_instead_of_cutting_through_the_wall():
     cfg = scenario("wall_gap", strategy="astar")
     strategy = nv.make_strategy(cfg)
+    gaps = np.linalg.norm(np.diff(strategy.points, axis=0), axis=1)
+    assert gaps.max() <= cfg.sensing_range + 1e-9                # subdivided to be seen
     gap = int(np.argmax(strategy.points[:, 1] < 5.0))          # first waypoint below the wall
-    pos = np.array([[3.0, 6.0], [7.7, 5.6], [7.7, 4.0]])
+    pos = np.array([[5.0, 5.6], [7.7, 5.6], [7.7, 4.0]])
     nav = np.full(3, gap - 1)
     for _ in range(5):
         attractor, nav = strategy.attractors(pos, nav)
-    # Above the wall, left of the gap: the waypoint below the gap is hidden, so wait.
-    assert nav[0] == gap - 1 and attractor[0, 1] > 5.0
-    # In the gap and below the wall the robots see on to the target.
-    assert nav[1] >= gap and nav[2] == len(strategy.points) - 1
-    np.testing.assert_array_equal(attractor[2], cfg.target)
+    # Above the wall, within sensing range of the waypoint below the gap but without
+    # line of sight to it: keep heading for the gap.
+    assert nav[0] == gap - 1 and attractor[0, 1] > 5.2
+    # In the gap the robot sees the waypoint below it; below the wall it sees one more.
+    assert nav[1] == gap and nav[2] == gap + 1 and attractor[2, 1] < 4.8
 
 
 def test_planned_strategy_is_built_once_per_geometry():
