@@ -25,7 +25,7 @@ import numpy as np
 from behaviors import Surroundings, flocking_velocity, neighbourhood, pair_distances, surroundings
 from config import Config, ConfigError
 from flocking_sim import (ARRIVALS, RunResult, arrival_flags, init_state, make_world,
-                          run_summary, trajectory_dict)
+                          run_summary, sim_time, trajectory_dict)
 from navigation import RouteStrategy
 from scipy.spatial.distance import squareform
 
@@ -153,7 +153,7 @@ class BatchRunner:
     def _check(self, sep: np.ndarray, clear: np.ndarray) -> None:
         """Arrivals and safety bookkeeping for the active runs, as Runner._check does."""
         cfg = self.cfg
-        t = self.steps * cfg.dt
+        t = sim_time(self.steps, cfg.dt)
         flags = arrival_flags(self.pos, cfg, self.world.target)
         rows = self.active
         for k, key in enumerate(ARRIVALS):
@@ -169,7 +169,7 @@ class BatchRunner:
     def _notify(self, clear: np.ndarray) -> None:
         if self.on_step is None:
             return
-        t = self.steps * self.cfg.dt
+        t = sim_time(self.steps, self.cfg.dt)
         for i, run in enumerate(self.active):
             self.on_step[run](RunView(t, self.steps, self.pos[i], self.vel[i], float(clear[i])))
 
@@ -183,7 +183,7 @@ class BatchRunner:
             done[:] = True
         if not done.any():
             return
-        t = self.steps * self.cfg.dt
+        t = sim_time(self.steps, self.cfg.dt)
         share = (time.perf_counter() - self._wall0) / len(self.seeds)
         for i in np.flatnonzero(done):
             run = int(self.active[i])
@@ -244,7 +244,7 @@ class BatchRunner:
         clear = self.env.boundary_dist.min(axis=-1) - cfg.radius
         self._check(sep, clear)
         if self.record and self.steps % self.record_every == 0:
-            t = self.steps * cfg.dt
+            t = sim_time(self.steps, cfg.dt)
             for i, run in enumerate(self.active):
                 self._keep(int(run), t, self.pos[i], self.vel[i])
         self._notify(clear)

@@ -305,6 +305,12 @@ def safe_move_sparse(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, 
         scale[bad] = np.where(scale[bad] == 1.0, 0.5, 0.0)
 
 
+def sim_time(steps: int, dt: float) -> float:
+    """Simulated time after ``steps`` steps, seconds, rounded to 1 ns so that
+    80.07 does not print as 80.07000000000001."""
+    return round(steps * dt, 9)
+
+
 def step(state: State, cfg: Config, world: World, rng: np.random.Generator) -> State:
     """Advance the swarm by one time step ``cfg.dt``: ``step(state) -> state``."""
     obstacles, obstacle_vel = state.obstacles, state.obstacle_vel
@@ -329,7 +335,8 @@ def step(state: State, cfg: Config, world: World, rng: np.random.Generator) -> S
     vel = (new - state.pos) / cfg.dt
     steps = state.steps + 1
     clear = float(env.boundary_dist.min()) - cfg.radius
-    return State(steps * cfg.dt, steps, new, vel, nav, state.speeds, pair_dist, env, sep, clear,
+    return State(sim_time(steps, cfg.dt), steps, new, vel, nav, state.speeds, pair_dist, env,
+                 sep, clear,
                  obstacles, obstacle_vel)
 
 
