@@ -685,6 +685,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override one config constant (repeatable), e.g. --set dt=0.02")
     p.add_argument("--strategy", help="navigation strategy; 'help' lists them")
     p.add_argument("--max-time", type=float, metavar="SECONDS", help="simulated-time cap")
+    p.add_argument("--scaled", action="store_true",
+                   help="grow the default arena, obstacles and route with --robots so the "
+                        "swarm starts at 1 robot per square metre (big swarms)")
     p.add_argument("--no-video", action="store_true", help="simulate only, write no video")
     p.add_argument("--output", metavar="PATH",
                    help="video file, .mp4 or .gif (default flocking.mp4)")
@@ -716,6 +719,9 @@ def _json_value(v):
 
 def config_from_args(args) -> Config:
     overrides = {}
+    if args.scaled:
+        robots = args.robots if args.robots is not None else config_module.ROBOTS
+        overrides.update(config_module.scaled_overrides(robots))
     if args.robots is not None:
         overrides["robots"] = args.robots
     if args.seed is not None:
