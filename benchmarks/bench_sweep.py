@@ -44,7 +44,8 @@ def build_parser():
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--dask", metavar="ADDRESS", help="run on Dask ('local' or an address)")
-    p.add_argument("--group-size", type=int, default=1)
+    p.add_argument("--group-size", type=int, default=sweep_lib.DEFAULT_GROUP_SIZE,
+                   help="runs per task (batched engine); 1 = one run at a time")
     p.add_argument("--quick", action="store_true",
                    help="near target and 20 s cap: a smoke test of the machinery, not the paper")
     p.add_argument("--out", help="keep the sweep folder here (default: a temporary folder)")
@@ -104,7 +105,9 @@ def main(argv=None) -> int:
         "benchmark": "sweep",
         "populations": list(plan.populations), "runs_per_population": plan.runs,
         "runs": len(rows), "new_runs": outcome.finished, "workers": args.workers,
-        "executor": outcome.executor, "max_time_s": base.max_time, "quick": args.quick,
+        "executor": outcome.executor, "group_size": plan.group_size,
+        "engine": sweep_lib.engine_name(base, plan.group_size),
+        "max_time_s": base.max_time, "quick": args.quick,
         "wall_s": elapsed, "runs_per_s": outcome.finished / elapsed if elapsed else None,
         "sim_steps": steps, "steps_per_s": steps / elapsed if elapsed else None,
         "successes": sum(r["success"] for r in rows),

@@ -104,8 +104,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--retries", type=int, default=2,
                    help="retries of a failed task on Dask, restarts of a broken local pool "
                         "(default 2)")
-    p.add_argument("--group-size", type=int, default=1, metavar="K",
-                   help="runs per task (default 1; a batched engine runs a group at once)")
+    p.add_argument("--group-size", type=int, default=sweep_lib.DEFAULT_GROUP_SIZE,
+                   metavar="K",
+                   help=f"runs per task, stepped together by the batched engine "
+                        f"(default {sweep_lib.DEFAULT_GROUP_SIZE}; 1 = one run at a time, "
+                        f"rows written as each run ends)")
     p.add_argument("--no-plots", action="store_true",
                    help="write results.csv and meta.json only (plot later with plot_sweep.py)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or report")

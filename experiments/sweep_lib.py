@@ -3,9 +3,10 @@
 A sweep is a :class:`Plan`: a base config, population sizes, runs per population,
 and optional ``--vary`` values of other config constants. It expands into
 :class:`Task` objects, each a group of runs of one (vary values, population)
-cell, executed by :func:`run_group` -- the one place that simulates. Today it
-runs the group's runs one after another; a batched engine can replace it and
-run the whole group at once, since a task's result is just its list of rows.
+cell, executed by :func:`run_group` -- the one place that simulates. A group
+goes to the batched engine (``batch.run_batch``: all its runs stepped as one
+array) when that supports the scenario, else run by run; a task's result is
+just its list of rows, the same either way.
 
 Seeds
 -----
@@ -60,6 +61,7 @@ from config import Config, ConfigError  # noqa: E402
 FORMAT = "flocking-sweep-1"
 PAPER_POPULATIONS = (5, 10, 20, 30, 40, 50, 60, 70, 80, 90, 100)
 PAPER_RUNS = 100
+DEFAULT_GROUP_SIZE = 10     # runs per task: batched together, written when the group ends
 METRICS_EVERY = 10          # record flocking metrics every 10 steps (0.1 s at dt 0.01)
 SEEDING = ("numpy.random.SeedSequence(master_seed, spawn_key=(population, run))"
            ".generate_state(1, uint64) >> 1; the same for every --vary value")
@@ -204,7 +206,7 @@ class Plan:
     populations: tuple
     runs: int
     vary: tuple = ()
-    group_size: int = 1
+    group_size: int = DEFAULT_GROUP_SIZE
 
     @property
     def master_seed(self) -> int:
@@ -290,7 +292,7 @@ class Plan:
 
 
 def make_plan(base: Config, populations=PAPER_POPULATIONS, runs: int = PAPER_RUNS,
-              vary=(), group_size: int = 1) -> Plan:
+              vary=(), group_size: int = DEFAULT_GROUP_SIZE) -> Plan:
     """Check the sweep's shape and build its :class:`Plan`."""
     pops = []
     for n in populations:
@@ -314,6 +316,21 @@ def make_plan(base: Config, populations=PAPER_POPULATIONS, runs: int = PAPER_RUN
 # --------------------------------------------------------------------------------------
 # The unit of work
 # --------------------------------------------------------------------------------------
+def batch_engine(cfg: Config):
+    """The batched engine's ``run_batch`` if it can run ``cfg``, else None."""
+    try:
+        import batch
+    except ImportError:
+        return None
+    supported = getattr(batch, "batch_supported", lambda cfg: True)
+    return batch.run_batch if supported(cfg) else None
+
+
+def engine_name(cfg: Config, group_size: int) -> str:
+    return ("batched (batch.run_batch)" if group_size > 1 and batch_engine(cfg) is not None
+            else "single runs (flocking_sim.run)")
+
+
 def run_group(cfg: Config, population: int, run_indices, seeds) -> list[dict]:
     """Simulate a group of runs of one population; one result row per run.
 
@@ -328,16 +345,23 @@ def run_group(cfg: Config, population: int, run_indices, seeds) -> list[dict]:
     -------
     list of dict keyed by ``KEY_COLUMNS + RESULT_COLUMNS``
 
-    A batched engine that advances all runs of the group at once can take this
-    function's place: it must return the same rows for the same seeds.
+    A group of more than one run goes to the batched engine (``batch.run_batch``,
+    all runs stepped as one array) when it supports the scenario, else the runs
+    go one by one through ``flocking_sim.run``. Both give the same rows for the
+    same seeds; only ``wall_s`` differs (in a batch it is the batch's wall time
+    shared out over its runs).
     """
     cfg = cfg.replace(robots=int(population))
-    rows = []
-    for run, seed in zip(run_indices, seeds):
-        recorder = metrics.MetricsRecorder(cfg, every=METRICS_EVERY)
-        result = flocking_sim.run(cfg, seed=int(seed), record=False, on_step=recorder)
-        rows.append(result_row(population, run, seed, result.summary, recorder.summary()))
-    return rows
+    seeds = [int(s) for s in seeds]
+    recorders = [metrics.MetricsRecorder(cfg, every=METRICS_EVERY) for _ in seeds]
+    run_batch = batch_engine(cfg) if len(seeds) > 1 else None
+    if run_batch is not None:
+        results = run_batch(cfg, seeds, record=False, on_step=recorders)
+    else:
+        results = [flocking_sim.run(cfg, seed=seed, record=False, on_step=recorder)
+                   for seed, recorder in zip(seeds, recorders)]
+    return [result_row(population, run, seed, result.summary, recorder.summary())
+            for run, seed, result, recorder in zip(run_indices, seeds, results, recorders)]
 
 
 def result_row(population, run, seed, summary: dict, flock: dict) -> dict:
@@ -669,7 +693,10 @@ class ResultsFolder:
         self._session = {
             "started": _now(), "finished": None, "status": "running",
             "command": list(command) if command is not None else None,
-            "executor": executor, "git_commit": meta["git"]["commit"],
+            "executor": executor,
+            "engine": engine_name(plan.base.replace(robots=max(plan.populations)),
+                                  plan.group_size),
+            "git_commit": meta["git"]["commit"],
             "runs_done_before": len(self.done), "runs_finished": 0,
         }
         meta["sessions"].append(self._session)

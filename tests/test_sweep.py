@@ -133,6 +133,17 @@ def test_one_and_two_workers_give_the_same_rows(reference, tmp_path):
     assert rows_of(out) == rows_of(reference)
 
 
+def test_batched_and_one_by_one_runs_give_the_same_rows(reference, tmp_path):
+    # The reference ran each population's 3 runs as one batch (default group size).
+    meta = json.loads((reference / "meta.json").read_text())
+    assert meta["sessions"][0]["engine"].startswith("batched")
+    out = tmp_path / "single"
+    assert sweep(out, "--group-size", "1") == 0
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["sessions"][0]["engine"].startswith("single")
+    assert rows_of(out) == rows_of(reference)
+
+
 def test_seeds_depend_only_on_master_population_and_run():
     seeds = {(n, r): sweep_lib.run_seed(1, n, r) for n in (5, 10) for r in range(50)}
     assert len(set(seeds.values())) == len(seeds)
@@ -164,8 +175,10 @@ def test_vary_sweeps_a_config_constant_with_common_seeds(tmp_path):
 # Crashes, interrupts and refusals
 # --------------------------------------------------------------------------------------
 def _start(out, *extra, runs="5", workers="1"):
+    # One run per task, so rows arrive one by one and the kill lands mid-sweep.
     cmd = [sys.executable, str(SCRIPT), "--populations", "3", "5", "--runs", runs,
-           "--workers", workers, "--out", str(out), "--quiet", *QUICK, *extra]
+           "--workers", workers, "--group-size", "1", "--out", str(out), "--quiet", *QUICK,
+           *extra]
     return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
 
