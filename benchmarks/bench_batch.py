@@ -1,31 +1,48 @@
-"""Run-steps per second: batched replicates against one run at a time.
+"""Run-steps per second: batched replicates, one run at a time, and the loop reference.
 
     python benchmarks/bench_batch.py                      # table + JSON on the last line
     python benchmarks/bench_batch.py --robots 5 20 100 --batch 64
+    python benchmarks/bench_batch.py --quick              # seconds: checks the script runs
 
-For each population, B replicates are stepped together (batch.BatchRunner) and,
-for comparison, one at a time (flocking_sim.step), from the same states, over the
-same number of steps; the figure is wall time per run-step (median of repeats).
-Set one BLAS thread (OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1) to measure per core.
+For each population and repeat r, B replicates with seeds 1000 r ... 1000 r + B - 1
+are stepped together (batch.BatchRunner); then the run with seed 1000 r (the
+batch's first member, which the batched engine reproduces bitwise) is stepped
+alone (flocking_sim.step) over the same steps; then the loop reference
+(benchmarks/reference.py) steps the first of those same single-run states. All
+in one process, one after the other in each repeat. The figure is wall time per
+run-step (median of repeats); speed-ups are ratios of medians from the same run.
+The JSON also says whether the batch's first member matched the single run.
+
+One BLAS thread: the script sets OMP_NUM_THREADS=1 and OPENBLAS_NUM_THREADS=1
+(unless already set) before importing numpy, so figures are per core.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
-import platform
-import statistics
-import sys
-import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+sys.path.insert(0, HERE)
 
 import numpy as np  # noqa: E402
 
 import batch  # noqa: E402
 import config  # noqa: E402
 import flocking_sim as fs  # noqa: E402
+import reference as ref  # noqa: E402
+from bench_step import finite, machine  # noqa: E402
+
+WARMUP = 20
 
 
 def scenario(n: int):
@@ -35,32 +52,55 @@ def scenario(n: int):
     return config.load_config(overrides=overrides)
 
 
-def per_run_step_batched(cfg, B: int, steps: int, repeats: int) -> list:
-    out = []
-    for r in range(repeats):
-        runner = batch.BatchRunner(cfg, seeds=range(1000 * r, 1000 * r + B))
-        for _ in range(20):
-            runner.step()
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            runner.step()
-        out.append((time.perf_counter() - t0) / (steps * B))
-    return out
+def one_repeat(cfg, B: int, steps: int, ref_steps: int, seed0: int) -> dict:
+    """Seconds per run-step batched, single and reference, for seeds seed0 ..."""
+    runner = batch.BatchRunner(cfg, seeds=range(seed0, seed0 + B))
+    for _ in range(WARMUP):
+        runner.step()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        runner.step()
+    batched = (time.perf_counter() - t0) / (steps * B)
+    first = runner.pos[0].copy() if len(runner.active) and runner.active[0] == 0 else None
 
-
-def per_run_step_single(cfg, steps: int, repeats: int) -> list:
-    out = []
     world = fs.make_world(cfg)
-    for r in range(repeats):
-        rng = np.random.default_rng(r)
-        state = fs.init_state(cfg, world, rng)
-        for _ in range(20):
-            state = fs.step(state, cfg, world, rng)
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            state = fs.step(state, cfg, world, rng)
-        out.append((time.perf_counter() - t0) / steps)
-    return out
+    rng = np.random.default_rng(seed0)
+    state = fs.init_state(cfg, world, rng)
+    for _ in range(WARMUP):
+        state = fs.step(state, cfg, world, rng)
+    states = []
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        states.append(state)
+        state = fs.step(state, cfg, world, rng)
+    single = (time.perf_counter() - t0) / steps
+    same = None if first is None else bool(np.array_equal(first, state.pos))
+
+    rrng = np.random.default_rng(seed0 + 1)
+    t0 = time.perf_counter()
+    for s in states[:ref_steps]:
+        ref.step(s, cfg, world, rrng)
+    reference = (time.perf_counter() - t0) / ref_steps
+    return {"batched": batched, "single": single, "reference": reference, "same": same}
+
+
+def measure(n: int, B: int, steps: int, repeats: int) -> dict:
+    cfg = scenario(n)
+    ref_steps = max(1, min(steps, 2000 // n))
+    reps = [one_repeat(cfg, B, steps, ref_steps, 1000 * r) for r in range(repeats)]
+    med = {k: statistics.median(x[k] for x in reps) for k in ("batched", "single", "reference")}
+    same = [x["same"] for x in reps if x["same"] is not None]
+    return {"robots": n, "batch": B, "steps": steps, "ref_steps": ref_steps,
+            "repeats": repeats,
+            "batched_us_per_run_step": 1e6 * med["batched"],
+            "single_us_per_run_step": 1e6 * med["single"],
+            "reference_us_per_run_step": 1e6 * med["reference"],
+            "batched_run_steps_per_s": 1.0 / med["batched"],
+            "single_run_steps_per_s": 1.0 / med["single"],
+            "speedup": med["single"] / med["batched"],
+            "speedup_vs_reference_batched": med["reference"] / med["batched"],
+            "speedup_vs_reference_single": med["reference"] / med["single"],
+            "batch_first_member_equals_single_run": all(same) if same else None}
 
 
 def main() -> None:
@@ -69,25 +109,35 @@ def main() -> None:
     p.add_argument("--batch", type=int, default=64, help="replicates per batch")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--quick", action="store_true",
+                   help="small sizes, few steps (checks the script runs; not figures)")
+    p.add_argument("--json", metavar="PATH", help="also write the JSON here")
     args = p.parse_args()
+    if args.quick:
+        args.robots, args.batch, args.steps, args.repeats = [5, 20], 8, 10, 2
+    info = machine()
+    t_start = time.perf_counter()
     rows = []
     for n in args.robots:
-        cfg = scenario(n)
         B = args.batch if n <= 50 else max(4, args.batch // 4)
-        b = per_run_step_batched(cfg, B, args.steps, args.repeats)
-        s = per_run_step_single(cfg, args.steps * 2, args.repeats)
-        rows.append({"robots": n, "batch": B,
-                     "batched_us_per_run_step": 1e6 * statistics.median(b),
-                     "single_us_per_run_step": 1e6 * statistics.median(s),
-                     "speedup": statistics.median(s) / statistics.median(b)})
-    print(f"{'robots':>7} {'batch':>6} {'batched us/run-step':>20} {'single us/step':>15} "
-          f"{'speed-up':>9}")
+        rows.append(measure(n, B, args.steps, args.repeats))
+    print(f"{'robots':>7} {'batch':>6} {'batched us':>11} {'single us':>10} {'ref us':>10} "
+          f"{'x single':>9} {'x ref(b)':>9} {'x ref(s)':>9} {'same':>5}   (us per run-step)")
     for r in rows:
-        print(f"{r['robots']:7d} {r['batch']:6d} {r['batched_us_per_run_step']:20.1f} "
-              f"{r['single_us_per_run_step']:15.1f} {r['speedup']:9.2f}")
-    print(json.dumps({"machine": platform.machine(), "cpus": os.cpu_count(),
-                      "python": platform.python_version(), "numpy": np.__version__,
-                      "rows": rows}))
+        print(f"{r['robots']:7d} {r['batch']:6d} {r['batched_us_per_run_step']:11.1f} "
+              f"{r['single_us_per_run_step']:10.1f} {r['reference_us_per_run_step']:10.1f} "
+              f"{r['speedup']:9.2f} {r['speedup_vs_reference_batched']:9.1f} "
+              f"{r['speedup_vs_reference_single']:9.1f} "
+              f"{str(r['batch_first_member_equals_single_run']):>5}")
+    out = {"benchmark": "batch", "command": " ".join([os.path.basename(sys.executable)] +
+                                                       sys.argv),
+           "machine": info, "loadavg_after": list(os.getloadavg()), "rows": rows,
+           "wall_s": time.perf_counter() - t_start}
+    text = json.dumps(finite(out))
+    if args.json:
+        with open(args.json, "w") as f:
+            f.write(text + "\n")
+    print(text)
 
 
 if __name__ == "__main__":
