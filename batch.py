@@ -46,6 +46,37 @@ def _take_env(env: Surroundings, keep: np.ndarray) -> Surroundings:
                         env.boundary_dist[keep], env.boundary_normal[keep])
 
 
+class BlockRandom:
+    """Per-run uniform draws for a batch, taken from each run's Generator in blocks.
+
+    ``Generator.random`` gives the same numbers in the same order whether drawn
+    n at a time or block x n at once, so a run's stream is unchanged; drawing a
+    block every ``block`` steps saves a Python call per run per step.
+    """
+
+    def __init__(self, rngs, block: int = 256):
+        self.rngs = list(rngs)
+        self.block = block
+        self._buffer = None
+        self._next = 0
+
+    def keep(self, mask: np.ndarray) -> None:
+        """Drop the runs where ``mask`` is False."""
+        self.rngs = [g for g, k in zip(self.rngs, mask) if k]
+        if self._buffer is not None:
+            self._buffer = self._buffer[mask]
+
+    def draw(self, shape) -> np.ndarray:
+        B, n = shape
+        if self._buffer is None or self._next == self.block:
+            self._buffer = np.stack([g.random(self.block * n).reshape(self.block, n)
+                                     for g in self.rngs])
+            self._next = 0
+        out = self._buffer[:, self._next]
+        self._next += 1
+        return out
+
+
 class RunView(NamedTuple):
     """One run of a batch at one step, as ``on_step`` callbacks see it."""
 
@@ -111,8 +142,9 @@ class BatchRunner:
         self.max_steps = int(round(max_time / cfg.dt))
         self._wall0 = time.perf_counter()
         self.world = make_world(cfg)
-        self.rngs = [np.random.default_rng(s) for s in self.seeds]
-        states = [init_state(cfg, self.world, rng) for rng in self.rngs]
+        rngs = [np.random.default_rng(s) for s in self.seeds]
+        states = [init_state(cfg, self.world, rng) for rng in rngs]
+        self.rngs = BlockRandom(rngs)
         B = len(states)
         n = cfg.robots
         self.flat_nav = isinstance(self.world.strategy, RouteStrategy)
@@ -205,7 +237,7 @@ class BatchRunner:
         self.dist = self.dist[keep]
         self.env = _take_env(self.env, keep)
         self.nav = self.nav[keep] if self.flat_nav else [v for v, k in zip(self.nav, keep) if k]
-        self.rngs = [g for g, k in zip(self.rngs, keep) if k]
+        self.rngs.keep(keep)
 
     @property
     def done(self) -> bool:

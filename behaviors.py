@@ -268,9 +268,12 @@ def _clip_norm(vectors: np.ndarray, limit: float = 1.0) -> np.ndarray:
 
 
 def _uniform(rng, shape) -> np.ndarray:
-    """Uniform [0, 1) draws of ``shape``: one Generator for one run, or one per run."""
+    """Uniform [0, 1) draws of ``shape``: one Generator for one run, one per run in a
+    sequence for a batch, or an object with ``draw(shape)`` (batch.BlockRandom)."""
     if isinstance(rng, np.random.Generator):
         return rng.random(shape)
+    if hasattr(rng, "draw"):
+        return rng.draw(shape)
     return np.stack([g.random(shape[1:]) for g in rng])
 
 

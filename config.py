@@ -133,7 +133,7 @@ RECORD_EVERY = 1
 # Neighbourhoods: "dense" (pdist + squareform, an n x n matrix), "sparse" (pairs
 # within sensing range from a k-d tree), or "auto": sparse above SPARSE_ABOVE robots.
 NEIGHBOURHOOD = "auto"
-SPARSE_ABOVE = 1000
+SPARSE_ABOVE = 300                            # measured crossover ~250 robots (benchmarks/)
 
 
 # --------------------------------------------------------------------------------------
@@ -282,9 +282,22 @@ def scaled_overrides(robots: int, density: float = 1.0) -> dict:
         "arena": [xmin, xmin + side, ymin, ymin + side],
         "obstacles": obstacles,
         "start_region": [sx(sx0), sx(sx1), sy(sy0), sy(sy1)],
-        "route": [[sx(x), sy(y)] for x, y in ROUTE],
+        # The target is the route's last point: subdivide up to it, then drop it.
+        "route": _subdivide([[sx(x), sy(y)] for x, y in ROUTE]
+                            + [[sx(TARGET[0]), sy(TARGET[1])]], 0.85 * SENSING_RANGE)[:-1],
         "target": [sx(TARGET[0]), sy(TARGET[1])],
     }
+
+
+def _subdivide(points, spacing: float) -> list:
+    """Insert points so consecutive route points are at most ``spacing`` apart
+    (landmarks of a scaled arena stay within sensing range of each other)."""
+    out = [list(points[0])]
+    for (x0, y0), (x1, y1) in zip(points[:-1], points[1:]):
+        pieces = max(1, math.ceil(math.hypot(x1 - x0, y1 - y0) / spacing))
+        out += [[x0 + (x1 - x0) * k / pieces, y0 + (y1 - y0) * k / pieces]
+                for k in range(1, pieces + 1)]
+    return out
 
 
 def default_config() -> Config:

@@ -34,7 +34,8 @@ Strategies
     with the admissible octile heuristic, so both return paths of the same cost.
     The grid path is pruned by line of sight into a few waypoints, which the
     flock follows; a robot moves on to the next waypoint as soon as it sees it
-    (in line of sight, within sensing range).
+    (in line of sight, within sensing range). A robot that cannot see its
+    waypoint follows a cost-to-go field (the same search run from the target).
 
 Run ``python navigation.py --help`` for a demo that plans a scenario, prints the
 plan and optionally draws it.
@@ -93,11 +94,14 @@ class RouteStrategy:
     # replicates may be stacked into one call.
     robots_independent: ClassVar[bool] = True
 
+    def __post_init__(self):
+        gaps = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        object.__setattr__(self, "_spacing", np.append(gaps, np.inf))
+
     @property
     def spacing(self) -> np.ndarray:
         """Distance from each route point to the next, (m,) metres (inf for the last)."""
-        gaps = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
-        return np.append(gaps, np.inf)
+        return self._spacing
 
     def init(self, pos: np.ndarray) -> np.ndarray:
         """Every robot starts heading for the first route point: (n,) int."""
@@ -281,11 +285,11 @@ def grid_search(free: np.ndarray, start, goal, resolution: float = 1.0,
                 heuristic: str | None = None) -> SearchResult:
     """Shortest 8-connected path on a boolean grid: Dijkstra, or A* with a heuristic.
 
-    One heapq best-first search. With ``heuristic=None`` it is Dijkstra's algorithm;
-    with ``"octile"`` it is A*: the octile distance never overestimates the
-    remaining cost and is consistent, so both return paths of the same (optimal)
-    cost and A* expands no more nodes. Diagonal moves may not cut a blocked
-    corner: both orthogonal neighbours must be free.
+    One heapq best-first search (:func:`_best_first`). With ``heuristic=None`` it
+    is Dijkstra's algorithm; with ``"octile"`` it is A*: the octile distance never
+    overestimates the remaining cost and is consistent, so both return paths of
+    the same (optimal) cost and A* expands no more nodes. Diagonal moves may not
+    cut a blocked corner: both orthogonal neighbours must be free.
 
     Parameters
     ----------
@@ -306,23 +310,51 @@ def grid_search(free: np.ndarray, start, goal, resolution: float = 1.0,
     for name, (r, c) in (("start", (sr, sc)), ("goal", (gr, gc))):
         if not (0 <= r < rows and 0 <= c < cols) or not free[r, c]:
             raise ValueError(f"{name} cell {(r, c)} is not a free cell of the grid")
+    h = None
+    if heuristic == "octile":
+        dr = np.abs(np.arange(rows) - gr)[:, None]
+        dc = np.abs(np.arange(cols) - gc)[None, :]
+        h = (resolution * ((dr + dc) + (_SQRT2 - 2.0) * np.minimum(dr, dc))).ravel().tolist()
+    s, t = sr * cols + sc, gr * cols + gc
+    g, parent, expanded = _best_first(free, s, t, resolution, h)
+    if math.isinf(g[t]):
+        return SearchResult(np.zeros((0, 2), dtype=np.int64), math.inf, expanded)
+    path = [t]
+    while path[-1] != s:
+        path.append(parent[path[-1]])
+    path.reverse()
+    cells = np.array([divmod(v, cols) for v in path], dtype=np.int64)
+    return SearchResult(cells, g[t], expanded)
+
+
+def _best_first(free: np.ndarray, s: int, t: int | None, resolution: float, h=None,
+                weight=None):
+    """The one heapq search behind Dijkstra, A* and the cost-to-go field.
+
+    Parameters
+    ----------
+    free : (rows, cols) bool
+    s, t : flat start and goal cells; ``t=None`` expands every reachable cell
+    h : list of float per flat cell (A*'s heuristic) or None (Dijkstra)
+    weight : list of float >= 1 per flat cell, the cost factor of entering it, or None
+
+    Returns
+    -------
+    g : list of float, cost from ``s`` (inf where not reached)
+    parent : list of int, the cell each was reached from (-1 for none)
+    expanded : int, nodes taken off the queue and expanded
+    """
+    rows, cols = free.shape
     ok = free.ravel().tolist()                  # plain lists: fast scalar access
     size = rows * cols
     g = [math.inf] * size
     parent = [-1] * size
     closed = bytearray(size)
-    s, t = sr * cols + sc, gr * cols + gc
-    astar = heuristic == "octile"
-    if astar:
-        dr = np.abs(np.arange(rows) - gr)[:, None]
-        dc = np.abs(np.arange(cols) - gc)[None, :]
-        h = (resolution * ((dr + dc) + (_SQRT2 - 2.0) * np.minimum(dr, dc))).ravel().tolist()
     g[s] = 0.0
-    h0 = h[s] if astar else 0.0
     # Entries (f, -g, node): among equal f, prefer the deeper node (fewer expansions).
     # A*'s f is rounded to 1e-9 m so that equally long paths tie exactly despite
     # floating-point sums; that can change the returned cost by < 1e-9 m only.
-    heap = [(h0, -0.0, s)]
+    heap = [(h[s] if h is not None else 0.0, -0.0, s)]
     expanded = 0
     while heap:
         _, _, u = heapq.heappop(heap)
@@ -343,20 +375,76 @@ def grid_search(free: np.ndarray, start, goal, resolution: float = 1.0,
                 continue
             if dr and dc and not (ok[r * cols + cc] and ok[rr * cols + c]):
                 continue
-            gv = gu + length * resolution
+            step = length * resolution
+            gv = gu + (step if weight is None else step * weight[v])
             if gv < g[v]:
                 g[v] = gv
                 parent[v] = u
-                f = round(gv + h[v], 9) if astar else gv
+                f = round(gv + h[v], 9) if h is not None else gv
                 heapq.heappush(heap, (f, -gv, v))
-    if not closed[t]:
-        return SearchResult(np.zeros((0, 2), dtype=np.int64), math.inf, expanded)
-    path = [t]
-    while path[-1] != s:
-        path.append(parent[path[-1]])
-    path.reverse()
-    cells = np.array([divmod(v, cols) for v in path], dtype=np.int64)
-    return SearchResult(cells, g[t], expanded)
+    return g, parent, expanded
+
+
+@dataclass(frozen=True)
+class FlowField:
+    """Where to head from every grid cell to reach the target: a cost-to-go field.
+
+    Built by :func:`flow_field` (the same search, run from the target over every
+    cell a robot can occupy). Robots that lose sight of their waypoint use it.
+
+    Attributes
+    ----------
+    cost : (rows, cols) float, metres (weighted), inf where the target is unreachable
+    ahead : (rows * cols,) int, flat index of the cell about ``lookahead`` metres
+        further along the shortest path to the target, -1 where there is none
+    lookahead : float, metres
+    """
+
+    cost: np.ndarray
+    ahead: np.ndarray
+    lookahead: float
+
+
+def flow_field(grid: OccupancyGrid, goal, radius: float, lookahead: float = 0.5,
+               band_cost: float = 5.0) -> FlowField:
+    """Cost-to-go from every cell to ``goal`` (row, col), with a look-ahead cell per cell.
+
+    Cells where a robot fits (centre clearance >= ``radius``) are passable; cells
+    inside the inflated obstacles cost ``band_cost`` times as much to enter, so
+    paths leave the inflation band quickly. A cell a robot cannot occupy but may
+    overlap (clearance in [0, radius)) takes the look-ahead of its best neighbour.
+    """
+    rows, cols = grid.shape
+    passable = grid.clearance >= radius
+    goal = (int(goal[0]), int(goal[1]))
+    weight = np.where(grid.free, 1.0, band_cost).ravel().tolist()
+    g, parent, _ = _best_first(passable, goal[0] * cols + goal[1], None, grid.resolution,
+                               None, weight)
+    cost = np.asarray(g).reshape(rows, cols)
+    step = np.asarray(parent, dtype=np.int64)
+    step[goal[0] * cols + goal[1]] = goal[0] * cols + goal[1]
+    # Cells next to the passable ones: head where their cheapest neighbour heads.
+    padded = np.pad(cost, 1, constant_values=np.inf)
+    best = np.full((rows, cols), np.inf)
+    best_index = np.full((rows, cols), -1, dtype=np.int64)
+    rr, cc = np.indices((rows, cols))
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            if dr == 0 and dc == 0:
+                continue
+            neighbour = padded[1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
+            better = neighbour < best
+            best = np.where(better, neighbour, best)
+            index = np.clip(rr + dr, 0, rows - 1) * cols + np.clip(cc + dc, 0, cols - 1)
+            best_index = np.where(better, index, best_index)
+    edge = ((grid.clearance >= 0.0) & ~passable & np.isfinite(best)).ravel()
+    step[edge] = best_index.ravel()[edge]
+    # Jump ``lookahead`` along the path; -1 (no path) stays -1 via the sentinel.
+    step = np.append(step, -1)
+    ahead = step[:-1].copy()
+    for _ in range(max(1, int(math.ceil(lookahead / grid.resolution))) - 1):
+        ahead = step[ahead]
+    return FlowField(_frozen(cost), _frozen(ahead), float(lookahead))
 
 
 # --------------------------------------------------------------------------------------
@@ -625,34 +713,49 @@ class PlannedRouteStrategy:
     The plan's waypoints are subdivided so that consecutive ones are at most
     ``look`` apart: a robot at one waypoint always sees the next.
 
+    A robot that does not see its current waypoint (pushed round a corner by the
+    flock, left behind, or starting far away) heads half a metre along the
+    shortest path from its own cell instead (the :class:`FlowField`), so it
+    never presses head-on against an obstacle between it and its waypoint.
+
     Attributes
     ----------
     plan : Plan
     points : (m, 2) float, metres, the subdivided waypoints; the last one is the target
     visible : VisibilityMaps, cells that see each point
+    flow : FlowField, towards the target from every cell
     """
 
     name: str
     plan: Plan
     points: np.ndarray
     visible: VisibilityMaps
+    flow: FlowField
     robots_independent: ClassVar[bool] = True
 
     @classmethod
-    def from_plan(cls, plan: Plan, look: float) -> "PlannedRouteStrategy":
+    def from_plan(cls, plan: Plan, look: float, radius: float) -> "PlannedRouteStrategy":
         points = _frozen(subdivide(plan.waypoints, look))
-        return cls(plan.algorithm, plan, points, visibility_maps(plan.grid, points, look))
+        return cls(plan.algorithm, plan, points, visibility_maps(plan.grid, points, look),
+                   flow_field(plan.grid, plan.cells[-1], radius))
 
     def init(self, pos: np.ndarray) -> np.ndarray:
         """Every robot starts heading for the plan's start: (n,) int."""
         return np.zeros(len(pos), dtype=np.int64)
 
     def attractors(self, pos: np.ndarray, nav: np.ndarray):
+        grid = self.plan.grid
         last = len(self.points) - 1
+        cell = grid.cells(pos)
         nxt = np.minimum(nav + 1, last)
-        sees = self.visible.sees(nxt, self.plan.grid.cells(pos))
-        nav = np.where((nav < last) & sees, nxt, nav)
-        return self.points[nav].copy(), nav
+        nav = np.where((nav < last) & self.visible.sees(nxt, cell), nxt, nav)
+        attractor = self.points[nav].copy()
+        ahead = self.flow.ahead[cell[:, 0] * grid.shape[1] + cell[:, 1]]
+        lost = ~self.visible.sees(nav, cell) & (ahead >= 0)
+        if lost.any():
+            attractor[lost] = grid.centres(np.column_stack(np.divmod(ahead[lost],
+                                                                      grid.shape[1])))
+        return attractor, nav
 
 
 # --------------------------------------------------------------------------------------
@@ -917,7 +1020,7 @@ def _planned_strategy(cfg, obstacles: ObstacleSet, algorithm: str) -> PlannedRou
     strategy = _PLANNED.get(key)
     if strategy is None:
         strategy = PlannedRouteStrategy.from_plan(plan_route(cfg, obstacles, algorithm),
-                                                  cfg.sensing_range)
+                                                  cfg.sensing_range, cfg.radius)
         if len(_PLANNED) >= 16:
             _PLANNED.pop(next(iter(_PLANNED)))
         _PLANNED[key] = strategy
