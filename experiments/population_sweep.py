@@ -106,9 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default 2)")
     p.add_argument("--group-size", type=int, default=sweep_lib.DEFAULT_GROUP_SIZE,
                    metavar="K",
-                   help=f"runs per task, stepped together by the batched engine "
-                        f"(default {sweep_lib.DEFAULT_GROUP_SIZE}; 1 = one run at a time, "
-                        f"rows written as each run ends)")
+                   help="runs per task, stepped together by the batched engine (default 0 = "
+                        "auto: 50 runs at 5-20 robots down to 10 at 100; 1 = one run at a "
+                        "time, rows written as each run ends)")
     p.add_argument("--no-plots", action="store_true",
                    help="write results.csv and meta.json only (plot later with plot_sweep.py)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or report")

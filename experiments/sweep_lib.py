@@ -61,8 +61,15 @@ from config import Config, ConfigError  # noqa: E402
 FORMAT = "flocking-sweep-1"
 PAPER_POPULATIONS = (5, 10, 20, 30, 40, 50, 60, 70, 80, 90, 100)
 PAPER_RUNS = 100
-DEFAULT_GROUP_SIZE = 10     # runs per task: batched together, written when the group ends
-METRICS_EVERY = 10          # record flocking metrics every 10 steps (0.1 s at dt 0.01)
+DEFAULT_GROUP_SIZE = 0      # runs per task (0 = auto_group_size); batched, written per group
+METRICS_EVERY = 100         # record flocking metrics every 100 steps (1 s at dt 0.01): one
+                            # sample costs ~0.3 ms, more than a batched step of a small flock
+
+
+def auto_group_size(population: int) -> int:
+    """Runs per task when --group-size is 0: big batches for small flocks, where the
+    batched engine pays most, small ones for big flocks (shorter tasks, even load)."""
+    return max(4, min(50, 1000 // max(1, population)))
 SEEDING = ("numpy.random.SeedSequence(master_seed, spawn_key=(population, run))"
            ".generate_state(1, uint64) >> 1; the same for every --vary value")
 
@@ -243,8 +250,9 @@ class Plan:
             texts = tuple(text for _, text in labels)
             for n in self.populations:
                 todo = [r for r in range(self.runs) if texts + (n, r) not in done]
-                for i in range(0, len(todo), self.group_size):
-                    runs = tuple(todo[i:i + self.group_size])
+                size = self.group_size or auto_group_size(n)
+                for i in range(0, len(todo), size):
+                    runs = tuple(todo[i:i + size])
                     seeds = tuple(run_seed(self.master_seed, n, r) for r in runs)
                     out.append(Task(labels, cfg, n, runs, seeds))
         # Longest first keeps the tail of the sweep short; results do not depend on it.
@@ -305,8 +313,8 @@ def make_plan(base: Config, populations=PAPER_POPULATIONS, runs: int = PAPER_RUN
         raise SweepError("--populations: give at least one population size")
     if runs < 1:
         raise SweepError(f"--runs: must be >= 1, got {runs}")
-    if group_size < 1:
-        raise SweepError(f"--group-size: must be >= 1, got {group_size}")
+    if group_size < 0:
+        raise SweepError(f"--group-size: must be >= 0 (0 = auto), got {group_size}")
     names = [name for name, _ in vary]
     if len(set(names)) != len(names):
         raise SweepError(f"--vary: a name is given twice ({', '.join(names)})")
@@ -327,7 +335,7 @@ def batch_engine(cfg: Config):
 
 
 def engine_name(cfg: Config, group_size: int) -> str:
-    return ("batched (batch.run_batch)" if group_size > 1 and batch_engine(cfg) is not None
+    return ("batched (batch.run_batch)" if group_size != 1 and batch_engine(cfg) is not None
             else "single runs (flocking_sim.run)")
 
 
