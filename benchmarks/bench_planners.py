@@ -59,7 +59,7 @@ def bench_config(name: str, cfg, repeats: int) -> list[dict]:
             lambda: nv.grid_search(grid.free, start, goal, grid.resolution, heuristic), repeats)
         t0 = time.perf_counter()
         full = nv.PlannedRouteStrategy.from_plan(nv.plan_route(cfg, obstacles, algorithm),
-                                                  cfg.sensing_range)
+                                                  cfg.sensing_range, cfg.radius)
         strategy_s = time.perf_counter() - t0
         rows.append({
             "scenario": name, "algorithm": algorithm, "resolution_m": cfg.grid_resolution,

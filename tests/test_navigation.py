@@ -224,6 +224,36 @@ def test_planned_route_waits_for_the_gap_instead_of_cutting_through_the_wall():
     assert nav[1] == gap and nav[2] == gap + 1 and attractor[2, 1] < 4.8
 
 
+def test_flow_field_leads_every_reachable_cell_to_the_target():
+    cfg = scenario("cluttered", strategy="dijkstra")
+    strategy = nv.make_strategy(cfg)
+    grid, flow = strategy.plan.grid, strategy.flow
+    goal = strategy.plan.cells[-1]
+    goal_flat = goal[0] * grid.shape[1] + goal[1]
+    start = np.flatnonzero(flow.ahead >= 0)
+    assert flow.ahead[goal_flat] == goal_flat
+    cell = start.copy()
+    for _ in range(grid.shape[0] * grid.shape[1] // 5):
+        cell = flow.ahead[cell]
+    assert (cell == goal_flat).all()
+    s = strategy.plan.cells[0]
+    assert np.isfinite(flow.cost[s[0], s[1]]) and flow.ahead[s[0] * grid.shape[1] + s[1]] >= 0
+
+
+def test_robot_that_cannot_see_its_waypoint_follows_the_flow_round_the_corner():
+    cfg = scenario("cluttered", strategy="dijkstra")
+    strategy = nv.make_strategy(cfg)
+    obs = ObstacleSet.from_vertices(cfg.obstacles)
+    # Above obstacles[3] with the waypoint hidden behind its corner (seen in a run).
+    pos = np.array([[3.59, 7.1]])
+    hidden = int(np.argmin(np.linalg.norm(strategy.points - [3.35, 5.35], axis=1)))
+    attractor, nav = strategy.attractors(pos, np.array([hidden]))
+    assert nav[0] == hidden
+    assert not np.allclose(attractor[0], strategy.points[hidden])
+    assert np.linalg.norm(attractor[0] - pos[0]) < 1.0
+    assert nv.segments_clear(pos[0], attractor, obs, cfg.arena, cfg.radius, 0.01).all()
+
+
 def test_planned_strategy_is_built_once_per_geometry():
     cfg = config.load_config(overrides={"strategy": "astar"})
     assert nv.make_strategy(cfg) is nv.make_strategy(cfg.replace(robots=5))
