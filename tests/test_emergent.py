@@ -1,0 +1,129 @@
+"""Emergent-behaviour regression tests: the default scenario flocks, not just runs.
+
+For the default scenario (config.py: 30 robots, reactive landmark navigation) and
+three fixed seeds, one recorded run each (shared by every test through a
+module-scoped fixture):
+
+* the flock is one group (one fragment of the sensing graph, edges between robots
+  within ``sensing_range`` = 3.5 m) at every sample until it reaches the target;
+* its order parameter (polarisation, ``metrics.order``) during transit is high;
+* it reaches the target;
+* nothing collides: the run's own count of violations is zero, and separation and
+  clearance recomputed here from the trajectory never go below the limits.
+
+Measured before choosing the thresholds (default scenario, 30 robots, seeds 0-7,
+one sample every 10 steps = 0.1 s):
+
+====  ===============  =========  =====================================
+seed  time to target   fragments  mean order, 10 s to arrival
+====  ===============  =========  =====================================
+0     80.07 s          1 always   0.665
+1     82.30 s          1 always   0.673
+2     82.98 s          1 always   0.661
+3     79.16 s          1 always   0.679
+4     77.79 s          1 always   0.688
+5     83.30 s          1 always   0.658
+6     79.75 s          1 always   0.683
+7     78.05 s          1 always   0.691
+====  ===============  =========  =====================================
+
+Lowest mean order 0.658 (seed 5); the seeds spread over 0.033. The threshold is
+0.60, about 0.06 below the lowest value (30 robots heading at random would give
+about 1 / sqrt(30) = 0.18). For scale, also measured on seed 0: without following
+and aggregation the order stays high (0.724: homing towards the landmarks aligns
+the robots too), while weak homing (0.3) with stronger avoidance drops it to 0.556
+and the flock does not arrive within 200 s. Arrival took 78-83 s; the test allows
+up to 200 s, so it flags a flock that stalls, not a small slowdown.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.distance import pdist
+
+import config
+import flocking_sim as fs
+import metrics
+from obstacles import ObstacleSet, wall_clearance
+
+SEEDS = (0, 2, 5)              # 5 had the lowest measured order
+ORDER_THRESHOLD = 0.60         # lowest measured mean transit order: 0.658 (seed 5)
+TRANSIT_START = 10.0           # [s] the random initial headings have aligned by then
+SAMPLE_EVERY = 10              # steps between samples of fragments and order (0.1 s)
+MAX_ARRIVAL = 200.0            # [s] measured 78-83 s
+
+
+@pytest.fixture(scope="module", params=SEEDS, ids=[f"seed{s}" for s in SEEDS])
+def flock(request):
+    """One recorded run of the default scenario, every step kept."""
+    cfg = config.load_config()
+    result = fs.run(cfg, seed=request.param, record=True, record_every=1)
+    traj = result.trajectory
+    t = traj["t"]
+    arrival = result.summary["time_to_target_s"]
+    samples = np.arange(0, len(t), SAMPLE_EVERY)
+    if samples[-1] != len(t) - 1:
+        samples = np.append(samples, len(t) - 1)
+    return {
+        "cfg": cfg,
+        "seed": request.param,
+        "summary": result.summary,
+        "traj": traj,
+        "arrival": arrival,
+        "samples": samples,
+        "fragments": np.array([metrics.fragments(traj["positions"][k], cfg.sensing_range)
+                               for k in samples]),
+        "order": np.array([metrics.order(traj["velocities"][k]) for k in samples]),
+    }
+
+
+def test_default_scenario_is_thirty_robots_following_landmarks():
+    cfg = config.load_config()
+    assert cfg.robots == 30 and cfg.strategy == "reactive"
+
+
+def test_the_flock_reaches_the_target(flock):
+    s, cfg = flock["summary"], flock["cfg"]
+    assert s["success"], s
+    assert 0 < flock["arrival"] < MAX_ARRIVAL, s
+    # Arrival means the centroid is within the final distance of the target.
+    centroid = flock["traj"]["positions"][-1].mean(axis=0)
+    assert np.linalg.norm(centroid - np.asarray(cfg.target)) <= cfg.target_tolerance
+
+
+def test_the_flock_is_one_group_until_it_reaches_the_target(flock):
+    t = flock["traj"]["t"][flock["samples"]]
+    before = t <= flock["arrival"]
+    frags = flock["fragments"][before]
+    assert len(frags) > 100
+    split = t[before][frags > 1]
+    assert frags.max() == 1, (f"seed {flock['seed']}: {len(split)} samples with more than "
+                              f"one fragment, first at {split[0]:.1f} s" if len(split) else "")
+
+
+def test_the_flock_is_ordered_in_transit(flock):
+    t = flock["traj"]["t"][flock["samples"]]
+    transit = (t >= TRANSIT_START) & (t <= flock["arrival"])
+    order = flock["order"][transit]
+    assert transit.sum() > 100
+    assert np.isfinite(order).all()          # robots in transit are moving
+    mean = float(order.mean())
+    assert mean >= ORDER_THRESHOLD, f"seed {flock['seed']}: mean transit order {mean:.3f}"
+
+
+def test_nothing_collides(flock):
+    cfg, traj = flock["cfg"], flock["traj"]
+    assert flock["summary"]["violations"] == 0
+    positions = traj["positions"]
+    r = cfg.radius
+    # Recomputed here from the trajectory, at every step.
+    min_sep = min(float(pdist(p).min()) for p in positions)
+    assert min_sep >= 2 * r, f"min separation {min_sep:.4f} m < {2 * r} m"
+    flat = positions.reshape(-1, 2)
+    assert float(wall_clearance(flat, cfg.arena).min()) >= r
+    obstacles = ObstacleSet.from_vertices(cfg.obstacles)
+    assert float(obstacles.clearance(flat).min()) >= r       # signed: inside is negative
+    speed = np.hypot(traj["velocities"][..., 0], traj["velocities"][..., 1])
+    assert float(speed.max()) <= cfg.max_speed * (1 + 1e-9)
+    assert np.isfinite(positions).all() and np.isfinite(traj["velocities"]).all()
