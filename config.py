@@ -202,7 +202,7 @@ class Config:
 
     def replace(self, **changes) -> "Config":
         """A new validated config with some fields changed (same rules as overrides)."""
-        return apply_overrides(self, changes, where="replace")
+        return apply_overrides(self, changes, where=None)
 
 
 def _plain(value):
@@ -310,13 +310,18 @@ def default_config() -> Config:
     return cfg
 
 
+def _at(where) -> str:
+    """The 'where: ' that starts an error message, or nothing."""
+    return "" if where is None else f"{where}: "
+
+
 def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def _coerce(name: str, value, where: str):
     """Check one value's type and return it in the field's canonical form."""
-    label = f"{where}: {name}"
+    label = f"{_at(where)}{name}"
     if name in _INT_FIELDS:
         if isinstance(value, float) and value.is_integer():
             value = int(value)
@@ -361,25 +366,25 @@ def _moving(value, label):
     for i, entry in enumerate(value):
         where = f"{label}[{i}]"
         if not isinstance(entry, Mapping):
-            raise ConfigError(f"{where}: expected a table like {{index = 0, rule = 'bounce', "
+            raise ConfigError(f"{_at(where)}expected a table like {{index = 0, rule = 'bounce', "
                               f"velocity = [0.05, 0.0]}}, got {entry!r}")
         unknown = set(entry) - {"index", "rule", "velocity", "period"}
         if unknown:
-            raise ConfigError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}")
+            raise ConfigError(f"{_at(where)}unknown key(s) {', '.join(sorted(unknown))}")
         index = entry.get("index")
         if not isinstance(index, int) or isinstance(index, bool) or index < 0:
-            raise ConfigError(f"{where}: index: expected an obstacle index >= 0, got {index!r}")
+            raise ConfigError(f"{_at(where)}index: expected an obstacle index >= 0, got {index!r}")
         rule = entry.get("rule")
         if rule not in MOVING_RULES:
-            raise ConfigError(f"{where}: rule: expected one of {', '.join(MOVING_RULES)}, "
+            raise ConfigError(f"{_at(where)}rule: expected one of {', '.join(MOVING_RULES)}, "
                               f"got {rule!r}")
         item = {"index": index, "rule": rule}
         if rule == "bounce":
-            item["velocity"] = _point(entry.get("velocity"), f"{where}: velocity")
+            item["velocity"] = _point(entry.get("velocity"), f"{_at(where)}velocity")
         else:
             period = entry.get("period")
             if not _is_number(period) or not math.isfinite(period) or period <= 0:
-                raise ConfigError(f"{where}: period: expected a number of seconds > 0, "
+                raise ConfigError(f"{_at(where)}period: expected a number of seconds > 0, "
                                   f"got {period!r}")
             item["period"] = float(period)
         out.append(item)
@@ -411,12 +416,12 @@ def _obstacles(value, label):
         if isinstance(ob, Mapping):
             ob = _obstacle_from_table(ob, where)
         if not isinstance(ob, (list, tuple)) or len(ob) == 0:
-            raise ConfigError(f"{where}: expected a rectangle (x, y, width, height) "
+            raise ConfigError(f"{_at(where)}expected a rectangle (x, y, width, height) "
                               f"or a list of (x, y) vertices, got {ob!r}")
         if all(_is_number(v) for v in ob):
             x, y, w, h = _numbers(ob, 4, where, "(x, y, width, height)")
             if w <= 0 or h <= 0:
-                raise ConfigError(f"{where}: rectangle width and height must be > 0, "
+                raise ConfigError(f"{_at(where)}rectangle width and height must be > 0, "
                                   f"got {w} x {h}")
             out.append(((x, y), (x + w, y), (x + w, y + h), (x, y + h)))
         else:
@@ -431,7 +436,7 @@ def _obstacle_from_table(ob: Mapping, where: str):
         return ob["rect"]
     if keys == {"polygon"}:
         return ob["polygon"]
-    raise ConfigError(f"{where}: an obstacle table needs exactly one key, 'rect' or "
+    raise ConfigError(f"{_at(where)}an obstacle table needs exactly one key, 'rect' or "
                       f"'polygon', got {sorted(keys)}")
 
 
@@ -439,58 +444,58 @@ def validate(cfg: Config, where: str = "config") -> None:
     """Check ranges and choices; raise :class:`ConfigError` naming the first bad key."""
     for name in _POSITIVE:
         if getattr(cfg, name) <= 0:
-            raise ConfigError(f"{where}: {name}: must be > 0, got {getattr(cfg, name)!r}")
+            raise ConfigError(f"{_at(where)}{name}: must be > 0, got {getattr(cfg, name)!r}")
     for name in _NON_NEGATIVE:
         if getattr(cfg, name) < 0:
-            raise ConfigError(f"{where}: {name}: must be >= 0, got {getattr(cfg, name)!r}")
+            raise ConfigError(f"{_at(where)}{name}: must be >= 0, got {getattr(cfg, name)!r}")
     if cfg.robot_profile not in PROFILES:
-        raise ConfigError(f"{where}: robot_profile: unknown profile {cfg.robot_profile!r}; "
+        raise ConfigError(f"{_at(where)}robot_profile: unknown profile {cfg.robot_profile!r}; "
                           f"choose one of {', '.join(PROFILES)}")
     if cfg.speed_mode not in SPEED_MODES:
-        raise ConfigError(f"{where}: speed_mode: unknown mode {cfg.speed_mode!r}; "
+        raise ConfigError(f"{_at(where)}speed_mode: unknown mode {cfg.speed_mode!r}; "
                           f"choose one of {', '.join(SPEED_MODES)}")
     if cfg.completion not in COMPLETIONS:
-        raise ConfigError(f"{where}: completion: unknown rule {cfg.completion!r}; "
+        raise ConfigError(f"{_at(where)}completion: unknown rule {cfg.completion!r}; "
                           f"choose one of {', '.join(COMPLETIONS)}")
     if cfg.neighbourhood not in NEIGHBOURHOODS:
-        raise ConfigError(f"{where}: neighbourhood: unknown kind {cfg.neighbourhood!r}; "
+        raise ConfigError(f"{_at(where)}neighbourhood: unknown kind {cfg.neighbourhood!r}; "
                           f"choose one of {', '.join(NEIGHBOURHOODS)}")
     if cfg.speed_multiplier > 1:
-        raise ConfigError(f"{where}: speed_multiplier: must be in (0, 1], "
+        raise ConfigError(f"{_at(where)}speed_multiplier: must be in (0, 1], "
                           f"got {cfg.speed_multiplier}")
     if cfg.speed_mode == "random" and cfg.speed_multiplier_min > cfg.speed_multiplier:
-        raise ConfigError(f"{where}: speed_multiplier_min: must be <= speed_multiplier "
+        raise ConfigError(f"{_at(where)}speed_multiplier_min: must be <= speed_multiplier "
                           f"({cfg.speed_multiplier}), got {cfg.speed_multiplier_min}")
     if cfg.completion_fraction > 1:
-        raise ConfigError(f"{where}: completion_fraction: must be in (0, 1], "
+        raise ConfigError(f"{_at(where)}completion_fraction: must be in (0, 1], "
                           f"got {cfg.completion_fraction}")
     for name in ("arena", "start_region"):
         xmin, xmax, ymin, ymax = getattr(cfg, name)
         if not (xmin < xmax and ymin < ymax):
-            raise ConfigError(f"{where}: {name}: need xmin < xmax and ymin < ymax, "
+            raise ConfigError(f"{_at(where)}{name}: need xmin < xmax and ymin < ymax, "
                               f"got {getattr(cfg, name)}")
     indices = [m["index"] for m in cfg.moving_obstacles]
     for i, m in enumerate(cfg.moving_obstacles):
         if m["index"] >= len(cfg.obstacles):
-            raise ConfigError(f"{where}: moving_obstacles[{i}]: index: no obstacle "
+            raise ConfigError(f"{_at(where)}moving_obstacles[{i}]: index: no obstacle "
                               f"{m['index']} (there are {len(cfg.obstacles)})")
     if len(set(indices)) != len(indices):
-        raise ConfigError(f"{where}: moving_obstacles: an obstacle is listed twice")
+        raise ConfigError(f"{_at(where)}moving_obstacles: an obstacle is listed twice")
     if cfg.avoidance_distance <= 2 * cfg.radius:
-        raise ConfigError(f"{where}: avoidance_distance: must exceed the robot diameter "
+        raise ConfigError(f"{_at(where)}avoidance_distance: must exceed the robot diameter "
                           f"{2 * cfg.radius:g} m, got {cfg.avoidance_distance:g}")
     # A step shorter than the radius means no robot can hop across an obstacle
     # boundary between two safety checks, however thin the obstacle.
     step_length = cfg.max_speed * cfg.dt
     if step_length >= cfg.radius:
-        raise ConfigError(f"{where}: dt: a step at max speed moves {step_length:.3g} m, not "
+        raise ConfigError(f"{_at(where)}dt: a step at max speed moves {step_length:.3g} m, not "
                           f"less than the robot radius {cfg.radius:g} m; use dt < "
                           f"{cfg.radius / cfg.max_speed:.3g} s")
     # One step at full speed must stay well inside the avoidance margin, or the
     # avoidance behaviours cannot react before the safety check has to stop a robot.
     margin = cfg.avoidance_distance - 2 * cfg.radius
     if step_length > 0.25 * margin:
-        raise ConfigError(f"{where}: dt: a step at max speed moves {step_length:.3g} m, more "
+        raise ConfigError(f"{_at(where)}dt: a step at max speed moves {step_length:.3g} m, more "
                           f"than a quarter of the avoidance margin {margin:.3g} m; "
                           f"use dt <= {0.25 * margin / cfg.max_speed:.3g} s")
 
@@ -499,11 +504,14 @@ def _lookup(name: str, where: str) -> str:
     key = name.strip().lower().replace("-", "_")
     if key in _FIELD_NAMES or key in _EXTRA_FIELDS:
         return key
-    raise ConfigError(f"{where}: unknown config name {name!r}")
+    raise ConfigError(f"{_at(where)}unknown config name {name!r}")
 
 
-def apply_overrides(cfg: Config, overrides: Mapping[str, Any], where: str = "overrides") -> Config:
+def apply_overrides(cfg: Config, overrides: Mapping[str, Any],
+                    where: str | None = "overrides") -> Config:
     """A new validated config with ``overrides`` applied (names in any case).
+
+    ``where`` starts every error message (a file name, an option); None for none.
 
     Setting ``robot_profile`` first sets radius and max speed from the profile; an
     explicit ``radius`` or ``max_speed`` in the same overrides wins.
@@ -516,7 +524,7 @@ def apply_overrides(cfg: Config, overrides: Mapping[str, Any], where: str = "ove
     if "robot_profile" in keyed:
         profile = keyed["robot_profile"]
         if not isinstance(profile, str) or profile not in PROFILES:
-            raise ConfigError(f"{where}: robot_profile: unknown profile {profile!r}; "
+            raise ConfigError(f"{_at(where)}robot_profile: unknown profile {profile!r}; "
                               f"choose one of {', '.join(PROFILES)}")
         changes.update(PROFILES[profile])
     for key, value in keyed.items():
@@ -567,6 +575,52 @@ def parse_set(assignment: str) -> tuple[str, Any]:
     except tomllib.TOMLDecodeError:
         value = text.strip()
     return name, value
+
+
+# --------------------------------------------------------------------------------------
+# Output files: checked before a run, written whole or not at all
+# --------------------------------------------------------------------------------------
+def check_writable(path, what: str = "file", error=ConfigError) -> None:
+    """Raise ``error`` naming ``path`` unless a file can be created there.
+
+    Cheap; the command lines call it before simulating, so a typo in an output
+    path costs nothing.
+    """
+    import os
+
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.exists(directory):
+        raise error(f"{path}: cannot write the {what}: directory {directory} does not exist")
+    if not os.path.isdir(directory):
+        raise error(f"{path}: cannot write the {what}: {directory} is not a directory")
+    if not os.access(directory, os.W_OK):
+        raise error(f"{path}: cannot write the {what}: directory {directory} is not writable")
+    if os.path.isdir(path):
+        raise error(f"{path}: cannot write the {what}: it is a directory")
+
+
+def atomic_write(path, write, what: str = "file", error=ConfigError) -> None:
+    """Write through ``write(tmp_path)`` to a temporary name, then rename into place.
+
+    A crash, Ctrl-C or error leaves no half-written file under ``path``. OS errors
+    become ``error`` with a one-line message naming the path.
+    """
+    import os
+
+    path = os.fspath(path)
+    check_writable(path, what, error)
+    directory = os.path.dirname(os.path.abspath(path))
+    base, ext = os.path.splitext(os.path.basename(path))
+    tmp = os.path.join(directory, f".{base}.partial-{os.getpid()}{ext}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise error(f"{path}: cannot write the {what}: {exc.strerror or exc}") from None
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
 
 
 def load_config(scenario=None, sets=(), overrides: Mapping[str, Any] | None = None) -> Config:

@@ -33,7 +33,7 @@ from scipy.spatial import cKDTree
 
 from behaviors import (Surroundings, flocking_velocity, neighbourhood, sparse_neighbourhood,
                        surroundings)
-from config import Config, ConfigError
+from config import Config, ConfigError, atomic_write, check_writable
 from navigation import make_strategy, strategy_names, STRATEGY_HELP
 from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clearance
 
@@ -622,48 +622,86 @@ TRAJECTORY_KEYS = ("t", "positions", "velocities", "radius", "bounds", "obstacle
                    "obstacle_sizes", "target", "seed", "success", "time_to_target")
 
 
-def atomic_write(path: str, write) -> None:
-    """Write through ``write(tmp_path)`` to a temporary name, then rename into place."""
-    directory = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(directory):
-        raise ConfigError(f"{path}: cannot write: directory {directory} does not exist")
-    base, ext = os.path.splitext(os.path.basename(path))
-    tmp = os.path.join(directory, f".{base}.partial-{os.getpid()}{ext}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot write: {exc.strerror or exc}") from None
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-
-
 def save_trajectory(path: str, trajectory: dict) -> None:
     """Save a recorded trajectory as ``.npz`` (plain arrays, no pickles)."""
     if not str(path).endswith(".npz"):
         raise ConfigError(f"--save-trajectory {path}: the file name must end in .npz")
-    atomic_write(str(path), lambda tmp: np.savez_compressed(tmp, **trajectory))
+    atomic_write(str(path), lambda tmp: np.savez_compressed(tmp, **trajectory), "trajectory")
 
 
 def load_trajectory(path: str) -> dict:
-    """Load and check a trajectory file written by :func:`save_trajectory`."""
+    """Load and check a trajectory file written by :func:`save_trajectory`.
+
+    Plain arrays only (``allow_pickle=False``); a file that is not a zip archive,
+    misses a key, or holds arrays of the wrong kind, shape or values is a
+    ConfigError naming what is wrong.
+    """
+    import zipfile
+
+    if not os.path.exists(path):
+        raise ConfigError(f"{path}: trajectory file not found")
+    if not zipfile.is_zipfile(path):
+        raise ConfigError(f"{path}: not a trajectory .npz file (not a zip archive)")
     try:
         with np.load(path, allow_pickle=False) as data:
             traj = {k: data[k] for k in data.files}
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: trajectory file not found") from None
-    except (OSError, ValueError, EOFError) as exc:
+    except ValueError as exc:
+        if "pickle" in str(exc):
+            raise ConfigError(f"{path}: not a trajectory .npz file (it holds Python objects, "
+                              f"which are never loaded)") from None
         raise ConfigError(f"{path}: not a readable trajectory .npz file ({exc})") from None
-    except Exception as exc:  # zipfile.BadZipFile and friends
+    except Exception as exc:  # zipfile.BadZipFile, OSError, EOFError, zlib errors
         raise ConfigError(f"{path}: not a readable trajectory .npz file ({exc})") from None
     missing = [k for k in TRAJECTORY_KEYS if k not in traj]
     if missing:
         raise ConfigError(f"{path}: not a flocking-sim trajectory (missing {', '.join(missing)})")
-    pos = traj["positions"]
-    if pos.ndim != 3 or pos.shape[2] != 2 or len(traj["t"]) != len(pos):
-        raise ConfigError(f"{path}: positions must have shape (T, n, 2) matching t")
+    _check_trajectory(path, traj)
     return traj
+
+
+def _check_trajectory(path: str, traj: dict) -> None:
+    def numeric(key, ndim=None, last=None):
+        a = traj[key]
+        if not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
+            raise ConfigError(f"{path}: {key}: expected numbers, got {a.dtype}")
+        if ndim is not None and a.ndim != ndim:
+            raise ConfigError(f"{path}: {key}: expected {ndim} dimensions, got shape {a.shape}")
+        if last is not None and a.shape[-1] != last:
+            raise ConfigError(f"{path}: {key}: expected shape (..., {last}), got {a.shape}")
+        return a
+
+    t = numeric("t", 1)
+    pos = numeric("positions", 3, 2)
+    vel = numeric("velocities", 3, 2)
+    if len(t) == 0 or len(pos) != len(t) or vel.shape != pos.shape:
+        raise ConfigError(f"{path}: positions (T, n, 2) and velocities must match t (T,); got "
+                          f"{pos.shape}, {vel.shape}, {t.shape}")
+    for key, a in (("t", t), ("positions", pos), ("velocities", vel)):
+        if not np.all(np.isfinite(a)):
+            raise ConfigError(f"{path}: {key}: holds NaN or infinite values")
+    radius = numeric("radius", 0)
+    if not (np.isfinite(radius) and radius > 0):
+        raise ConfigError(f"{path}: radius: expected a positive number, got {radius}")
+    bounds = numeric("bounds", 1)
+    if bounds.shape != (4,) or not np.all(np.isfinite(bounds)) or not (
+            bounds[0] < bounds[1] and bounds[2] < bounds[3]):
+        raise ConfigError(f"{path}: bounds: expected xmin < xmax, ymin < ymax, got {bounds}")
+    vertices = numeric("obstacle_vertices", 2, 2)
+    sizes = numeric("obstacle_sizes", 1)
+    if not np.issubdtype(sizes.dtype, np.integer) or np.any(sizes < 3) or \
+            int(sizes.sum()) != len(vertices):
+        raise ConfigError(f"{path}: obstacle_sizes: {sizes.tolist()} do not split the "
+                          f"{len(vertices)} obstacle vertices into polygons of >= 3")
+    if not np.all(np.isfinite(vertices)):
+        raise ConfigError(f"{path}: obstacle_vertices: holds NaN or infinite values")
+    target = numeric("target", 1)
+    if target.shape != (2,) or not np.all(np.isfinite(target)):
+        raise ConfigError(f"{path}: target: expected two finite numbers, got {target}")
+    if "obstacle_vertices_t" in traj:
+        vt = numeric("obstacle_vertices_t", 3, 2)
+        if vt.shape != (len(t), len(vertices), 2) or not np.all(np.isfinite(vt)):
+            raise ConfigError(f"{path}: obstacle_vertices_t: expected finite (T, V, 2) = "
+                              f"({len(t)}, {len(vertices)}, 2), got {vt.shape}")
 
 
 # --------------------------------------------------------------------------------------
@@ -753,7 +791,16 @@ def _print_summary(summary: dict, args) -> None:
               f"violations {s['violations']}")
 
 
+def _check_video_options(args) -> None:
+    if args.snapshot_at is not None and not (math.isfinite(args.snapshot_at)
+                                             and args.snapshot_at >= 0):
+        raise ConfigError(f"--snapshot-at: must be a finite time >= 0 s, got {args.snapshot_at}")
+    if args.snapshot_at is not None and not args.snapshot:
+        raise ConfigError("--snapshot-at: needs --snapshot PATH.png")
+
+
 def _main(args) -> int:
+    _check_video_options(args)
     if args.replay:
         import render
 
@@ -771,9 +818,13 @@ def _main(args) -> int:
         return 0
 
     cfg = config_from_args(args)
-    if args.save_trajectory and not args.save_trajectory.endswith(".npz"):
-        raise ConfigError(f"--save-trajectory {args.save_trajectory}: the file name must "
-                          f"end in .npz")
+    if args.save_trajectory:
+        if not args.save_trajectory.endswith(".npz"):
+            raise ConfigError(f"--save-trajectory {args.save_trajectory}: the file name must "
+                              f"end in .npz")
+        check_writable(args.save_trajectory, "trajectory")
+    if args.save_metrics:
+        check_writable(args.save_metrics, "metrics")
     recorder = None
     if args.save_metrics:
         import metrics

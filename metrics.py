@@ -37,6 +37,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import csr_matrix
+
+from config import atomic_write
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial.distance import pdist
 
@@ -356,19 +358,14 @@ def _cell(value) -> str:
 
 def write_rows_csv(path, rows, columns=COLUMNS) -> None:
     """Write metric rows to ``path`` through a temporary file and ``os.replace``."""
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    tmp = os.path.join(directory, f".{os.path.basename(path)}.partial-{os.getpid()}")
-    try:
+    def write(tmp):
         with open(tmp, "w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(columns)
             for row in rows:
                 writer.writerow([_cell(row.get(c, math.nan)) for c in columns])
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+
+    atomic_write(path, write, "metrics")
 
 
 def read_csv(path) -> dict:

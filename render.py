@@ -41,7 +41,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Rectangle
 from matplotlib.ticker import MaxNLocator
 
-from config import ConfigError
+from config import ConfigError, atomic_write, check_writable
 from obstacles import make_patches, split_vertices
 
 VIDEO_FORMATS = (".mp4", ".gif")
@@ -70,12 +70,7 @@ class VideoError(ConfigError):
 # Output checks and ffmpeg
 # --------------------------------------------------------------------------------------
 def _check_directory(path: str, what: str) -> None:
-    directory = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(directory):
-        raise VideoError(f"{path}: cannot write the {what}: directory {directory} does not exist")
-    if not os.access(directory, os.W_OK):
-        raise VideoError(f"{path}: cannot write the {what}: directory {directory} is not "
-                         f"writable")
+    check_writable(path, what, VideoError)
 
 
 def check_output(path: str) -> None:
@@ -673,26 +668,14 @@ class ReplayFrames(_Frames):
 # --------------------------------------------------------------------------------------
 # Writing files
 # --------------------------------------------------------------------------------------
-def _temp_name(path: str) -> str:
-    directory = os.path.dirname(os.path.abspath(path))
-    base, ext = os.path.splitext(os.path.basename(path))
-    return os.path.join(directory, f".{base}.partial-{os.getpid()}{ext}")
-
-
 def _atomic_write(path: str, write) -> None:
     """``write(tmp)`` to a temporary name beside ``path``, then rename; no half files.
 
     The temporary file is removed whatever goes wrong (errors, Ctrl-C).
     """
-    tmp = _temp_name(path)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise VideoError(f"{path}: cannot write: {exc.strerror or exc}") from None
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    ext = os.path.splitext(str(path))[1].lower()
+    what = "snapshot" if ext in SNAPSHOT_FORMATS else "video"
+    atomic_write(path, write, what, VideoError)
 
 
 def _ffmpeg_reason(exc: subprocess.CalledProcessError) -> str:
