@@ -184,6 +184,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a run crashed: a bug, not bad input; keep what finished
+        print(f"error: a sweep task failed ({type(exc).__name__}: {exc}); the finished runs "
+              f"are kept in {args.out}/results.csv; rerun the same command to resume",
+              file=sys.stderr)
+        return 1
     finally:
         signal.signal(signal.SIGTERM, previous)
 

@@ -420,8 +420,33 @@ def _limit_blas_threads() -> None:
     threadpool_limits(1)
 
 
+FAULT_ENV = "FLOCKING_SWEEP_FAULT"
+
+
+def _inject_fault(task: Task) -> None:
+    """Test hook: ``FLOCKING_SWEEP_FAULT=KIND:POPULATION:RUN:MARKER`` makes the task
+    holding that run fail once (``exit``: the worker process dies; ``raise``: the
+    task raises). MARKER is a file created when the fault fires, so a retry or a
+    resumed sweep runs the task normally. Unset, this costs one dict lookup."""
+    spec = os.environ.get(FAULT_ENV)
+    if not spec:
+        return
+    kind, population, run, marker = spec.split(":", 3)
+    if task.population != int(population) or int(run) not in task.runs:
+        return
+    try:
+        fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return
+    os.close(fd)
+    if kind == "exit":
+        os._exit(3)
+    raise RuntimeError(f"injected fault in the task of population {population}, run {run}")
+
+
 def run_task(task: Task) -> list[dict]:
     """Execute one task in any process: its rows, with the group's vary columns."""
+    _inject_fault(task)
     _limit_blas_threads()
     rows = run_group(task.cfg, task.population, task.runs, task.seeds)
     group = dict(task.group)

@@ -224,6 +224,47 @@ def test_resume_after_the_process_is_killed_mid_sweep(tmp_path):
     assert final == rows_of(fresh)                           # same as an uninterrupted sweep
 
 
+def _run_with_fault(out, kind, marker, workers="2"):
+    env = dict(os.environ, **{sweep_lib.FAULT_ENV: f"{kind}:5:2:{marker}"})
+    cmd = [sys.executable, str(SCRIPT), "--populations", "3", "5", "--runs", "5",
+           "--workers", workers, "--group-size", "1", "--out", str(out), "--quiet", *QUICK]
+    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env, timeout=300)
+
+
+def test_a_worker_dying_mid_sweep_loses_and_doubles_nothing(tmp_path):
+    out, marker = tmp_path / "died", tmp_path / "fired"
+    proc = _run_with_fault(out, "exit", marker)
+    assert marker.exists(), "the fault never fired"
+    assert proc.returncode == 0, proc.stderr            # the pool was restarted
+    final = rows_of(out)
+    keys = [(int(r["population"]), int(r["run"])) for r in final]
+    assert len(keys) == len(set(keys)) == 10
+    fresh = tmp_path / "fresh"
+    assert sweep(fresh, runs="5") == 0
+    assert final == rows_of(fresh)
+
+
+def test_a_task_raising_stops_the_sweep_and_a_rerun_completes_it(tmp_path):
+    out, marker = tmp_path / "raised", tmp_path / "fired"
+    proc = _run_with_fault(out, "raise", marker)
+    assert marker.exists(), "the fault never fired"
+    assert proc.returncode == 1
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: a sweep task failed"), proc.stderr
+    assert "injected fault" in err[0] and "rerun the same command to resume" in err[0]
+    kept = rows_of(out)
+    assert len(kept) < 10
+    assert (5, 2) not in {(int(r["population"]), int(r["run"])) for r in kept}
+    rerun = _run_with_fault(out, "raise", marker)       # the marker exists: no fault now
+    assert rerun.returncode == 0, rerun.stderr
+    final = rows_of(out)
+    for row in kept:
+        assert row in final
+    fresh = tmp_path / "fresh"
+    assert sweep(fresh, runs="5") == 0
+    assert final == rows_of(fresh)
+
+
 def test_ctrl_c_stops_cleanly_and_keeps_finished_runs(tmp_path):
     out = tmp_path / "interrupted"
     proc = _start(out, runs="5", workers="2")
