@@ -26,7 +26,6 @@ from behaviors import Surroundings, flocking_velocity, neighbourhood, pair_dista
 from config import Config, ConfigError
 from flocking_sim import (ARRIVALS, RunResult, arrival_flags, init_state, make_world,
                           run_summary, sim_time, trajectory_dict)
-from navigation import RouteStrategy
 from scipy.spatial.distance import squareform
 
 
@@ -147,7 +146,9 @@ class BatchRunner:
         self.rngs = BlockRandom(rngs)
         B = len(states)
         n = cfg.robots
-        self.flat_nav = isinstance(self.world.strategy, RouteStrategy)
+        # Strategies whose state is per robot (route, planned route) run all replicates
+        # as one flat population; others (the potential field) one replicate at a time.
+        self.flat_nav = bool(getattr(self.world.strategy, "robots_independent", False))
         self.active = np.arange(B)
         self.steps = 0
         self.pos = np.stack([s.pos for s in states])

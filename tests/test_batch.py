@@ -52,11 +52,13 @@ def test_batch_result_does_not_depend_on_batch_mates():
     assert np.array_equal(alone.trajectory["positions"], together.trajectory["positions"])
 
 
-def test_batch_waypoints_strategy_matches_too():
-    cfg = config.load_config(overrides={"robots": 6, "max_time": 12.0,
-                                        "strategy": "waypoints"})
-    for seed, result in zip([3, 4], batch.run_batch(cfg, [3, 4])):
-        assert same_summary(result.summary, fs.run(cfg, seed=seed, record=False).summary)
+@pytest.mark.parametrize("strategy", ["waypoints", "astar", "potential_field"])
+def test_batch_other_strategies_match_too(strategy):
+    cfg = config.load_config(overrides={"robots": 6, "max_time": 12.0, "strategy": strategy})
+    for seed, result in zip([3, 4], batch.run_batch(cfg, [3, 4], record=True)):
+        single = fs.run(cfg, seed=seed)
+        assert same_summary(result.summary, single.summary)
+        assert np.array_equal(result.trajectory["positions"], single.trajectory["positions"])
 
 
 def test_batch_refuses_moving_obstacles():
