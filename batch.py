@@ -89,20 +89,22 @@ class RunView(NamedTuple):
 def safe_move_batch(pos: np.ndarray, vel: np.ndarray, dt: float, world, radius: float):
     """:func:`flocking_sim.safe_move` for a batch: pos, vel (B, n, 2).
 
-    Returns new positions (B, n, 2), distance matrices (B, n, n) and Surroundings.
+    Returns new positions (B, n, 2), distance matrices (B, n, n) with inf on the
+    diagonal, and Surroundings.
     """
     n = pos.shape[-2]
     diameter = 2.0 * radius
     move = vel * dt
     scale = None
-    eye = np.eye(n, dtype=bool)
+    diagonal = np.arange(n)
     while True:
         new = pos + move if scale is None else pos + scale[..., None] * move
         env = surroundings(new, world.obstacles, world.arena)
         dist = pair_distances(new)
+        dist[..., diagonal, diagonal] = np.inf      # a robot is never its own neighbour
         bad = env.boundary_dist < radius
         if n > 1:
-            bad |= ((dist < diameter) & ~eye).any(axis=-1)
+            bad |= (dist < diameter).any(axis=-1)
         if scale is None:
             scale = np.ones(pos.shape[:-1])
         bad &= scale > 0.0
@@ -157,6 +159,7 @@ class BatchRunner:
         self.nav = np.stack([s.nav for s in states]) if self.flat_nav else [s.nav for s in states]
         self.dist = (np.stack([squareform(s.pair_dist) for s in states]) if n > 1
                      else np.zeros((B, n, n)))
+        self.dist[:, np.arange(n), np.arange(n)] = np.inf
         self.env = _stack_env([s.env for s in states])
         self.arrivals = np.full((B, len(ARRIVALS)), math.nan)
         self.min_separation = np.array([s.min_separation for s in states])
@@ -258,7 +261,8 @@ class BatchRunner:
         """Advance every active run by one time step."""
         cfg = self.cfg
         attractor, self.nav = self._attractors()
-        nb = neighbourhood(self.pos, cfg.sensing_range, cfg.avoidance_distance, self.dist)
+        nb = neighbourhood(self.pos, cfg.sensing_range, cfg.avoidance_distance, self.dist,
+                           diagonal_masked=True)
         desired = flocking_velocity(self.vel, attractor, self.speeds, nb, self.env, cfg,
                                     self.rngs)
         new, self.dist, self.env = safe_move_batch(self.pos, desired, cfg.dt, self.world,
@@ -268,10 +272,7 @@ class BatchRunner:
         self.steps += 1
         n = self.pos.shape[1]
         if n > 1:
-            masked = self.dist.copy()
-            idx = np.arange(n)
-            masked[:, idx, idx] = np.inf
-            sep = masked.min(axis=(1, 2))
+            sep = self.dist.min(axis=(1, 2))
         else:
             sep = np.full(len(self.active), math.inf)
         clear = self.env.boundary_dist.min(axis=-1) - cfg.radius

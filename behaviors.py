@@ -171,11 +171,15 @@ def pair_distances(pos: np.ndarray) -> np.ndarray:
 
 
 def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: float,
-                  pair_dist: np.ndarray | None = None) -> Neighbourhood:
+                  pair_dist: np.ndarray | None = None,
+                  diagonal_masked: bool = False) -> Neighbourhood:
     """Pairwise distances and neighbour masks for positions ``pos`` (n, 2), metres.
 
     ``pair_dist`` may pass the distances when already known: the condensed
-    ``pdist(pos)`` for one run, or the (B, n, n) matrices for a batch.
+    ``pdist(pos)`` for one run, or the (B, n, n) matrices for a batch, whose
+    diagonal may already hold inf (``diagonal_masked``; the batched safety check
+    leaves it so). Only off-diagonal distances enter the behaviours, so both give
+    the same results.
     """
     n = pos.shape[-2]
     if pos.ndim == 2:
@@ -185,10 +189,13 @@ def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: flo
             dist = np.zeros((n, n))
     else:
         dist = pair_distances(pos) if pair_dist is None else pair_dist
-    # The diagonal is 0 and sensing_range > 0, so mask it out explicitly.
-    masked = dist.copy()
     diagonal = np.arange(n)
-    masked[..., diagonal, diagonal] = np.inf
+    if diagonal_masked:
+        masked = dist
+    else:
+        # The diagonal is 0 and sensing_range > 0, so mask it out explicitly.
+        masked = dist.copy()
+        masked[..., diagonal, diagonal] = np.inf
     nearest = np.argmin(masked, axis=-1) if n > 1 else np.zeros(pos.shape[:-1], dtype=np.int64)
     neighbours = (masked <= sensing_range).astype(float)
     close = masked < avoidance_distance
