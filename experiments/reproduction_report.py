@@ -5,7 +5,8 @@
         python experiments/population_sweep.py --strategy $s --runs 10 --out results/$s
     done
     python experiments/reproduction_report.py results/paper \\
-        --strategies results/waypoints results/potential_field results/dijkstra results/astar
+        --strategies results/waypoints results/potential_field results/dijkstra results/astar \\
+        --notes docs/reproduction/notes.md
 
 Copies summary.csv, boxplot.png and fit.json of the main sweep into the output
 folder and writes REPORT.md from them and results.csv (nothing is re-simulated).
@@ -83,6 +84,7 @@ def main(argv=None) -> int:
     p.add_argument("--strategies", nargs="*", default=[],
                    help="folders of sweeps with the other strategies")
     p.add_argument("--out", default=str(ROOT / "docs" / "reproduction"))
+    p.add_argument("--notes", help="a Markdown file appended under 'Notes'")
     args = p.parse_args(argv)
     sweep, out = Path(args.sweep), Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -126,14 +128,18 @@ def main(argv=None) -> int:
     add("|---|---|")
     add(f"| 100 % success over 1100 runs | {successes} of {runs} runs reached the target "
         f"({100.0 * successes / runs:.1f} %) |")
-    longest = max(num(r["time_to_target_s"]) for r in results)
+    medians = {int(row["population"]): num(row["median_s"]) for row in summary}
+    ratios = [num(r["time_to_target_s"]) / medians[int(r["population"])] for r in results]
+    worst = max(range(len(results)), key=lambda i: ratios[i])
     add(f"| some runs are long outliers | {outliers} outliers beyond the Tukey whiskers in "
-        f"all; the longest run took {longest:.1f} s (see the box plot) |")
+        f"all; the longest relative to its population's median took "
+        f"{num(results[worst]['time_to_target_s']):.1f} s at {results[worst]['population']} "
+        f"robots, {100 * (ratios[worst] - 1):.0f} % above the median (see the box plot) |")
     add(f"| time depends on population and \"can be represented by a mathematical function\" "
         f"| {fit['chosen']} law chosen by AIC: `{fit['formula']}` s, R^2 = {fit['r2']:.3f} "
         f"over {fit['n_points']} runs |")
     add(f"| (implicit) robots do not collide | {violations} safety violations; smallest "
-        f"centre distance {min_sep:.4f} m (contact at {2 * cfg['radius']:.3f} m), smallest "
+        f"centre distance {min_sep:.6f} m (contact at {2 * cfg['radius']:.3f} m), smallest "
         f"clearance to walls and obstacles {min_clear:.4f} m |")
     add(f"| the swarm moves as one flock | largest number of fragments of the 3.5 m sensing "
         f"graph in any sampled second of any run: {max_frag} |")
@@ -184,6 +190,11 @@ def main(argv=None) -> int:
                     text += f" ({ok}/{total})"
                 cells.append(text)
             add(f"| {n} | " + " | ".join(cells) + " |")
+        add("")
+    if args.notes:
+        add("## Notes")
+        add("")
+        add(Path(args.notes).read_text().strip())
         add("")
     (out / "REPORT.md").write_text("\n".join(lines))
     print(f"wrote {out / 'REPORT.md'}")
