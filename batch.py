@@ -25,13 +25,14 @@ import numpy as np
 from behaviors import Surroundings, flocking_velocity, neighbourhood, pair_distances, surroundings
 from config import Config, ConfigError
 from flocking_sim import (ARRIVALS, RunResult, arrival_flags, init_state, make_world,
-                          run_summary, sim_time, trajectory_dict)
+                          run_summary, sim_time, trajectory_dict, uses_sparse)
 from scipy.spatial.distance import squareform
 
 
 def batch_supported(cfg: Config) -> bool:
-    """Whether :func:`run_batch` can run this scenario (no moving obstacles)."""
-    return not cfg.moving_obstacles
+    """Whether :func:`run_batch` can run this scenario: no moving obstacles, and the
+    dense neighbourhood (big swarms, on the k-d tree path, run one at a time)."""
+    return not cfg.moving_obstacles and not uses_sparse(cfg)
 
 
 def _stack_env(envs) -> Surroundings:
@@ -133,8 +134,9 @@ class BatchRunner:
                  record_every: int | None = None, max_time: float | None = None,
                  on_step=None):
         if not batch_supported(cfg):
-            raise ConfigError("moving_obstacles: the batched engine does not support moving "
-                              "obstacles; run the replicates one at a time")
+            raise ConfigError("the batched engine runs neither moving obstacles nor the "
+                              "sparse (k-d tree) neighbourhood; run the replicates one at a "
+                              "time")
         self.cfg = cfg
         self.seeds = [int(s) for s in seeds]
         self.record = record

@@ -59,7 +59,7 @@ SPEED_MULTIPLIER_MIN = 0.5                    # lower bound for SPEED_MODE = "ra
 
 # --------------------------------------------------------------------------------------
 # Behaviour weights (paper: small homing, high avoidance, moderate aggregation)
-# Each behaviour gives a vector of length <= 1 (1 = full speed); the weighted sum is
+# Each behaviour gives a dimensionless vector (1 = full speed); the weighted sum is
 # limited to length 1 and scaled by the robot's speed. Homing alone moves a robot
 # at full speed, avoidance (dispersion, safe wandering) outweighs it three to one,
 # aggregation keeps the flock together without packing it. Measured on the default
@@ -111,7 +111,6 @@ ROUTE = (
     (8.4, 6.9),
     (8.2, 4.4),
 )
-LANDMARK_DECAY = 2.0                          # [m] intensity = exp(-distance / LANDMARK_DECAY)
 WAYPOINT_REACH = 1.0                          # [m] a robot this close to its route point moves on
 # Global planners ("dijkstra", "astar") and the potential field ("potential_field").
 GRID_RESOLUTION = 0.1                         # [m] occupancy-grid cell size
@@ -141,6 +140,7 @@ SPARSE_ABOVE = 300                            # measured crossover ~250 robots (
 # --------------------------------------------------------------------------------------
 SPEED_MODES = ("constant", "random")
 COMPLETIONS = ("centroid", "first", "fraction", "all")
+MAX_STEPS = 1e9   # steps one run may take (max_time / dt): a run always ends
 NEIGHBOURHOODS = ("auto", "dense", "sparse")
 
 
@@ -176,7 +176,6 @@ class Config:
     strategy: str
     target: tuple
     route: tuple
-    landmark_decay: float
     waypoint_reach: float
     grid_resolution: float
     planner_margin: float
@@ -219,7 +218,7 @@ _FLOAT_FIELDS = {
     "radius", "max_speed", "sensing_range", "avoidance_distance", "target_tolerance",
     "dt", "max_time", "speed_multiplier", "speed_multiplier_min",
     "weight_safe_wandering", "weight_following", "weight_aggregation",
-    "weight_dispersion", "weight_homing", "landmark_decay", "waypoint_reach",
+    "weight_dispersion", "weight_homing", "waypoint_reach",
     "completion_fraction", "target_region_radius", "grid_resolution", "planner_margin",
     "pf_influence", "pf_repulsion_gain", "pf_stall_time",
 }
@@ -230,7 +229,7 @@ _POINTS_FIELDS = {"route"}
 # Fields that must be strictly positive / may be zero.
 _POSITIVE = {
     "robots", "radius", "max_speed", "sensing_range", "avoidance_distance",
-    "target_tolerance", "dt", "max_time", "speed_multiplier", "landmark_decay",
+    "target_tolerance", "dt", "max_time", "speed_multiplier",
     "waypoint_reach", "completion_fraction", "target_region_radius", "record_every",
     "grid_resolution", "pf_influence", "pf_stall_time",
 }
@@ -331,7 +330,10 @@ def _coerce(name: str, value, where: str):
     if name in _FLOAT_FIELDS:
         if not _is_number(value):
             raise ConfigError(f"{label}: expected a number, got {value!r}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ConfigError(f"{label}: number too large, got {value!r}") from None
         if not math.isfinite(value):
             raise ConfigError(f"{label}: expected a finite number, got {value!r}")
         return value
@@ -396,7 +398,7 @@ def _numbers(value, count, label, shape):
         raise ConfigError(f"{label}: expected {shape}, got {value!r}")
     out = []
     for v in value:
-        if not _is_number(v) or not math.isfinite(float(v)):
+        if not _is_number(v) or abs(v) > 1e300 or not math.isfinite(float(v)):
             raise ConfigError(f"{label}: expected finite numbers {shape}, got {value!r}")
         out.append(float(v))
     return tuple(out)
@@ -481,6 +483,14 @@ def validate(cfg: Config, where: str = "config") -> None:
                               f"{m['index']} (there are {len(cfg.obstacles)})")
     if len(set(indices)) != len(indices):
         raise ConfigError(f"{_at(where)}moving_obstacles: an obstacle is listed twice")
+    if cfg.sensing_range < cfg.avoidance_distance:
+        raise ConfigError(f"{_at(where)}sensing_range: must be at least the avoidance distance "
+                          f"{cfg.avoidance_distance:g} m (a robot only avoids what it senses), "
+                          f"got {cfg.sensing_range:g}")
+    if cfg.max_time / cfg.dt > MAX_STEPS:
+        raise ConfigError(f"{_at(where)}max_time: {cfg.max_time:g} s at dt {cfg.dt:g} s is "
+                          f"{cfg.max_time / cfg.dt:.3g} steps, more than the {MAX_STEPS:.0e} a "
+                          f"run may take")
     if cfg.avoidance_distance <= 2 * cfg.radius:
         raise ConfigError(f"{_at(where)}avoidance_distance: must exceed the robot diameter "
                           f"{2 * cfg.radius:g} m, got {cfg.avoidance_distance:g}")

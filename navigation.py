@@ -20,8 +20,10 @@ Strategies
     An explicit ordered route of coordinates known to every robot.
 ``reactive``
     The paper's experiment: the route points are intensity landmarks. A robot
-    senses only landmarks within its sensing range, with intensity
-    ``exp(-distance / landmark_decay)``, and steers by what it senses.
+    senses only landmarks within its sensing range, with an intensity that falls
+    with distance, and steers by what it senses. Only comparisons of intensities
+    enter its rule (stronger = nearer), so the rule is written with distances and
+    needs no decay constant.
 ``potential_field``
     Attraction to the target plus repulsion from obstacles and walls within
     ``pf_influence``, evaluated where each robot is. A robot that makes no
@@ -82,14 +84,12 @@ class RouteStrategy:
     points : (m, 2) float, metres; the last one is the target
     reach : float, metres
     sensing_range : float, metres
-    decay : float, metres, landmark intensity length scale
     """
 
     name: str
     points: np.ndarray
     reach: float
     sensing_range: float
-    decay: float
     # Each robot's attractor depends on that robot alone, so the robots of several
     # replicates may be stacked into one call.
     robots_independent: ClassVar[bool] = True
@@ -106,11 +106,6 @@ class RouteStrategy:
     def init(self, pos: np.ndarray) -> np.ndarray:
         """Every robot starts heading for the first route point: (n,) int."""
         return np.zeros(len(pos), dtype=np.int64)
-
-    def intensity(self, pos: np.ndarray) -> np.ndarray:
-        """Sensed intensity of every route point at every robot, (n, m); 0 when out of range."""
-        d = np.linalg.norm(pos[:, None, :] - self.points[None, :, :], axis=2)
-        return np.where(d <= self.sensing_range, np.exp(-d / self.decay), 0.0)
 
     def attractors(self, pos: np.ndarray, nav: np.ndarray):
         n = len(pos)
@@ -823,9 +818,12 @@ class PotentialFieldStrategy:
     :class:`FieldState` and a :class:`StallWarning` is issued when one robot
     has stalled ``warn_after`` times, so a run never hangs in a minimum silently.
 
-    Random draws come from a counter-based generator (SplitMix64) keyed by
-    ``seed`` and each robot's start position and carried in :class:`FieldState`,
-    so ``attractors`` stays a pure function and runs are reproducible.
+    Random draws come from a counter-based generator (SplitMix64) keyed by each
+    robot's start position (drawn from the run's own generator) and ``seed``
+    (0 from a config: the run's seed already decides the start, and keying on
+    ``cfg.seed`` too would make a sweep's run differ from ``--seed`` of the same
+    run seed), carried in :class:`FieldState`, so ``attractors`` stays a pure
+    function and runs are reproducible.
     """
 
     target: np.ndarray              # (2,) metres
@@ -854,7 +852,7 @@ class PotentialFieldStrategy:
                    cfg.pf_influence, cfg.pf_repulsion_gain, cfg.pf_stall_time, cfg.dt,
                    cfg.radius, cfg.waypoint_reach, cfg.radius + cfg.planner_margin,
                    2.0 * cfg.pf_influence, cfg.max_speed, cfg.avoidance_distance,
-                   cfg.target_region_radius, int(cfg.seed))
+                   cfg.target_region_radius, 0)
 
     def init(self, pos: np.ndarray) -> FieldState:
         """Fresh per-robot state; each robot's random key comes from its start position
@@ -1044,10 +1042,9 @@ def make_strategy(cfg, world=None):
     """
     points = np.array(list(cfg.route) + [cfg.target], dtype=float).reshape(-1, 2)
     if cfg.strategy == "waypoints":
-        return RouteStrategy("waypoints", points, cfg.waypoint_reach, np.inf, cfg.landmark_decay)
+        return RouteStrategy("waypoints", points, cfg.waypoint_reach, np.inf)
     if cfg.strategy == "reactive":
-        return RouteStrategy("reactive", points, cfg.waypoint_reach, cfg.sensing_range,
-                             cfg.landmark_decay)
+        return RouteStrategy("reactive", points, cfg.waypoint_reach, cfg.sensing_range)
     if cfg.strategy not in STRATEGY_HELP:
         raise NavigationError(f"strategy: unknown strategy {cfg.strategy!r}; choose one of "
                               f"{', '.join(strategy_names())}")

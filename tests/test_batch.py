@@ -65,8 +65,21 @@ def test_batch_refuses_moving_obstacles():
     cfg = config.load_config(overrides={
         "moving_obstacles": [{"index": 0, "rule": "jump", "period": 5.0}]})
     assert not batch.batch_supported(cfg)
-    with pytest.raises(config.ConfigError, match="moving_obstacles"):
+    with pytest.raises(config.ConfigError, match="moving obstacles"):
         batch.run_batch(cfg, [1])
+
+
+def test_batch_refuses_the_sparse_path_and_the_sweep_runs_it_one_by_one(tmp_path):
+    from experiments import population_sweep
+
+    cfg = config.load_config(overrides={"robots": 5, "neighbourhood": "sparse"})
+    assert not batch.batch_supported(cfg)
+    out = tmp_path / "sparse"
+    assert population_sweep.main(["--populations", "5", "--runs", "2", "--workers", "1",
+                                  "--out", str(out), "--quiet", "--no-plots", "--max-time", "3",
+                                  "--set", "neighbourhood=sparse"]) == 0
+    lines = (out / "results.csv").read_text().strip().splitlines()
+    assert len(lines) == 3
 
 
 def test_batch_on_step_sees_what_a_single_run_sees():

@@ -28,7 +28,7 @@ def scenario(name, **overrides):
 def _random_grid(seed, shape=(40, 60), density=0.3):
     rng = np.random.default_rng(seed)
     free = rng.random(shape) > density
-    free[0, 0] = free[-1, -1] = True
+    free[:3, :3] = free[-3:, -3:] = True              # room round the start and the goal
     return free, (0, 0), (shape[0] - 1, shape[1] - 1)
 
 
@@ -54,7 +54,8 @@ def _default_grid():
 
 GRIDS = {
     "empty": (np.ones((30, 45), dtype=bool), (2, 3), (27, 40)),
-    **{f"random{seed}": _random_grid(seed) for seed in range(4)},
+    **{f"random{seed}": _random_grid(seed, density=0.2) for seed in range(4)},
+    "random_blocked": _random_grid(0, density=0.45),
     "maze": _maze_grid(),
     "default scenario": _default_grid(),
 }
@@ -97,9 +98,10 @@ def test_dijkstra_and_astar_same_cost_and_astar_expands_no_more(name):
     d = nv.grid_search(free, start, goal, heuristic=None)
     a = nv.grid_search(free, start, goal, heuristic="octile")
     reference = _reference_cost(free, start, goal)
-    if math.isinf(reference):
-        assert not d.found and not a.found
+    if name == "random_blocked":                      # the one grid with no path
+        assert math.isinf(reference) and not d.found and not a.found
         return
+    assert math.isfinite(reference), f"{name} should have a path"
     assert d.found and a.found
     assert d.cost == pytest.approx(reference, abs=1e-9)
     assert a.cost == pytest.approx(reference, abs=1e-9)

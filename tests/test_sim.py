@@ -50,11 +50,14 @@ def test_default_scenario_reaches_target_safely_at_every_step(robots, seed):
     final_centroid = traj["positions"][-1].mean(axis=0)
     assert np.linalg.norm(final_centroid - np.array(cfg.target)) <= cfg.target_tolerance
     # It travelled clockwise: along the top first, then down the right side.
+    # It went clockwise: the centroid crossed the middle of the arena (x = 5.5) in the
+    # top corridor, and came down past y = 4.5 on the right-hand side, in that order.
     centroid = traj["positions"].mean(axis=1)
-    top = np.argmax(centroid[:, 1] > 8.0) if (centroid[:, 1] > 8.0).any() else None
-    right = np.argmax(centroid[:, 0] > 7.0)
-    assert centroid[right, 1] > 5.0          # reached the right side while still high up
-    assert top is None or top < right
+    across = np.argmax(centroid[:, 0] > 5.5)
+    down = np.argmax(centroid[:, 1] < 4.5)
+    assert centroid[across, 0] > 5.5 and centroid[across, 1] > 6.5, centroid[across]
+    assert centroid[down, 1] < 4.5 and centroid[down, 0] > 6.0, centroid[down]
+    assert across < down
 
 
 def test_same_seed_same_trajectory_bitwise():
