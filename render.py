@@ -136,6 +136,9 @@ def find_ffmpeg() -> str:
     return exe
 
 
+MAX_FRAMES = 1_000_000   # more frames than this is surely a mistaken --speed
+
+
 def steps_per_frame(speed: float, dt: float, fps: int) -> int:
     """Simulation steps between two frames so the video plays at about ``speed``.
 
@@ -626,7 +629,11 @@ def frame_indices(t: np.ndarray, frame_dt: float) -> np.ndarray:
     repeats samples, so the video still plays at the requested speed.
     """
     t = np.asarray(t, dtype=float)
-    times = t[0] + frame_dt * np.arange(int(math.floor((t[-1] - t[0]) / frame_dt + 1e-9)) + 1)
+    count = math.floor((t[-1] - t[0]) / frame_dt + 1e-9) + 1
+    if count > MAX_FRAMES:
+        raise VideoError(f"--speed: {t[-1] - t[0]:g} simulated seconds at {frame_dt:g} s per "
+                         f"frame is {count:.3g} frames, more than {MAX_FRAMES:,}; raise --speed")
+    times = t[0] + frame_dt * np.arange(count)
     if len(t) == 1:
         return np.zeros(1, dtype=np.int64)
     j = np.clip(np.searchsorted(t, times), 1, len(t) - 1)
