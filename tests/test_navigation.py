@@ -364,8 +364,9 @@ def test_strategy_help_on_the_command_line(capsys):
 # --------------------------------------------------------------------------------------
 # Full runs (slow-ish: about 5 to 15 s each)
 # --------------------------------------------------------------------------------------
-@pytest.mark.parametrize("strategy", ["potential_field", "dijkstra", "astar"])
-def test_each_new_strategy_reaches_the_target_in_the_default_scenario(strategy):
+@pytest.mark.parametrize("strategy", ["reactive", "waypoints", "potential_field", "dijkstra",
+                                      "astar"])
+def test_each_strategy_reaches_the_target_in_the_default_scenario(strategy):
     cfg = config.load_config(overrides={"robots": 20, "strategy": strategy})
     summary = fs.run(cfg, record=False).summary
     assert summary["success"], summary
