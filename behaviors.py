@@ -51,11 +51,11 @@ class Neighbourhood:
 
     def offsets_to(self, index: np.ndarray) -> np.ndarray:
         """Vectors from each robot i to robot ``index[i]``, (n, 2) metres."""
-        return np.take_along_axis(self.pos, index[..., None], axis=-2) - self.pos
+        return _rows_at(self.pos, index) - self.pos
 
     def dist_to(self, index: np.ndarray) -> np.ndarray:
         """Distance from each robot i to robot ``index[i]``, (n,) metres."""
-        return np.take_along_axis(self.dist, index[..., None], axis=-1)[..., 0]
+        return _entries_at(self.dist, index)
 
     def neighbour_sum(self, values: np.ndarray) -> np.ndarray:
         """sum_j neighbours_ij values_j for values (n, 2): (n, 2)."""
@@ -160,6 +160,28 @@ def sparse_neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distan
     return SparseNeighbourhood(pos, i, j, dd, count, nearest, nearest_dist, avoidance_distance)
 
 
+def _last_axis(*columns) -> np.ndarray:
+    """Stack equal-shape arrays along a new last axis (np.stack(axis=-1), cheaper)."""
+    out = np.empty(columns[0].shape + (len(columns),))
+    for k, c in enumerate(columns):
+        out[..., k] = c
+    return out
+
+
+def _entries_at(a: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """a[..., i, index[..., i]] for a (..., n, k) and index (..., n): (..., n)."""
+    if a.ndim == 2:
+        return a[np.arange(len(a)), index]
+    return np.take_along_axis(a, index[..., None], axis=-1)[..., 0]
+
+
+def _rows_at(a: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """a[..., index[..., i], :] for a (..., n, 2) and index (..., n): (..., n, 2)."""
+    if a.ndim == 2:
+        return a[index]
+    return np.take_along_axis(a, index[..., None], axis=-2)
+
+
 def pair_distances(pos: np.ndarray) -> np.ndarray:
     """Full distance matrices of positions (B, n, 2): (B, n, n), metres.
 
@@ -238,9 +260,9 @@ def surroundings(pos: np.ndarray, obstacles: ObstacleSet, arena) -> Surroundings
     """Distances and normals to walls and obstacles for positions ``pos`` (n, 2)."""
     xmin, xmax, ymin, ymax = arena
     x, y = pos[..., 0], pos[..., 1]
-    walls = np.stack([x - xmin, xmax - x, y - ymin, ymax - y], axis=-1)
+    walls = _last_axis(x - xmin, xmax - x, y - ymin, ymax - y)
     w = np.argmin(walls, axis=-1)
-    boundary_dist = np.take_along_axis(walls, w[..., None], axis=-1)[..., 0]
+    boundary_dist = _entries_at(walls, w)
     boundary_normal = WALL_NORMALS[w]
     if len(obstacles):
         flat = pos.reshape(-1, 2)
@@ -344,8 +366,8 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
     n = nb.pos.shape[-2]
     span = avoidance_distance - radius
     wall_push = np.clip((avoidance_distance - env.walls) / span, 0.0, None)
-    push = np.stack([wall_push[..., 0] - wall_push[..., 1],
-                     wall_push[..., 2] - wall_push[..., 3]], axis=-1)
+    push = _last_axis(wall_push[..., 0] - wall_push[..., 1],
+                      wall_push[..., 2] - wall_push[..., 3])
     strength = np.clip((avoidance_distance - env.obstacle_dist) / span, 0.0, None)
     push += strength[..., None] * env.obstacle_normal
 
@@ -362,7 +384,7 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
     away = np.where(robot_first[..., None], robot_away, env.boundary_normal)
 
     angle = _uniform(rng, nb.pos.shape[:-1]) * (2.0 * np.pi)
-    escape = np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+    escape = _last_axis(np.cos(angle), np.sin(angle))
     closing = escape[..., 0] * away[..., 0] + escape[..., 1] * away[..., 1]
     # Reflect directions that would close the gap into the safe half-plane.
     escape -= (2.0 * np.minimum(closing, 0.0))[..., None] * away
@@ -405,7 +427,7 @@ def slide_along_boundary(total: np.ndarray, env: Surroundings, avoidance_distanc
     tnorm = _norm(tangent)
     size = _norm(total)
     # Head-on there is no tangential part to keep: turn a quarter clockwise.
-    default = np.stack([normal[..., 1], -normal[..., 0]], axis=-1)
+    default = _last_axis(normal[..., 1], -normal[..., 0])
     direction = np.where((tnorm > 1e-3 * np.maximum(size, 1e-12))[..., None],
                          _unit(tangent), default)
     slid = direction * np.minimum(size, 1.0)[..., None]
