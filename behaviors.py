@@ -319,7 +319,7 @@ def aggregation_velocity(nb: Neighbourhood, avoidance_distance: float) -> np.nda
     count = nb.count[..., None]
     total = nb.neighbour_sum(nb.pos) - count * nb.pos
     centroid = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
-    strength = np.clip(_norm(centroid) / avoidance_distance, 0.0, 1.0)
+    strength = np.minimum(np.maximum(_norm(centroid) / avoidance_distance, 0.0), 1.0)
     return _unit(centroid) * strength[..., None]
 
 
@@ -365,10 +365,10 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
     """
     n = nb.pos.shape[-2]
     span = avoidance_distance - radius
-    wall_push = np.clip((avoidance_distance - env.walls) / span, 0.0, None)
+    wall_push = np.maximum((avoidance_distance - env.walls) / span, 0.0)
     push = _last_axis(wall_push[..., 0] - wall_push[..., 1],
                       wall_push[..., 2] - wall_push[..., 3])
-    strength = np.clip((avoidance_distance - env.obstacle_dist) / span, 0.0, None)
+    strength = np.maximum((avoidance_distance - env.obstacle_dist) / span, 0.0)
     push += strength[..., None] * env.obstacle_normal
 
     # The nearest threat, measured as the free gap between bodies.

@@ -188,7 +188,8 @@ class ObstacleSet:
         px, py = points[:, 0:1], points[:, 1:2]
         rx, ry = px - ax, py - ay                                # (n, E)
         t = (rx * dx + ry * dy) * inv
-        np.clip(t, 0.0, 1.0, out=t)
+        np.maximum(t, 0.0, out=t)
+        np.minimum(t, 1.0, out=t)
         ex, ey = rx - t * dx, ry - t * dy
         d2 = ex * ex + ey * ey
         idx = np.argmin(d2, axis=1)
