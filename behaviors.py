@@ -21,7 +21,20 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
-from scipy.spatial.distance import pdist, squareform
+from scipy.spatial.distance import pdist as _scipy_pdist, squareform
+
+try:  # pdist's own compiled kernel, without the array-API dispatch (~35 us a call)
+    from scipy.spatial._distance_pybind import pdist_euclidean as _pdist_euclidean
+except ImportError:  # pragma: no cover - other scipy versions
+    _pdist_euclidean = None
+
+
+def pdist(pos: np.ndarray) -> np.ndarray:
+    """``scipy.spatial.distance.pdist(pos)`` (Euclidean, condensed), called directly on
+    its compiled kernel when this scipy has it; tests check both give the same bits."""
+    if _pdist_euclidean is not None and pos.dtype == np.float64 and pos.flags.c_contiguous:
+        return _pdist_euclidean(pos)
+    return _scipy_pdist(pos)
 
 from obstacles import ObstacleSet
 

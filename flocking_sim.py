@@ -26,13 +26,12 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.distance import pdist
 
 import config as config_module
 from scipy.spatial import cKDTree
 
-from behaviors import (Surroundings, flocking_velocity, neighbourhood, sparse_neighbourhood,
-                       surroundings)
+from behaviors import (Surroundings, flocking_velocity, neighbourhood, pdist,
+                       sparse_neighbourhood, surroundings)
 from config import Config, ConfigError, atomic_write, check_writable
 from navigation import make_strategy, strategy_names, STRATEGY_HELP
 from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clearance

@@ -108,25 +108,31 @@ class RouteStrategy:
         return np.zeros(len(pos), dtype=np.int64)
 
     def attractors(self, pos: np.ndarray, nav: np.ndarray):
-        n = len(pos)
         last = len(self.points) - 1
-        rows = np.arange(n)
-        dx = pos[:, 0:1] - self.points[:, 0]
-        dy = pos[:, 1:2] - self.points[:, 1]
-        d = np.sqrt(dx * dx + dy * dy)                                         # (n, m)
-        sensed = d <= self.sensing_range
         cur = nav
         nxt = np.minimum(cur + 1, last)
-        d_cur, d_nxt = d[rows, cur], d[rows, nxt]
+        # Only the current and the next point matter to each robot.
+        d_cur = _distance(pos, self.points[cur])
+        d_nxt = _distance(pos, self.points[nxt])
+        sensed_nxt = d_nxt <= self.sensing_range
         # Move on when the current point is reached, or when the next point is
         # nearer than it is from the current one (the robot is already past the
         # current one); and only towards a point it can sense.
         ahead = d_nxt < self.spacing[cur]
-        passed = sensed[rows, nxt] & ((d_cur < self.reach) | (d_nxt < d_cur) | ahead)
-        nav = np.where((cur < last) & passed, nxt, cur)
-        attractor = self.points[nav].copy()
-        attractor[~sensed[rows, nav]] = np.nan
+        passed = sensed_nxt & ((d_cur < self.reach) | (d_nxt < d_cur) | ahead)
+        moved = (cur < last) & passed
+        nav = np.where(moved, nxt, cur)
+        attractor = self.points[nav]
+        sensed = np.where(moved, sensed_nxt, d_cur <= self.sensing_range)
+        attractor[~sensed] = np.nan
         return attractor, nav
+
+
+def _distance(pos: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Row-wise distance between (n, 2) arrays, as pdist computes it: (n,)."""
+    dx = pos[:, 0] - points[:, 0]
+    dy = pos[:, 1] - points[:, 1]
+    return np.sqrt(dx * dx + dy * dy)
 
 
 # --------------------------------------------------------------------------------------

@@ -147,3 +147,14 @@ def test_behaviours_permute_with_the_robots():
         p = fn(b.neighbourhood(pos[perm], SENSE, AVOID), vel[perm])
         np.testing.assert_allclose(p, a[perm], atol=1e-12)
     del cfg
+
+
+def test_pdist_fast_path_gives_scipys_bits():
+    from scipy.spatial.distance import pdist as scipy_pdist
+
+    rng = np.random.default_rng(11)
+    for n in (2, 3, 17, 150):
+        pos = rng.uniform(-50, 50, size=(n, 2))
+        assert np.array_equal(b.pdist(pos), scipy_pdist(pos))
+    strided = rng.uniform(0, 10, size=(20, 4))[:, ::2]     # not contiguous: scipy's path
+    assert np.array_equal(b.pdist(strided), scipy_pdist(strided))
