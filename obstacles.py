@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from config import ConfigError
+from config import ConfigError, atomic_write
 
 
 class ObstacleError(ConfigError):
@@ -519,17 +519,11 @@ def save_scenario_obstacles(path, specs, description: str | None = None) -> str:
     else:
         new_text = toml_dumps({"description": description or "Obstacles drawn with "
                                "obstacles.py --draw", "obstacles": specs})
-    directory = os.path.dirname(os.path.abspath(path))
-    tmp = os.path.join(directory, f".{os.path.basename(path)}.partial-{os.getpid()}")
-    try:
+    def write(tmp):
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(new_text)
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise ObstacleError(f"{path}: cannot write: {exc.strerror or exc}") from None
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+
+    atomic_write(path, write, "scenario file", ObstacleError)
     return note
 
 
