@@ -12,6 +12,7 @@ given as ``(xmin, xmax, ymin, ymax)``.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 import sys
@@ -26,6 +27,14 @@ else:  # pragma: no cover - exercised only on Python 3.10
 
 class ConfigError(ValueError):
     """A configuration value, name or scenario file is wrong; the message says where."""
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """The project's command lines: a bad option is one ``error:`` line, exit code 2,
+    with no usage dump."""
+
+    def error(self, message):
+        self.exit(2, f"error: {message}\n")
 
 
 # --------------------------------------------------------------------------------------

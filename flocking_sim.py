@@ -33,7 +33,7 @@ from scipy.spatial import cKDTree
 from behaviors import (Surroundings, flocking_velocity, neighbourhood, pdist,
                        sparse_neighbourhood, surroundings)
 from config import Config, ConfigError, atomic_write, check_writable
-from navigation import make_strategy, strategy_names, STRATEGY_HELP
+from navigation import make_strategy, print_strategy_help
 from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clearance
 
 TRAJECTORY_FORMAT = "flocking-sim-trajectory-1"
@@ -706,13 +706,8 @@ def _check_trajectory(path: str, traj: dict) -> None:
 # --------------------------------------------------------------------------------------
 # Command line
 # --------------------------------------------------------------------------------------
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit code 2, no usage dump
-        self.exit(2, f"error: {message}\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="flocking-sim",
+    p = config_module.ArgumentParser(prog="flocking-sim",
                 description="Simulate a flocking swarm of TurtleBot3 robots (config.py "
                             "holds the scenario; options override it).")
     p.add_argument("--robots", type=int, help="number of robots (config ROBOTS)")
@@ -866,8 +861,7 @@ def main(argv=None) -> int:
     """The command line; returns the exit code (2 with one ``error:`` line on bad input)."""
     args = build_parser().parse_args(argv)
     if args.strategy == "help":
-        for name, text in STRATEGY_HELP.items():
-            print(f"{name:16s} {text}")
+        print_strategy_help()
         return 0
     try:
         return _main(args)

@@ -1004,6 +1004,12 @@ STRATEGY_HELP = {
 }
 
 
+def print_strategy_help() -> None:
+    """What ``--strategy help`` prints: one line per strategy."""
+    for name, text in STRATEGY_HELP.items():
+        print(f"{name:16s} {text}")
+
+
 def strategy_names():
     return tuple(STRATEGY_HELP)
 

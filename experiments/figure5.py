@@ -42,14 +42,10 @@ DEFAULT_OUT = ROOT / "docs" / "images" / "figure5.png"
 DEFAULT_SCENARIO_OUT = ROOT / "docs" / "images" / "default_scenario.png"
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit code 2, no usage dump
-        self.exit(2, f"error: {message}\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="figure5.py", description="The paper's Fig. 5: four populations "
-                "performing the same task, each shown mid-route, as one PNG.")
+    p = config_module.ArgumentParser(
+        prog="figure5.py", description="The paper's Fig. 5: four populations performing "
+                                       "the same task, each shown mid-route, as one PNG.")
     p.add_argument("--out", default=str(DEFAULT_OUT), metavar="PATH.png",
                    help=f"figure file (default {DEFAULT_OUT.relative_to(ROOT)})")
     p.add_argument("--seed", type=int, help="seed of every run (default config SEED)")

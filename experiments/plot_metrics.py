@@ -19,14 +19,11 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        self.exit(2, f"error: {message}\n")
+from config import ArgumentParser  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="plot_metrics.py",
+    p = ArgumentParser(prog="plot_metrics.py",
                 description="Plot flocking metrics over time from a --save-metrics CSV.")
     p.add_argument("csv", metavar="PATH.csv", help="metrics file from flocking_sim.py")
     p.add_argument("--out", metavar="PNG", help="image file (default: PATH.png)")

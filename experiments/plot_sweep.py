@@ -16,16 +16,11 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from config import ConfigError  # noqa: E402
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        self.exit(2, f"error: {message}\n")
+from config import ArgumentParser, ConfigError  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="plot_sweep.py",
+    p = ArgumentParser(prog="plot_sweep.py",
                 description="Redraw summary.csv, fit.json and boxplot.png of a sweep folder "
                             "from its results.csv and meta.json.")
     p.add_argument("folder", metavar="DIR", help="a folder written by population_sweep.py")

@@ -52,11 +52,6 @@ from config import ConfigError  # noqa: E402
 from experiments import sweep_lib  # noqa: E402
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit code 2, no usage dump
-        self.exit(2, f"error: {message}\n")
-
-
 def _populations(text: str) -> list[int]:
     out = []
     for item in text.replace(",", " ").split():
@@ -75,7 +70,7 @@ def default_workers() -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="population_sweep.py",
+    p = config_module.ArgumentParser(prog="population_sweep.py",
                 description="Sweep the population size (and optionally other config "
                             "constants), many seeded runs each; write results.csv, "
                             "summary.csv, boxplot.png, fit.json and meta.json.")
@@ -153,10 +148,9 @@ def main(argv=None) -> int:
     """The command line; returns the exit code (2 with one ``error:`` line on bad input)."""
     args = build_parser().parse_args(argv)
     if args.strategy == "help":
-        from navigation import STRATEGY_HELP
+        from navigation import print_strategy_help
 
-        for name, text in STRATEGY_HELP.items():
-            print(f"{name:16s} {text}")
+        print_strategy_help()
         return 0
     workers = default_workers() if args.workers is None else args.workers
     previous = signal.signal(signal.SIGTERM, _terminate)
