@@ -22,7 +22,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from behaviors import Surroundings, flocking_velocity, neighbourhood, pair_distances, surroundings
+from behaviors import (DenseBuffers, Surroundings, flocking_velocity, neighbourhood,
+                       pair_distances, surroundings)
 from config import Config, ConfigError
 from flocking_sim import (ARRIVALS, RunResult, arrival_flags, init_state, make_world,
                           run_summary, sim_time, trajectory_dict, uses_sparse)
@@ -87,30 +88,40 @@ class RunView(NamedTuple):
     min_clearance: float
 
 
-def safe_move_batch(pos: np.ndarray, vel: np.ndarray, dt: float, world, radius: float):
+def safe_move_batch(pos: np.ndarray, vel: np.ndarray, dt: float, world, radius: float,
+                    buffers: DenseBuffers | None = None, out: np.ndarray | None = None):
     """:func:`flocking_sim.safe_move` for a batch: pos, vel (B, n, 2).
 
+    ``buffers`` and ``out`` (a (B, n, n) array not holding anything still needed)
+    may pass where to compute the distances.
+
     Returns new positions (B, n, 2), distance matrices (B, n, n) with inf on the
-    diagonal, and Surroundings.
+    diagonal, Surroundings, each robot's nearest other robot (B, n) and the
+    distance to it (B, n, inf when alone).
     """
     n = pos.shape[-2]
     diameter = 2.0 * radius
     move = vel * dt
     scale = None
     diagonal = np.arange(n)
+    scratch = None if buffers is None else buffers.scratch[:len(pos)]
     while True:
         new = pos + move if scale is None else pos + scale[..., None] * move
         env = surroundings(new, world.obstacles, world.arena)
-        dist = pair_distances(new)
+        dist = pair_distances(new, out, scratch)
         dist[..., diagonal, diagonal] = np.inf      # a robot is never its own neighbour
+        # One pass finds each robot's nearest robot: the next step's neighbourhood
+        # needs it, and the nearest distance decides the safety check and separation.
+        nearest = np.argmin(dist, axis=-1)
+        nearest_dist = np.take_along_axis(dist, nearest[..., None], axis=-1)[..., 0]
         bad = env.boundary_dist < radius
         if n > 1:
-            bad |= (dist < diameter).any(axis=-1)
+            bad |= nearest_dist < diameter
         if scale is None:
             scale = np.ones(pos.shape[:-1])
         bad &= scale > 0.0
         if not bad.any():
-            return new, dist, env
+            return new, dist, env, nearest, nearest_dist
         scale[bad] = np.where(scale[bad] == 1.0, 0.5, 0.0)
 
 
@@ -128,11 +139,15 @@ class BatchRunner:
     on_step : sequence of callables, optional
         One per seed, each called after every step of its run (and once at the
         start) with a :class:`RunView` of that run, like ``Runner``'s ``on_step``.
+    on_step_every : int
+        Call ``on_step`` only at the start, every ``on_step_every``-th step and at
+        each run's last step (a callback that samples every k steps and keeps the
+        last state, such as ``metrics.MetricsRecorder(every=k)``, sees the same).
     """
 
     def __init__(self, cfg: Config, seeds, record: bool = False,
                  record_every: int | None = None, max_time: float | None = None,
-                 on_step=None):
+                 on_step=None, on_step_every: int = 1):
         if not batch_supported(cfg):
             raise ConfigError("the batched engine runs neither moving obstacles nor the "
                               "sparse (k-d tree) neighbourhood; run the replicates one at a "
@@ -159,9 +174,13 @@ class BatchRunner:
         self.vel = np.stack([s.vel for s in states])
         self.speeds = np.stack([s.speeds for s in states])
         self.nav = np.stack([s.nav for s in states]) if self.flat_nav else [s.nav for s in states]
-        self.dist = (np.stack([squareform(s.pair_dist) for s in states]) if n > 1
-                     else np.zeros((B, n, n)))
+        self.buffers = DenseBuffers(B, n)
+        self._current = 0                     # which of buffers.dist holds self.dist
+        self.dist = self.buffers.dist[0]
+        for b, s in enumerate(states):
+            self.dist[b] = squareform(s.pair_dist) if n > 1 else 0.0
         self.dist[:, np.arange(n), np.arange(n)] = np.inf
+        self.nearest = np.argmin(self.dist, axis=-1)
         self.env = _stack_env([s.env for s in states])
         self.arrivals = np.full((B, len(ARRIVALS)), math.nan)
         self.min_separation = np.array([s.min_separation for s in states])
@@ -169,6 +188,9 @@ class BatchRunner:
         self.violations = np.zeros(B, dtype=np.int64)
         self.results: list[RunResult | None] = [None] * B
         self.on_step = list(on_step) if on_step is not None else None
+        self.on_step_every = int(on_step_every)
+        if self.on_step_every < 1:
+            raise ValueError(f"on_step_every: must be >= 1, got {on_step_every}")
         if self.on_step is not None and len(self.on_step) != B:
             raise ValueError(f"on_step: need one callable per seed ({B}), "
                              f"got {len(self.on_step)}")
@@ -178,7 +200,9 @@ class BatchRunner:
         if record:
             for b in range(B):
                 self._keep(b, 0.0, self.pos[b], self.vel[b])
-        self._notify(self.min_clearance.copy())
+        self._clear = self.min_clearance.copy()
+        self._notified = True
+        self._notify(self._clear)
         self._retire()
 
     # ----------------------------------------------------------------------------------
@@ -204,12 +228,14 @@ class BatchRunner:
         self.min_separation[rows] = np.minimum(self.min_separation[rows], sep)
         self.min_clearance[rows] = np.minimum(self.min_clearance[rows], clear)
 
-    def _notify(self, clear: np.ndarray) -> None:
+    def _notify(self, clear: np.ndarray, rows=None) -> None:
+        """Call on_step for the active runs (or the positions ``rows`` among them)."""
         if self.on_step is None:
             return
         t = sim_time(self.steps, self.cfg.dt)
-        for i, run in enumerate(self.active):
-            self.on_step[run](RunView(t, self.steps, self.pos[i], self.vel[i], float(clear[i])))
+        for i in range(len(self.active)) if rows is None else rows:
+            self.on_step[self.active[i]](RunView(t, self.steps, self.pos[i], self.vel[i],
+                                                 float(clear[i])))
 
     def _retire(self) -> None:
         """Finish runs whose completion rule holds or whose time is up; drop them."""
@@ -221,6 +247,8 @@ class BatchRunner:
             done[:] = True
         if not done.any():
             return
+        if not self._notified:
+            self._notify(self._clear, np.flatnonzero(done))     # their last state
         t = sim_time(self.steps, self.cfg.dt)
         share = (time.perf_counter() - self._wall0) / len(self.seeds)
         for i in np.flatnonzero(done):
@@ -240,7 +268,10 @@ class BatchRunner:
         keep = ~done
         self.active = self.active[keep]
         self.pos, self.vel, self.speeds = self.pos[keep], self.vel[keep], self.speeds[keep]
-        self.dist = self.dist[keep]
+        k = int(keep.sum())
+        self.dist[:k] = self.dist[keep]       # stay in the buffer: its first k runs
+        self.dist = self.dist[:k]
+        self.nearest = self.nearest[keep]
         self.env = _take_env(self.env, keep)
         self.nav = self.nav[keep] if self.flat_nav else [v for v, k in zip(self.nav, keep) if k]
         self.rngs.keep(keep)
@@ -264,17 +295,21 @@ class BatchRunner:
         cfg = self.cfg
         attractor, self.nav = self._attractors()
         nb = neighbourhood(self.pos, cfg.sensing_range, cfg.avoidance_distance, self.dist,
-                           diagonal_masked=True)
+                           diagonal_masked=True, nearest=self.nearest, buffers=self.buffers)
         desired = flocking_velocity(self.vel, attractor, self.speeds, nb, self.env, cfg,
                                     self.rngs)
-        new, self.dist, self.env = safe_move_batch(self.pos, desired, cfg.dt, self.world,
-                                                   cfg.radius)
+        # The new distances go to the buffer this step's distances are not in.
+        B = len(self.active)
+        self._current = 1 - self._current
+        spare = self.buffers.dist[self._current][:B]
+        new, self.dist, self.env, self.nearest, nearest_dist = safe_move_batch(
+            self.pos, desired, cfg.dt, self.world, cfg.radius, self.buffers, spare)
         self.vel = (new - self.pos) / cfg.dt
         self.pos = new
         self.steps += 1
         n = self.pos.shape[1]
         if n > 1:
-            sep = self.dist.min(axis=(1, 2))
+            sep = nearest_dist.min(axis=-1)
         else:
             sep = np.full(len(self.active), math.inf)
         clear = self.env.boundary_dist.min(axis=-1) - cfg.radius
@@ -283,7 +318,10 @@ class BatchRunner:
             t = sim_time(self.steps, cfg.dt)
             for i, run in enumerate(self.active):
                 self._keep(int(run), t, self.pos[i], self.vel[i])
-        self._notify(clear)
+        self._clear = clear
+        self._notified = self.steps % self.on_step_every == 0
+        if self._notified:
+            self._notify(clear)
         self._retire()
 
     def run(self) -> list:
@@ -297,6 +335,7 @@ class BatchRunner:
 
 
 def run_batch(cfg: Config, seeds, record: bool = False, record_every: int | None = None,
-              max_time: float | None = None, on_step=None) -> list:
+              max_time: float | None = None, on_step=None, on_step_every: int = 1) -> list:
     """Run one replicate per seed, batched; returns a RunResult per seed, in order."""
-    return BatchRunner(cfg, seeds, record, record_every, max_time, on_step).run()
+    return BatchRunner(cfg, seeds, record, record_every, max_time, on_step,
+                       on_step_every).run()

@@ -61,6 +61,9 @@ class Neighbourhood:
     close: np.ndarray
     count: np.ndarray
     nearest: np.ndarray
+    # An all-zero array shaped like ``dist`` that close_push may fill and must zero
+    # again (the batched engine's reusable buffer); None allocates one per call.
+    zeros: np.ndarray | None = None
 
     def offsets_to(self, index: np.ndarray) -> np.ndarray:
         """Vectors from each robot i to robot ``index[i]``, (n, 2) metres."""
@@ -78,12 +81,21 @@ class Neighbourhood:
         """sum over close j of strength_ij * unit(p_i - p_j), strength linear from 0 at
         the avoidance distance to 1 at contact: (n, 2)."""
         span = avoidance_distance - 2.0 * radius
-        push = self.close & (self.dist > 0)
+        # Close pairs are few: find them once (flat indices, row-major order), drop
+        # coincident robots (no direction), and fill only their weights.
+        where = np.flatnonzero(self.close)
+        d = self.dist.reshape(-1)[where]
+        apart = d > 0
+        if not apart.all():
+            where, d = where[apart], d[apart]
         # weight_ij = strength_ij / d_ij, so sum_j weight_ij (p_i - p_j) sums unit pushes.
-        weight = np.zeros_like(self.dist)
-        d = self.dist[push]
-        weight[push] = (avoidance_distance - d) / (span * d)
-        return weight.sum(axis=-1)[..., None] * self.pos - weight @ self.pos
+        weight = np.zeros_like(self.dist) if self.zeros is None else self.zeros
+        flat = weight.reshape(-1)
+        flat[where] = (avoidance_distance - d) / (span * d)
+        push = weight.sum(axis=-1)[..., None] * self.pos - weight @ self.pos
+        if self.zeros is not None:
+            flat[where] = 0.0
+        return push
 
 
 @dataclass(frozen=True)
@@ -195,27 +207,63 @@ def _rows_at(a: np.ndarray, index: np.ndarray) -> np.ndarray:
     return np.take_along_axis(a, index[..., None], axis=-2)
 
 
-def pair_distances(pos: np.ndarray) -> np.ndarray:
+def pair_distances(pos: np.ndarray, out: np.ndarray | None = None,
+                   scratch: np.ndarray | None = None) -> np.ndarray:
     """Full distance matrices of positions (B, n, 2): (B, n, n), metres.
 
     The same arithmetic as ``scipy.spatial.distance.pdist``: sqrt(dx * dx + dy * dy).
+    ``out`` and ``scratch`` (both (B, n, n), C-contiguous) may pass reusable
+    buffers: for a batch of 100-robot runs a fresh matrix is most of the cost.
     """
-    dx = pos[..., :, None, 0] - pos[..., None, :, 0]
-    dy = pos[..., :, None, 1] - pos[..., None, :, 1]
-    return np.sqrt(dx * dx + dy * dy)
+    x, y = pos[..., 0], pos[..., 1]
+    shape = pos.shape[:-1] + (pos.shape[-2],)
+    out = np.empty(shape) if out is None else out
+    scratch = np.empty(shape) if scratch is None else scratch
+    np.subtract(x[..., :, None], x[..., None, :], out=out)
+    np.multiply(out, out, out=out)
+    np.subtract(y[..., :, None], y[..., None, :], out=scratch)
+    np.multiply(scratch, scratch, out=scratch)
+    np.add(out, scratch, out=out)
+    return np.sqrt(out, out=out)
+
+
+class DenseBuffers:
+    """Reusable (B, n, n) arrays for the batched engine, sized for its first batch.
+
+    :meth:`take` gives views of the first ``B`` runs (C-contiguous prefixes), so a
+    batch that shrinks as runs finish keeps using the same memory.
+    """
+
+    def __init__(self, batch: int, n: int):
+        shape = (batch, n, n)
+        self.dist = [np.empty(shape), np.empty(shape)]   # this step's and the next's
+        self.scratch = np.empty(shape)
+        self.neighbours = np.empty(shape)
+        self.close = np.empty(shape, dtype=bool)
+        self.zeros = np.zeros(shape)
 
 
 def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: float,
                   pair_dist: np.ndarray | None = None,
-                  diagonal_masked: bool = False) -> Neighbourhood:
+                  diagonal_masked: bool = False, nearest: np.ndarray | None = None,
+                  buffers: DenseBuffers | None = None) -> Neighbourhood:
     """Pairwise distances and neighbour masks for positions ``pos`` (n, 2), metres.
 
     ``pair_dist`` may pass the distances when already known: the condensed
     ``pdist(pos)`` for one run, or the (B, n, n) matrices for a batch, whose
     diagonal may already hold inf (``diagonal_masked``; the batched safety check
     leaves it so). Only off-diagonal distances enter the behaviours, so both give
-    the same results.
+    the same results. With the diagonal masked, ``nearest`` may pass its row-wise
+    argmin, and ``buffers`` (:class:`DenseBuffers`) the arrays to write into.
     """
+    if buffers is not None and diagonal_masked and pos.ndim == 3:
+        B = len(pos)
+        neighbours = np.less_equal(pair_dist, sensing_range, out=buffers.neighbours[:B])
+        close = np.less(pair_dist, avoidance_distance, out=buffers.close[:B])
+        if nearest is None:
+            nearest = np.argmin(pair_dist, axis=-1)
+        return Neighbourhood(pos, pair_dist, neighbours, close, neighbours.sum(axis=-1),
+                             nearest, buffers.zeros[:B])
     n = pos.shape[-2]
     if pos.ndim == 2:
         if n > 1:

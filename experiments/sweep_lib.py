@@ -364,7 +364,10 @@ def run_group(cfg: Config, population: int, run_indices, seeds) -> list[dict]:
     recorders = [metrics.MetricsRecorder(cfg, every=METRICS_EVERY) for _ in seeds]
     run_batch = batch_engine(cfg) if len(seeds) > 1 else None
     if run_batch is not None:
-        results = run_batch(cfg, seeds, record=False, on_step=recorders)
+        # The recorders sample every METRICS_EVERY steps and keep the last state: the
+        # batch need not call them in between.
+        results = run_batch(cfg, seeds, record=False, on_step=recorders,
+                            on_step_every=METRICS_EVERY)
     else:
         results = [flocking_sim.run(cfg, seed=seed, record=False, on_step=recorder)
                    for seed, recorder in zip(seeds, recorders)]

@@ -94,3 +94,31 @@ def test_batch_on_step_sees_what_a_single_run_sees():
         fs.run(cfg, seed=seed, record=False, on_step=single)
         assert rec.rows == single.rows
         assert rec.summary() == single.summary()
+
+
+def test_on_step_every_gives_a_sampling_recorder_the_same_rows():
+    """Calling the callbacks only every k-th step (and at each run's end) loses nothing
+    for a recorder that samples every k steps: the sweep relies on it."""
+    import metrics
+    cfg = config.load_config(overrides={"robots": 6, "max_time": 600.0})
+    seeds = [1, 2, 3]
+    every_step = [metrics.MetricsRecorder(cfg, every=25) for _ in seeds]
+    sampled = [metrics.MetricsRecorder(cfg, every=25) for _ in seeds]
+    calls = []
+
+    def counting(recorder):
+        def call(view):
+            calls.append(view.steps)
+            recorder(view)
+        return call
+
+    a = batch.run_batch(cfg, seeds, on_step=every_step)
+    b = batch.run_batch(cfg, seeds, on_step=[counting(r) for r in sampled], on_step_every=25)
+    assert len({r.summary["steps"] for r in a}) > 1        # the runs end at different steps
+    for ra, rb, ea, eb in zip(a, b, every_step, sampled):
+        assert same_summary(ra.summary, rb.summary)
+        assert ea.rows == eb.rows and ea.rows[-1]["step"] == ra.summary["steps"]
+    ends = {r.summary["steps"] for r in a}
+    assert set(calls) <= {s for s in range(0, max(ends) + 1, 25)} | ends
+    with pytest.raises(ValueError, match="on_step_every"):
+        batch.BatchRunner(cfg, seeds, on_step=every_step, on_step_every=0)
