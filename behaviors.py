@@ -46,7 +46,8 @@ class Neighbourhood:
     Attributes
     ----------
     pos : (n, 2) float, metres, the positions it was computed for
-    dist : (n, n) float, metres, centre-to-centre (0 on the diagonal)
+    dist : (n, n) float, metres, centre-to-centre (inf on the diagonal, or 0 for a batch
+        whose distances were passed unmasked; only off-diagonal entries are used)
     neighbours : (n, n) float, 1 where j is within sensing range of i (never i itself)
     close : (n, n) bool, j closer than the avoidance distance to i (never i)
     count : (n,) float, number of neighbours of each robot
@@ -89,7 +90,7 @@ class Neighbourhood:
         if not apart.all():
             where, d = where[apart], d[apart]
         # weight_ij = strength_ij / d_ij, so sum_j weight_ij (p_i - p_j) sums unit pushes.
-        weight = np.zeros_like(self.dist) if self.zeros is None else self.zeros
+        weight = np.zeros(self.dist.shape) if self.zeros is None else self.zeros
         flat = weight.reshape(-1)
         flat[where] = (avoidance_distance - d) / (span * d)
         push = weight.sum(axis=-1)[..., None] * self.pos - weight @ self.pos
@@ -266,19 +267,19 @@ def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: flo
                              nearest, buffers.zeros[:B])
     n = pos.shape[-2]
     if pos.ndim == 2:
-        if n > 1:
-            dist = squareform(pdist(pos) if pair_dist is None else pair_dist)
-        else:
-            dist = np.zeros((n, n))
-    else:
-        dist = pair_distances(pos) if pair_dist is None else pair_dist
-    diagonal = np.arange(n)
-    if diagonal_masked:
+        # squareform gives a fresh matrix: mask its diagonal in place.
+        dist = squareform(pdist(pos) if pair_dist is None else pair_dist) if n > 1 \
+            else np.zeros((n, n))
+        dist.reshape(-1)[::n + 1] = np.inf
         masked = dist
     else:
-        # The diagonal is 0 and sensing_range > 0, so mask it out explicitly.
-        masked = dist.copy()
-        masked[..., diagonal, diagonal] = np.inf
+        dist = pair_distances(pos) if pair_dist is None else pair_dist
+        if diagonal_masked:
+            masked = dist
+        else:
+            # The diagonal is 0 and sensing_range > 0, so mask it out explicitly.
+            masked = dist.copy()
+            masked[..., np.arange(n), np.arange(n)] = np.inf
     nearest = np.argmin(masked, axis=-1) if n > 1 else np.zeros(pos.shape[:-1], dtype=np.int64)
     neighbours = (masked <= sensing_range).astype(float)
     close = masked < avoidance_distance
@@ -286,6 +287,21 @@ def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: flo
 
 
 WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+# walls = pos[..., _WALL_AXES] * _WALL_SIGNS + (-xmin, xmax, -ymin, ymax): x * 1 + (-xmin)
+# and x * -1 + xmax are exactly x - xmin and xmax - x, in three numpy calls, not nine.
+_WALL_AXES = np.array([0, 0, 1, 1])
+_WALL_SIGNS = np.array([1.0, -1.0, 1.0, -1.0])
+_WALL_OFFSETS: dict = {}
+_EVEN, _ODD = np.array([0, 2]), np.array([1, 3])
+
+
+def _wall_offsets(arena) -> np.ndarray:
+    key = tuple(float(v) for v in arena)
+    offsets = _WALL_OFFSETS.get(key)
+    if offsets is None:
+        xmin, xmax, ymin, ymax = key
+        offsets = _WALL_OFFSETS.setdefault(key, np.array([-xmin, xmax, -ymin, ymax]))
+    return offsets
 
 
 @dataclass(frozen=True)
@@ -319,9 +335,7 @@ class Surroundings:
 
 def surroundings(pos: np.ndarray, obstacles: ObstacleSet, arena) -> Surroundings:
     """Distances and normals to walls and obstacles for positions ``pos`` (n, 2)."""
-    xmin, xmax, ymin, ymax = arena
-    x, y = pos[..., 0], pos[..., 1]
-    walls = _last_axis(x - xmin, xmax - x, y - ymin, ymax - y)
+    walls = pos[..., _WALL_AXES] * _WALL_SIGNS + _wall_offsets(arena)
     w = np.argmin(walls, axis=-1)
     boundary_dist = _entries_at(walls, w)
     boundary_normal = WALL_NORMALS[w]
@@ -345,16 +359,26 @@ def _norm(vectors: np.ndarray) -> np.ndarray:
     return np.sqrt(x * x + y * y)
 
 
-def _unit(vectors: np.ndarray) -> np.ndarray:
-    """Unit vectors of (..., 2) vectors; zero vectors stay zero."""
-    norm = _norm(vectors)[..., None]
-    return np.divide(vectors, norm, out=np.zeros_like(vectors), where=norm > 0)
+def _unit(vectors: np.ndarray, norm: np.ndarray | None = None) -> np.ndarray:
+    """Unit vectors of (..., 2) vectors; zero vectors stay zero. ``norm`` may pass
+    ``_norm(vectors)`` when the caller has it.
+
+    A zero vector is divided by 1 instead of 0 (a masked ``np.divide(where=)`` costs
+    three times as much), so it keeps its signs of zero; nothing downstream can tell.
+    """
+    if norm is None:
+        norm = _norm(vectors)
+    return vectors / np.where(norm > 0, norm, 1.0)[..., None]
+
+
+def _mean(total: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """total / count for count (..., 1) >= 0; rows with count 0 (whose total is 0) stay 0."""
+    return total / np.where(count > 0, count, 1.0)
 
 
 def _clip_norm(vectors: np.ndarray, limit: float = 1.0) -> np.ndarray:
     norm = _norm(vectors)[..., None]
-    scale = np.divide(limit, norm, out=np.ones_like(norm), where=norm > limit)
-    return vectors * scale
+    return vectors * (limit / np.maximum(norm, limit))     # limit / limit is exactly 1
 
 
 def _uniform(rng, shape) -> np.ndarray:
@@ -379,9 +403,10 @@ def aggregation_velocity(nb: Neighbourhood, avoidance_distance: float) -> np.nda
     # sum_j a_ij (p_j - p_i) = A @ p - deg * p, with no (n, n, 2) offsets array.
     count = nb.count[..., None]
     total = nb.neighbour_sum(nb.pos) - count * nb.pos
-    centroid = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
-    strength = np.minimum(np.maximum(_norm(centroid) / avoidance_distance, 0.0), 1.0)
-    return _unit(centroid) * strength[..., None]
+    centroid = _mean(total, count)
+    norm = _norm(centroid)
+    strength = np.minimum(norm / avoidance_distance, 1.0)      # norm >= 0
+    return _unit(centroid, norm) * strength[..., None]
 
 
 def dispersion_velocity(nb: Neighbourhood, radius: float, avoidance_distance: float) -> np.ndarray:
@@ -396,10 +421,7 @@ def dispersion_velocity(nb: Neighbourhood, radius: float, avoidance_distance: fl
 
 def following_velocity(nb: Neighbourhood, vel: np.ndarray, max_speed: float) -> np.ndarray:
     """Mean velocity of the neighbours within sensing range, in units of max speed, (n, 2)."""
-    count = nb.count[..., None]
-    total = nb.neighbour_sum(vel)
-    mean = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
-    return mean / max_speed
+    return _mean(nb.neighbour_sum(vel), nb.count[..., None]) / max_speed
 
 
 def homing_velocity(pos: np.ndarray, attractor: np.ndarray) -> np.ndarray:
@@ -408,7 +430,7 @@ def homing_velocity(pos: np.ndarray, attractor: np.ndarray) -> np.ndarray:
     ``attractor`` is (n, 2), metres; a row of NaN means the navigation strategy
     gives that robot no attractor (it senses no landmark), so homing is zero.
     """
-    has = np.isfinite(attractor).all(axis=-1)
+    has = np.isfinite(attractor[..., 0]) & np.isfinite(attractor[..., 1])
     delta = np.where(has[..., None], attractor - pos, 0.0)
     return _unit(delta)
 
@@ -427,8 +449,7 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
     n = nb.pos.shape[-2]
     span = avoidance_distance - radius
     wall_push = np.maximum((avoidance_distance - env.walls) / span, 0.0)
-    push = _last_axis(wall_push[..., 0] - wall_push[..., 1],
-                      wall_push[..., 2] - wall_push[..., 3])
+    push = wall_push[..., _EVEN] - wall_push[..., _ODD]     # (left - right, bottom - top)
     strength = np.maximum((avoidance_distance - env.obstacle_dist) / span, 0.0)
     push += strength[..., None] * env.obstacle_normal
 
@@ -436,7 +457,7 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
     boundary_gap = env.boundary_dist - radius
     if n > 1:
         robot_gap = nb.dist_to(nb.nearest) - 2.0 * radius
-        robot_away = _unit(-nb.offsets_to(nb.nearest))
+        robot_away = _unit(nb.pos - _rows_at(nb.pos, nb.nearest))
     else:
         robot_gap = np.full(boundary_gap.shape, np.inf)
         robot_away = np.zeros(nb.pos.shape)
@@ -444,12 +465,15 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
     gap = np.where(robot_first, robot_gap, boundary_gap)
     away = np.where(robot_first[..., None], robot_away, env.boundary_normal)
 
-    angle = _uniform(rng, nb.pos.shape[:-1]) * (2.0 * np.pi)
-    escape = _last_axis(np.cos(angle), np.sin(angle))
-    closing = escape[..., 0] * away[..., 0] + escape[..., 1] * away[..., 1]
-    # Reflect directions that would close the gap into the safe half-plane.
-    escape -= (2.0 * np.minimum(closing, 0.0))[..., None] * away
+    angle = _uniform(rng, nb.pos.shape[:-1]) * (2.0 * np.pi)   # drawn in danger or not
     danger = gap < 0.5 * (avoidance_distance - 2.0 * radius)
+    if not danger.any():
+        return push
+    cos, sin = np.cos(angle), np.sin(angle)
+    closing = cos * away[..., 0] + sin * away[..., 1]
+    # Reflect directions that would close the gap into the safe half-plane.
+    escape = _last_axis(cos, sin)
+    escape -= (2.0 * np.minimum(closing, 0.0))[..., None] * away
     return push + np.where(danger[..., None], escape, 0.0)
 
 
@@ -490,6 +514,6 @@ def slide_along_boundary(total: np.ndarray, env: Surroundings, avoidance_distanc
     # Head-on there is no tangential part to keep: turn a quarter clockwise.
     default = _last_axis(normal[..., 1], -normal[..., 0])
     direction = np.where((tnorm > 1e-3 * np.maximum(size, 1e-12))[..., None],
-                         _unit(tangent), default)
+                         _unit(tangent, tnorm), default)
     slid = direction * np.minimum(size, 1.0)[..., None]
     return np.where(near[..., None], slid, total)

@@ -150,6 +150,7 @@ class ObstacleSet:
         inv = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0)
         object.__setattr__(self, "_edges", (self.seg_a[:, 0].copy(), self.seg_a[:, 1].copy(),
                                             d[:, 0].copy(), d[:, 1].copy(), inv))
+        object.__setattr__(self, "_delta", d)
 
     @classmethod
     def from_vertices(cls, obstacles) -> "ObstacleSet":
@@ -194,8 +195,8 @@ class ObstacleSet:
         d2 = ex * ex + ey * ey
         idx = np.argmin(d2, axis=1)
         rows = np.arange(n)
-        tk = t[rows, idx]
-        closest = np.column_stack([ax[idx] + tk * dx[idx], ay[idx] + tk * dy[idx]])
+        # ax + t dx, ay + t dy of each point's nearest edge, both columns at once.
+        closest = self.seg_a[idx] + t[rows, idx][:, None] * self._delta[idx]
         return np.sqrt(d2[rows, idx]), closest
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
