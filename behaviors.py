@@ -353,6 +353,9 @@ def surroundings(pos: np.ndarray, obstacles: ObstacleSet, arena) -> Surroundings
     return Surroundings(walls, odist, onormal, boundary_dist, boundary_normal)
 
 
+_TINY = float(np.nextafter(0.0, 1.0))      # 5e-324, the smallest positive double
+
+
 def _norm(vectors: np.ndarray) -> np.ndarray:
     """Norms of (..., 2) vectors, (...,)."""
     x, y = vectors[..., 0], vectors[..., 1]
@@ -363,17 +366,20 @@ def _unit(vectors: np.ndarray, norm: np.ndarray | None = None) -> np.ndarray:
     """Unit vectors of (..., 2) vectors; zero vectors stay zero. ``norm`` may pass
     ``_norm(vectors)`` when the caller has it.
 
-    A zero vector is divided by 1 instead of 0 (a masked ``np.divide(where=)`` costs
-    three times as much), so it keeps its signs of zero; nothing downstream can tell.
+    A zero vector is divided by the smallest positive double instead of 0 (every
+    non-zero norm is at least that, so the others are unchanged; a masked
+    ``np.divide(where=)`` costs three times as much). It keeps its signs of zero,
+    which nothing downstream can tell apart.
     """
     if norm is None:
         norm = _norm(vectors)
-    return vectors / np.where(norm > 0, norm, 1.0)[..., None]
+    return vectors / np.maximum(norm, _TINY)[..., None]
 
 
 def _mean(total: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """total / count for count (..., 1) >= 0; rows with count 0 (whose total is 0) stay 0."""
-    return total / np.where(count > 0, count, 1.0)
+    """total / count for counts (..., 1), whole numbers >= 0; rows with count 0 (whose
+    total is 0) stay 0."""
+    return total / np.maximum(count, 1.0)
 
 
 def _clip_norm(vectors: np.ndarray, limit: float = 1.0) -> np.ndarray:

@@ -241,6 +241,7 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
     new : (n, 2) float, metres
     pair_dist : condensed pdist of ``new``
     env : behaviors.Surroundings of ``new``
+    sep : float, metres, the smallest centre distance (inf for one robot)
     """
     n = len(pos)
     scale = None
@@ -252,8 +253,11 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
         env = surroundings(new, obstacles, world.arena)
         pair_dist = pdist(new)
         bad = env.boundary_dist < radius
-        close_pairs = pair_dist < diameter
-        if close_pairs.any():
+        sep = float(pair_dist.min()) if n > 1 else math.inf
+        if sep >= diameter and not bad.any():
+            return new, pair_dist, env, sep           # the usual case: every move is safe
+        if sep < diameter:
+            close_pairs = pair_dist < diameter
             i, j = np.triu_indices(n, 1)
             bad[i[close_pairs]] = True
             bad[j[close_pairs]] = True
@@ -261,7 +265,7 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
             scale = np.ones(n)
         bad &= scale > 0.0
         if not bad.any():
-            return new, pair_dist, env
+            return new, pair_dist, env, sep
         scale[bad] = np.where(scale[bad] == 1.0, 0.5, 0.0)
 
 
@@ -328,9 +332,8 @@ def step(state: State, cfg: Config, world: World, rng: np.random.Generator) -> S
         new, pair_dist, env, sep = safe_move_sparse(state.pos, desired, cfg.dt, world,
                                                     cfg.radius, obstacles)
     else:
-        new, pair_dist, env = safe_move(state.pos, desired, cfg.dt, world, cfg.radius,
-                                        obstacles)
-        sep = float(pair_dist.min()) if len(new) > 1 else math.inf
+        new, pair_dist, env, sep = safe_move(state.pos, desired, cfg.dt, world, cfg.radius,
+                                             obstacles)
     vel = (new - state.pos) / cfg.dt
     steps = state.steps + 1
     clear = float(env.boundary_dist.min()) - cfg.radius
