@@ -22,7 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from behaviors import (DenseBuffers, Surroundings, flocking_velocity, neighbourhood,
+from behaviors import (DenseBuffers, Surroundings, flocking_velocity, neighbourhood, norms,
                        pair_distances, surroundings)
 from config import Config, ConfigError
 from flocking_sim import (ARRIVALS, RunResult, arrival_flags, init_state, make_world,
@@ -221,7 +221,7 @@ class BatchRunner:
         for k, key in enumerate(ARRIVALS):
             hit = flags[key] & np.isnan(self.arrivals[rows, k])
             self.arrivals[rows[hit], k] = t
-        speed = np.linalg.norm(self.vel, axis=-1)
+        speed = norms(self.vel)
         self.violations[rows] += (sep < 2 * cfg.radius).astype(np.int64)
         self.violations[rows] += (clear < 0).astype(np.int64)
         self.violations[rows] += (speed > cfg.max_speed * (1 + 1e-9)).sum(axis=-1)

@@ -30,7 +30,7 @@ import numpy as np
 import config as config_module
 from scipy.spatial import cKDTree
 
-from behaviors import (Surroundings, flocking_velocity, neighbourhood, pdist,
+from behaviors import (Surroundings, flocking_velocity, neighbourhood, norms, pdist,
                        sparse_neighbourhood, surroundings)
 from config import Config, ConfigError, atomic_write, check_writable
 from navigation import make_strategy, print_strategy_help
@@ -424,9 +424,9 @@ def arrival_flags(pos: np.ndarray, cfg: Config, target: np.ndarray) -> dict:
 
     For a batch (B, n, 2) each value is a (B,) bool array instead.
     """
-    d = np.linalg.norm(pos - target, axis=-1)
+    d = norms(pos - target)
     inside = d <= cfg.target_region_radius
-    centroid = np.linalg.norm(pos.mean(axis=-2) - target, axis=-1) <= cfg.target_tolerance
+    centroid = norms(pos.mean(axis=-2) - target) <= cfg.target_tolerance
     flags = {
         "centroid": centroid,
         "first": (d <= cfg.target_tolerance).any(axis=-1),
@@ -539,7 +539,7 @@ class Runner:
         for key, hit in arrival_flags(s.pos, cfg, self.world.target).items():
             if hit and math.isnan(self.arrivals[key]):
                 self.arrivals[key] = s.t
-        speed = np.linalg.norm(s.vel, axis=1)
+        speed = norms(s.vel)
         self.violations += int(s.min_separation < 2 * cfg.radius) + int(s.min_clearance < 0)
         self.violations += int((speed > cfg.max_speed * (1 + 1e-9)).sum())
         self.min_separation = min(self.min_separation, s.min_separation)

@@ -32,7 +32,6 @@ from __future__ import annotations
 import csv
 import functools
 import math
-import os
 from dataclasses import dataclass
 
 import numpy as np
