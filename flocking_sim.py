@@ -39,6 +39,40 @@ from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clea
 TRAJECTORY_FORMAT = "flocking-sim-trajectory-1"
 
 
+# --------------------------------------------------------------------------------------
+# Memory allocator
+# --------------------------------------------------------------------------------------
+_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3     # glibc malloc.h
+
+
+def tune_allocator() -> bool:
+    """Let glibc keep freed memory for reuse instead of handing it back to the kernel.
+
+    numpy makes a fresh array for every intermediate result. glibc serves arrays
+    above 128 KiB with ``mmap`` and returns them on free, so every such array costs
+    page faults again at every step: a quarter of the step time at 10,000 robots
+    (24 against 31 steps per second, benchmarks/README.md). This raises the mmap
+    threshold to 32 MiB and keeps up to 256 MiB of freed heap. Only speed and the
+    process's resident memory change, never a result. Done once when this module
+    is imported; a no-op off glibc or with ``FLOCKING_MALLOC=system`` set.
+
+    Returns whether the allocator was tuned.
+    """
+    if os.environ.get("FLOCKING_MALLOC", "") == "system" or not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+        libc = ctypes.CDLL("libc.so.6")
+        return all(libc.mallopt(option, value) == 1 for option, value in (
+            (_M_MMAP_THRESHOLD, 32 * 2**20), (_M_TRIM_THRESHOLD, 256 * 2**20),
+            (_M_TOP_PAD, 64 * 2**20)))
+    except (OSError, AttributeError):          # not glibc (musl, macOS): leave it
+        return False
+
+
+ALLOCATOR_TUNED = tune_allocator()
+
+
 class SimulationError(ConfigError):
     """The scenario cannot be simulated as given (for example robots that do not fit)."""
 

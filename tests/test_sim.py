@@ -265,3 +265,23 @@ def test_moving_obstacles_move_and_never_overlap_robots_or_each_other():
 def test_moving_obstacle_config_errors(moving, message):
     with pytest.raises(config.ConfigError, match=message):
         config.load_config(overrides={"moving_obstacles": moving})
+
+
+def test_allocator_tuning_changes_no_result():
+    """tune_allocator (glibc mallopt) is on by default on Linux and off with
+    FLOCKING_MALLOC=system; the same run gives the same bits either way."""
+    code = ("import hashlib, flocking_sim as fs, config; "
+            "r = fs.run(config.load_config(overrides={'robots': 40, 'max_time': 3.0}), seed=5); "
+            "print(fs.ALLOCATOR_TUNED, "
+            "hashlib.sha1(r.trajectory['positions'].tobytes()).hexdigest())")
+    outputs = {}
+    for mode in ("", "system"):
+        env = {**os.environ, "FLOCKING_MALLOC": mode, "PYTHONPATH": ROOT}
+        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              env=env, cwd=ROOT, timeout=120)
+        assert proc.returncode == 0, proc.stderr
+        outputs[mode] = proc.stdout.split()
+    assert outputs["system"][0] == "False"
+    if sys.platform.startswith("linux") and os.path.exists("/lib/x86_64-linux-gnu/libc.so.6"):
+        assert outputs[""][0] == "True"
+    assert outputs[""][1] == outputs["system"][1]
