@@ -17,6 +17,7 @@ the same result alone or in a batch; tests/test_batch.py checks it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,7 +86,7 @@ class Neighbourhood:
         # Close pairs are few: find them once (flat indices, row-major order), drop
         # coincident robots (no direction), and fill only their weights.
         where = np.flatnonzero(self.close)
-        d = self.dist.reshape(-1)[where]
+        d = np.take(self.dist.reshape(-1), where)
         apart = d > 0
         if not apart.all():
             where, d = where[apart], d[apart]
@@ -194,18 +195,34 @@ def _last_axis(*columns) -> np.ndarray:
     return out
 
 
+# Gathers go through np.take on flat indices: several times cheaper than fancy
+# indexing or np.take_along_axis at these sizes, and exact all the same.
+_OFFSETS: dict = {}
+
+
+def _offsets(shape: tuple, stride: int) -> np.ndarray:
+    """0, stride, 2 stride, ... shaped ``shape`` (cached: shapes repeat every step)."""
+    key = (shape, stride)
+    offsets = _OFFSETS.get(key)
+    if offsets is None:
+        if len(_OFFSETS) > 256:
+            _OFFSETS.clear()
+        offsets = _OFFSETS[key] = np.arange(0, math.prod(shape) * stride, stride).reshape(shape)
+    return offsets
+
+
 def _entries_at(a: np.ndarray, index: np.ndarray) -> np.ndarray:
     """a[..., i, index[..., i]] for a (..., n, k) and index (..., n): (..., n)."""
-    if a.ndim == 2:
-        return a[np.arange(len(a)), index]
-    return np.take_along_axis(a, index[..., None], axis=-1)[..., 0]
+    return np.take(a.reshape(-1), index + _offsets(index.shape, a.shape[-1]))
 
 
 def _rows_at(a: np.ndarray, index: np.ndarray) -> np.ndarray:
     """a[..., index[..., i], :] for a (..., n, 2) and index (..., n): (..., n, 2)."""
     if a.ndim == 2:
-        return a[index]
-    return np.take_along_axis(a, index[..., None], axis=-2)
+        return np.take(a, index, axis=0)
+    n = a.shape[-2]
+    runs = _offsets(index.shape[:-1] + (1,), n)
+    return np.take(a.reshape(-1, a.shape[-1]), index + runs, axis=0)
 
 
 def pair_distances(pos: np.ndarray, out: np.ndarray | None = None,
@@ -339,7 +356,7 @@ def surroundings(pos: np.ndarray, obstacles: ObstacleSet, arena) -> Surroundings
     walls = pos[..., _WALL_AXES] * _WALL_SIGNS + _wall_offsets(arena)
     w = np.argmin(walls, axis=-1)
     boundary_dist = _entries_at(walls, w)
-    boundary_normal = WALL_NORMALS[w]
+    boundary_normal = np.take(WALL_NORMALS, w, axis=0)
     if len(obstacles):
         flat = pos.reshape(-1, 2)
         odist, closest = obstacles.nearest(flat)

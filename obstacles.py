@@ -196,7 +196,8 @@ class ObstacleSet:
         idx = np.argmin(d2, axis=1)
         rows = np.arange(n)
         # ax + t dx, ay + t dy of each point's nearest edge, both columns at once.
-        closest = self.seg_a[idx] + t[rows, idx][:, None] * self._delta[idx]
+        closest = (np.take(self.seg_a, idx, axis=0)
+                   + t[rows, idx][:, None] * np.take(self._delta, idx, axis=0))
         return np.sqrt(d2[rows, idx]), closest
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
