@@ -28,6 +28,10 @@ try:  # pdist's own compiled kernel, without the array-API dispatch (~35 us a ca
     from scipy.spatial._distance_pybind import pdist_euclidean as _pdist_euclidean
 except ImportError:  # pragma: no cover - other scipy versions
     _pdist_euclidean = None
+try:  # squareform's kernel: fills both triangles, leaves the diagonal as it was
+    from scipy.spatial._distance_wrap import to_squareform_from_vector_wrap as _to_square
+except ImportError:  # pragma: no cover - other scipy versions
+    _to_square = None
 
 
 def pdist(pos: np.ndarray) -> np.ndarray:
@@ -285,10 +289,15 @@ def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: flo
                              nearest, buffers.zeros[:B])
     n = pos.shape[-2]
     if pos.ndim == 2:
-        # squareform gives a fresh matrix: mask its diagonal in place.
-        dist = squareform(pdist(pos) if pair_dist is None else pair_dist) if n > 1 \
-            else np.zeros((n, n))
-        dist.reshape(-1)[::n + 1] = np.inf
+        condensed = pdist(pos) if pair_dist is None else pair_dist
+        if n > 1 and _to_square is not None and condensed.dtype == np.float64:
+            # squareform's kernel writes the two triangles of an inf-filled matrix:
+            # the same matrix as squareform, with the diagonal already masked.
+            dist = np.full((n, n), np.inf)
+            _to_square(dist, np.ascontiguousarray(condensed))
+        else:
+            dist = squareform(condensed) if n > 1 else np.zeros((n, n))
+            dist.reshape(-1)[::n + 1] = np.inf
         masked = dist
     else:
         dist = pair_distances(pos) if pair_dist is None else pair_dist
@@ -372,13 +381,14 @@ def surroundings(pos: np.ndarray, obstacles: ObstacleSet, arena) -> Surroundings
 
 
 _TINY = float(np.nextafter(0.0, 1.0))      # 5e-324, the smallest positive double
+_QUARTER_CLOCKWISE = np.array([[0.0, -1.0], [1.0, 0.0]])    # v @ it = (vy, -vx)
 
 
 def norms(vectors: np.ndarray) -> np.ndarray:
-    """Norms of (..., 2) vectors, (...,): bitwise ``np.linalg.norm(vectors, axis=-1)``,
-    in a third of the time."""
-    x, y = vectors[..., 0], vectors[..., 1]
-    return np.sqrt(x * x + y * y)
+    """Norms of (..., 2) vectors, (...,): sqrt(x * x + y * y), bitwise
+    ``np.linalg.norm(vectors, axis=-1)``, in a third of the time."""
+    squares = vectors * vectors
+    return np.sqrt(squares[..., 0] + squares[..., 1])
 
 
 _norm = norms
@@ -519,7 +529,9 @@ def flocking_velocity(vel: np.ndarray, attractor: np.ndarray, speeds: np.ndarray
     stalling against them.
     """
     pos = nb.pos
-    total = cfg.weight_homing * homing_velocity(pos, attractor)
+    total = homing_velocity(pos, attractor)
+    if cfg.weight_homing != 1.0:                   # 1 x v is v: skip the multiply
+        total *= cfg.weight_homing
     total += cfg.weight_aggregation * aggregation_velocity(nb, cfg.avoidance_distance)
     total += cfg.weight_dispersion * dispersion_velocity(nb, cfg.radius, cfg.avoidance_distance)
     total += cfg.weight_following * following_velocity(nb, vel, cfg.max_speed)
@@ -540,7 +552,7 @@ def slide_along_boundary(total: np.ndarray, env: Surroundings, avoidance_distanc
     tnorm = _norm(tangent)
     size = _norm(total)
     # Head-on there is no tangential part to keep: turn a quarter clockwise.
-    default = _last_axis(normal[..., 1], -normal[..., 0])
+    default = normal @ _QUARTER_CLOCKWISE          # (ny, -nx)
     direction = np.where((tnorm > 1e-3 * np.maximum(size, 1e-12))[..., None],
                          _unit(tangent, tnorm), default)
     slid = direction * np.minimum(size, 1.0)[..., None]

@@ -130,9 +130,9 @@ class RouteStrategy:
 
 def _distance(pos: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Row-wise distance between (n, 2) arrays, as pdist computes it: (n,)."""
-    dx = pos[:, 0] - points[:, 0]
-    dy = pos[:, 1] - points[:, 1]
-    return np.sqrt(dx * dx + dy * dy)
+    delta = pos - points
+    delta *= delta
+    return np.sqrt(delta[:, 0] + delta[:, 1])
 
 
 # --------------------------------------------------------------------------------------
