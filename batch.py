@@ -22,8 +22,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from behaviors import (DenseBuffers, Surroundings, flocking_velocity, neighbourhood, norms,
-                       pair_distances, surroundings)
+from behaviors import (DenseBuffers, Surroundings, _entries_at, flocking_velocity,
+                       neighbourhood, norms, pair_distances, surroundings)
 from config import Config, ConfigError
 from flocking_sim import (ARRIVALS, RunResult, arrival_flags, init_state, make_world,
                           run_summary, sim_time, trajectory_dict, uses_sparse)
@@ -113,7 +113,7 @@ def safe_move_batch(pos: np.ndarray, vel: np.ndarray, dt: float, world, radius: 
         # One pass finds each robot's nearest robot: the next step's neighbourhood
         # needs it, and the nearest distance decides the safety check and separation.
         nearest = np.argmin(dist, axis=-1)
-        nearest_dist = np.take_along_axis(dist, nearest[..., None], axis=-1)[..., 0]
+        nearest_dist = _entries_at(dist, nearest)
         bad = env.boundary_dist < radius
         if n > 1:
             bad |= nearest_dist < diameter
