@@ -458,13 +458,15 @@ def arrival_flags(pos: np.ndarray, cfg: Config, target: np.ndarray) -> dict:
 
     For a batch (B, n, 2) each value is a (B,) bool array instead.
     """
+    n = pos.shape[-2]
     d = norms(pos - target)
     inside = d <= cfg.target_region_radius
-    centroid = norms(pos.mean(axis=-2) - target) <= cfg.target_tolerance
+    # np.add.reduce(...) / n is what ndarray.mean computes, without its Python layer.
+    centroid = norms(np.add.reduce(pos, axis=-2) / n - target) <= cfg.target_tolerance
     flags = {
         "centroid": centroid,
         "first": (d <= cfg.target_tolerance).any(axis=-1),
-        "fraction": inside.mean(axis=-1) >= cfg.completion_fraction,
+        "fraction": np.add.reduce(inside, axis=-1, dtype=float) / n >= cfg.completion_fraction,
         "all": inside.all(axis=-1),
     }
     if pos.ndim == 2:
