@@ -380,7 +380,7 @@ def surroundings(pos: np.ndarray, obstacles: ObstacleSet, arena) -> Surroundings
     return Surroundings(walls, odist, onormal, boundary_dist, boundary_normal)
 
 
-_TINY = float(np.nextafter(0.0, 1.0))      # 5e-324, the smallest positive double
+_NORM_FLOOR = 1e-300      # below every non-zero norm of doubles (see _unit)
 _QUARTER_CLOCKWISE = np.array([[0.0, -1.0], [1.0, 0.0]])    # v @ it = (vy, -vx)
 
 
@@ -398,14 +398,15 @@ def _unit(vectors: np.ndarray, norm: np.ndarray | None = None) -> np.ndarray:
     """Unit vectors of (..., 2) vectors; zero vectors stay zero. ``norm`` may pass
     ``_norm(vectors)`` when the caller has it.
 
-    A zero vector is divided by the smallest positive double instead of 0 (every
-    non-zero norm is at least that, so the others are unchanged; a masked
-    ``np.divide(where=)`` costs three times as much). It keeps its signs of zero,
-    which nothing downstream can tell apart.
+    The divisor is max(norm, 1e-300) (a masked ``np.divide(where=)`` costs three
+    times as much). A non-zero norm is at least sqrt(5e-324) ~ 2e-162, so only
+    zero norms change: a zero vector stays zero (keeping its signs of zero, which
+    nothing downstream can tell apart), and one whose squares underflow (components
+    below 1e-154) still comes out finite, at most unit length.
     """
     if norm is None:
         norm = _norm(vectors)
-    return vectors / np.maximum(norm, _TINY)[..., None]
+    return vectors / np.maximum(norm, _NORM_FLOOR)[..., None]
 
 
 def _mean(total: np.ndarray, count: np.ndarray) -> np.ndarray:

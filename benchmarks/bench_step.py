@@ -12,7 +12,9 @@ states:
 * ``step``: one whole step, ``flocking_sim.step`` against ``reference.step``
   (navigation, behaviours, safety check);
 * ``velocity``: the behaviours from positions alone, neighbourhood + surroundings
-  + ``behaviors.flocking_velocity`` against ``reference.flocking_velocity``.
+  + ``behaviors.flocking_velocity`` against ``reference.flocking_velocity``;
+* ``loop``: the fast step as a run steps, each step from the one before
+  (as many steps as stored states, continuing the chain, once per repeat).
 
 Each figure is the median over repeats of the mean time per state; the speed-up
 is the ratio of the two medians from the same run. The same states also check
@@ -142,6 +144,15 @@ def _fast_step(s, cfg, world, rng):
     return fs.step(s, cfg, world, rng)
 
 
+def _loop(state, count: int, cfg, world, rng):
+    """Mean seconds per step of ``count`` consecutive steps from ``state``, the way a
+    run steps (each state fresh from the last); returns (seconds, final state)."""
+    t0 = time.perf_counter()
+    for _ in range(count):
+        state = fs.step(state, cfg, world, rng)
+    return (time.perf_counter() - t0) / count, state
+
+
 def _ref_step(s, cfg, world, rng):
     return ref.step(s, cfg, world, rng)
 
@@ -175,9 +186,12 @@ def measure(n: int, steps: int, repeats: int, ref_max: int, ref_states: int,
     count = steps if n <= SMALL_MAX // 2 else min(ref_states, max(2, 3000 // n))
     rstates = states[:max(1, min(len(states), count))]
     rrng = np.random.default_rng(1)
-    fast_step, fast_vel, ref_step, ref_vel = [], [], [], []
+    fast_step, fast_vel, ref_step, ref_vel, loop = [], [], [], [], []
+    chain_state = fs.step(states[-1], cfg, world, rng)
     for r in range(repeats):
         fast_step.append(_block(_fast_step, states, cfg, world, rng))
+        seconds, chain_state = _loop(chain_state, len(states), cfg, world, rng)
+        loop.append(seconds)
         fast_vel.append(_block(_fast_velocity, states, cfg, world, rng))
         if with_ref and (r < 3 or n <= SMALL_MAX):
             ref_step.append(_block(_ref_step, rstates, cfg, world, rrng))
@@ -189,6 +203,8 @@ def measure(n: int, steps: int, repeats: int, ref_max: int, ref_states: int,
            "fast_step_ms": 1e3 * statistics.median(fast_step),
            "fast_step_min_ms": 1e3 * min(fast_step),
            "fast_steps_per_s": 1.0 / statistics.median(fast_step),
+           "loop_step_ms": 1e3 * statistics.median(loop),
+           "loop_step_min_ms": 1e3 * min(loop),
            "fast_velocity_ms": 1e3 * statistics.median(fast_vel)}
     if with_ref:
         row.update({"ref_states": len(rstates), "ref_repeats": len(ref_step),
@@ -220,7 +236,8 @@ def _fmt(v, spec):
 
 
 def print_table(rows) -> None:
-    head = (f"{'robots':>7} {'nb':>6} {'fast ms/step':>13} {'steps/s':>9} {'ref ms/step':>12} "
+    head = (f"{'robots':>7} {'nb':>6} {'fast ms/step':>13} {'steps/s':>9} {'loop ms':>8} "
+            f"{'ref ms/step':>12} "
             f"{'x step':>8} {'fast ms/vel':>12} {'ref ms/vel':>11} {'x vel':>8} {'agree':>6}")
     print(head)
     for r in rows:
@@ -228,7 +245,8 @@ def print_table(rows) -> None:
             print(f"{r['robots']:7d}  skipped: {r['skipped']}")
             continue
         print(f"{r['robots']:7d} {r['neighbourhood']:>6} {_fmt(r['fast_step_ms'], '13.4f')} "
-              f"{_fmt(r['fast_steps_per_s'], '9.1f')} {_fmt(r.get('ref_step_ms'), '12.3f')} "
+              f"{_fmt(r['fast_steps_per_s'], '9.1f')} {_fmt(r.get('loop_step_ms'), '8.4f')} "
+              f"{_fmt(r.get('ref_step_ms'), '12.3f')} "
               f"{_fmt(r.get('speedup_step'), '8.1f')} {_fmt(r['fast_velocity_ms'], '12.4f')} "
               f"{_fmt(r.get('ref_velocity_ms'), '11.3f')} "
               f"{_fmt(r.get('speedup_velocity'), '8.1f')} "

@@ -158,3 +158,44 @@ def test_pdist_fast_path_gives_scipys_bits():
         assert np.array_equal(b.pdist(pos), scipy_pdist(pos))
     strided = rng.uniform(0, 10, size=(20, 4))[:, ::2]     # not contiguous: scipy's path
     assert np.array_equal(b.pdist(strided), scipy_pdist(strided))
+
+
+def test_neighbourhood_distances_are_pdist_with_inf_on_the_diagonal():
+    from scipy.spatial.distance import pdist, squareform
+    pos = np.random.default_rng(3).random((9, 2)) * 4
+    nb = b.neighbourhood(pos, SENSE, AVOID)
+    expected = squareform(pdist(pos))
+    off = ~np.eye(9, dtype=bool)
+    assert np.array_equal(nb.dist[off], expected[off])
+    assert np.all(np.isinf(np.diag(nb.dist)))
+    # The same with the condensed distances passed in, and for one robot.
+    again = b.neighbourhood(pos, SENSE, AVOID, pair_dist=pdist(pos))
+    assert np.array_equal(again.dist, nb.dist) and np.array_equal(again.nearest, nb.nearest)
+    alone = b.neighbourhood(pos[:1], SENSE, AVOID)
+    assert alone.count.tolist() == [0] and alone.neighbours.tolist() == [[0.0]]
+
+
+def test_gathers_match_fancy_indexing_for_one_run_and_a_batch():
+    rng = np.random.default_rng(0)
+    for shape in [(7,), (4, 7)]:
+        a = rng.random(shape + (5,))
+        vectors = rng.random(shape + (2,))
+        index = rng.integers(0, 5, shape)
+        rows = rng.integers(0, 7, shape)
+        lead = np.indices(shape)
+        assert np.array_equal(b._entries_at(a, index), a[(*lead, index)])
+        assert np.array_equal(b._rows_at(vectors, rows), vectors[(*lead[:-1], rows)])
+
+
+def test_unit_clip_and_mean_helpers():
+    v = np.array([[3.0, 4.0], [0.0, 0.0], [-0.0, 0.0], [1e-300, 0.0], [0.3, -0.1]])
+    u = b._unit(v)
+    assert np.allclose(b.norms(u[[0, 3, 4]]), 1.0)
+    assert np.array_equal(np.abs(u[1:3]), np.zeros((2, 2)))
+    assert np.array_equal(u[0], [0.6, 0.8])
+    clipped = b._clip_norm(v * 2.0, 1.0)
+    assert np.all(b.norms(clipped) <= 1.0 + 1e-15)
+    assert np.array_equal(clipped[4], v[4] * 2.0)          # shorter than 1: unchanged, bitwise
+    assert np.array_equal(b.norms(v), np.linalg.norm(v, axis=-1))
+    total = np.array([[2.0, 4.0], [0.0, 0.0]])
+    assert np.array_equal(b._mean(total, np.array([[2.0], [0.0]])), [[1.0, 2.0], [0.0, 0.0]])
