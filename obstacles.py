@@ -151,6 +151,7 @@ class ObstacleSet:
         object.__setattr__(self, "_edges", (self.seg_a[:, 0].copy(), self.seg_a[:, 1].copy(),
                                             d[:, 0].copy(), d[:, 1].copy(), inv))
         object.__setattr__(self, "_delta", d)
+        object.__setattr__(self, "_edge_columns", tuple(c[:, None] for c in self._edges))
 
     @classmethod
     def from_vertices(cls, obstacles) -> "ObstacleSet":
@@ -185,20 +186,23 @@ class ObstacleSet:
         n = len(points)
         if len(self.seg_a) == 0:
             return np.full(n, np.inf), np.zeros((n, 2))
-        ax, ay, dx, dy, inv = self._edges
-        px, py = points[:, 0:1], points[:, 1:2]
-        rx, ry = px - ax, py - ay                                # (n, E)
+        # Edges along the first axis, points along the second (contiguous): every
+        # operation runs long inner loops over the points.
+        ax, ay, dx, dy, inv = self._edge_columns
+        px = np.ascontiguousarray(points[:, 0])
+        py = np.ascontiguousarray(points[:, 1])
+        rx, ry = px - ax, py - ay                                # (E, n)
         t = (rx * dx + ry * dy) * inv
         np.maximum(t, 0.0, out=t)
         np.minimum(t, 1.0, out=t)
         ex, ey = rx - t * dx, ry - t * dy
         d2 = ex * ex + ey * ey
-        idx = np.argmin(d2, axis=1)
-        rows = np.arange(n)
+        idx = np.argmin(d2, axis=0)                             # the first on ties
+        cols = np.arange(n)
         # ax + t dx, ay + t dy of each point's nearest edge, both columns at once.
         closest = (np.take(self.seg_a, idx, axis=0)
-                   + t[rows, idx][:, None] * np.take(self._delta, idx, axis=0))
-        return np.sqrt(d2[rows, idx]), closest
+                   + t[idx, cols][:, None] * np.take(self._delta, idx, axis=0))
+        return np.sqrt(d2[idx, cols]), closest
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance to the nearest obstacle: negative inside one. (n,) float."""

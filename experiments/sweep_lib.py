@@ -63,13 +63,38 @@ PAPER_POPULATIONS = (5, 10, 20, 30, 40, 50, 60, 70, 80, 90, 100)
 PAPER_RUNS = 100
 DEFAULT_GROUP_SIZE = 0      # runs per task (0 = auto_group_size); batched, written per group
 METRICS_EVERY = 100         # record flocking metrics every 100 steps (1 s at dt 0.01): one
-                            # sample costs ~0.3 ms, more than a batched step of a small flock
+                            # sample costs ~0.2 ms, more than a batched step of a small flock
 
 
 def auto_group_size(population: int) -> int:
-    """Runs per task when --group-size is 0: big batches for small flocks, where the
-    batched engine pays most, small ones for big flocks (shorter tasks, even load)."""
-    return max(4, min(50, 1000 // max(1, population)))
+    """Runs per task when --group-size is 0: about 2,000 robots per batch, at most 50
+    runs (measured: at 70 robots 28 runs step 9 % faster per run than 14; beyond
+    2,000 robots the gain stops), at least 4."""
+    return max(4, min(50, 2000 // max(1, population)))
+
+
+def even_groups(runs: list, size: int) -> list:
+    """``runs`` cut into the fewest groups of at most ``size``, as equal as can be
+    (100 runs at size 33 give 25 + 25 + 25 + 25, not 33 + 33 + 33 + 1: a lone last
+    run would step at single-run speed).
+
+    Examples
+    --------
+    >>> [len(g) for g in even_groups(list(range(100)), 33)]
+    [25, 25, 25, 25]
+    >>> [len(g) for g in even_groups(list(range(7)), 3)]
+    [3, 2, 2]
+    """
+    count = -(-len(runs) // size)
+    if count == 0:
+        return []
+    base, extra = divmod(len(runs), count)
+    out, start = [], 0
+    for k in range(count):
+        end = start + base + (k < extra)
+        out.append(runs[start:end])
+        start = end
+    return out
 SEEDING = ("numpy.random.SeedSequence(master_seed, spawn_key=(population, run))"
            ".generate_state(1, uint64) >> 1; the same for every --vary value")
 
@@ -250,11 +275,14 @@ class Plan:
             texts = tuple(text for _, text in labels)
             for n in self.populations:
                 todo = [r for r in range(self.runs) if texts + (n, r) not in done]
-                size = self.group_size or auto_group_size(n)
-                for i in range(0, len(todo), size):
-                    runs = tuple(todo[i:i + size])
+                if self.group_size:
+                    groups = [todo[i:i + self.group_size]
+                              for i in range(0, len(todo), self.group_size)]
+                else:
+                    groups = even_groups(todo, auto_group_size(n))
+                for runs in groups:
                     seeds = tuple(run_seed(self.master_seed, n, r) for r in runs)
-                    out.append(Task(labels, cfg, n, runs, seeds))
+                    out.append(Task(labels, cfg, n, tuple(runs), seeds))
         # Longest first keeps the tail of the sweep short; results do not depend on it.
         out.sort(key=lambda t: -t.population)
         return out

@@ -446,3 +446,16 @@ def test_dask_missing_is_a_clear_error(monkeypatch, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "pip install -e '.[dask]'" in err[0]
     assert not (tmp_path / "d").exists()
+
+
+def test_auto_groups_are_even_and_cover_every_run_once():
+    base = sweep_lib.config_module.load_config()
+    plan = sweep_lib.make_plan(base, (5, 60, 100), 100)
+    for n in (5, 60, 100):
+        sizes = [len(t.runs) for t in plan.tasks() if t.population == n]
+        assert sum(sizes) == 100 and max(sizes) - min(sizes) <= 1
+        assert max(sizes) <= sweep_lib.auto_group_size(n)
+    runs = sorted((t.population, r) for t in plan.tasks() for r in t.runs)
+    assert runs == sorted((n, r) for n in (5, 60, 100) for r in range(100))
+    assert [len(g) for g in sweep_lib.even_groups(list(range(7)), 3)] == [3, 2, 2]
+    assert sweep_lib.even_groups([], 5) == []
