@@ -237,17 +237,43 @@ def pair_distances(pos: np.ndarray, out: np.ndarray | None = None,
     ``out`` and ``scratch`` (both (B, n, n), C-contiguous) may pass reusable
     buffers: for a batch of 100-robot runs a fresh matrix is most of the cost.
     """
-    # Contiguous coordinate columns make the broadcast subtractions a quarter faster.
-    x, y = np.ascontiguousarray(pos[..., 0]), np.ascontiguousarray(pos[..., 1])
-    shape = pos.shape[:-1] + (pos.shape[-2],)
+    n = pos.shape[-2]
+    shape = pos.shape[:-1] + (n,)
     out = np.empty(shape) if out is None else out
     scratch = np.empty(shape) if scratch is None else scratch
-    np.subtract(x[..., :, None], x[..., None, :], out=out)
-    np.multiply(out, out, out=out)
-    np.subtract(y[..., :, None], y[..., None, :], out=scratch)
+    if n >= _OUTER_BY_MATMUL:
+        _differences(pos[..., 0], out)
+        np.multiply(out, out, out=out)
+        _differences(pos[..., 1], scratch)
+    else:
+        # Contiguous coordinate columns make the broadcast subtractions a quarter faster.
+        x, y = np.ascontiguousarray(pos[..., 0]), np.ascontiguousarray(pos[..., 1])
+        np.subtract(x[..., :, None], x[..., None, :], out=out)
+        np.multiply(out, out, out=out)
+        np.subtract(y[..., :, None], y[..., None, :], out=scratch)
     np.multiply(scratch, scratch, out=scratch)
     np.add(out, scratch, out=out)
     return np.sqrt(out, out=out)
+
+
+_OUTER_BY_MATMUL = 16       # robots from which _differences beats broadcasting (measured)
+
+
+def _differences(x: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """out[..., i, j] = x[..., i] - x[..., j] for x (B, n), as one matrix product.
+
+    [x_i, 1] . [1, -x_j] = x_i * 1 + 1 * (-x_j): both products are exact and the
+    sum is rounded once, so every entry is exactly x_i - x_j (to the sign of a zero
+    difference), with or without fused multiply-add, in any BLAS; and the product
+    runs three times as fast as the broadcast subtraction at 70 to 100 robots.
+    """
+    left = np.empty(x.shape + (2,))
+    left[..., 0] = x
+    left[..., 1] = 1.0
+    right = np.empty(x.shape[:-1] + (2, x.shape[-1]))
+    right[..., 0, :] = 1.0
+    np.negative(x, out=right[..., 1, :])
+    return np.matmul(left, right, out=out)
 
 
 class DenseBuffers:

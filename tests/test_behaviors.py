@@ -199,3 +199,17 @@ def test_unit_clip_and_mean_helpers():
     assert np.array_equal(b.norms(v), np.linalg.norm(v, axis=-1))
     total = np.array([[2.0, 4.0], [0.0, 0.0]])
     assert np.array_equal(b._mean(total, np.array([[2.0], [0.0]])), [[1.0, 2.0], [0.0, 0.0]])
+
+
+@pytest.mark.parametrize("n", [3, 16, 70])
+def test_batched_distances_are_bitwise_pdist(n):
+    """Both ways of forming differences (broadcast below 16 robots, a matrix product
+    from 16) give exactly scipy's pdist distances."""
+    from scipy.spatial.distance import pdist, squareform
+    rng = np.random.default_rng(n)
+    pos = rng.random((4, n, 2)) * rng.choice([1e-3, 1.0, 1e3], size=(4, n, 2))
+    dist = b.pair_distances(pos)
+    for k in range(4):
+        assert np.array_equal(dist[k], squareform(pdist(pos[k])))
+    x = pos[..., 0]
+    assert np.array_equal(b._differences(x, np.empty((4, n, n))), x[..., :, None] - x[..., None, :])
