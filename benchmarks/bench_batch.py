@@ -1,7 +1,7 @@
 """Run-steps per second: batched replicates, one run at a time, and the loop reference.
 
     python benchmarks/bench_batch.py                      # table + JSON on the last line
-    python benchmarks/bench_batch.py --robots 5 20 100 --batch 64
+    python benchmarks/bench_batch.py --robots 5 20 100 --batch 64    # a fixed batch size
     python benchmarks/bench_batch.py --quick              # seconds: checks the script runs
 
 For each population and repeat r, B replicates with seeds 1000 r ... 1000 r + B - 1
@@ -37,6 +37,7 @@ sys.path.insert(0, HERE)
 import numpy as np  # noqa: E402
 
 import batch  # noqa: E402
+from experiments.sweep_lib import auto_group_size  # noqa: E402
 import config  # noqa: E402
 import flocking_sim as fs  # noqa: E402
 import reference as ref  # noqa: E402
@@ -106,7 +107,9 @@ def measure(n: int, B: int, steps: int, repeats: int) -> dict:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--robots", type=int, nargs="*", default=[5, 10, 20, 50, 100])
-    p.add_argument("--batch", type=int, default=64, help="replicates per batch")
+    p.add_argument("--batch", type=int, default=0,
+                   help="replicates per batch (default 0: the sweep's automatic group size, "
+                        "experiments/sweep_lib.auto_group_size: 50 up to 40 robots, 20 at 100)")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--quick", action="store_true",
@@ -119,7 +122,7 @@ def main() -> None:
     t_start = time.perf_counter()
     rows = []
     for n in args.robots:
-        B = args.batch if n <= 50 else max(4, args.batch // 4)
+        B = args.batch or auto_group_size(n)
         rows.append(measure(n, B, args.steps, args.repeats))
     print(f"{'robots':>7} {'batch':>6} {'batched us':>11} {'single us':>10} {'ref us':>10} "
           f"{'x single':>9} {'x ref(b)':>9} {'x ref(s)':>9} {'same':>5}   (us per run-step)")
