@@ -334,7 +334,7 @@ def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: flo
             masked = dist.copy()
             masked[..., np.arange(n), np.arange(n)] = np.inf
     nearest = np.argmin(masked, axis=-1) if n > 1 else np.zeros(pos.shape[:-1], dtype=np.int64)
-    neighbours = (masked <= sensing_range).astype(float)
+    neighbours = np.less_equal(masked, sensing_range, out=np.empty(masked.shape))
     close = masked < avoidance_distance
     return Neighbourhood(pos, dist, neighbours, close, neighbours.sum(axis=-1), nearest)
 
@@ -521,8 +521,10 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
     # The nearest threat, measured as the free gap between bodies.
     boundary_gap = env.boundary_dist - radius
     if n > 1:
-        robot_gap = nb.dist_to(nb.nearest) - 2.0 * radius
-        robot_away = _unit(nb.pos - _rows_at(nb.pos, nb.nearest))
+        # |p_i - p_nearest| is that pair's distance to the bit (pdist's formula).
+        robot_dist = nb.dist_to(nb.nearest)
+        robot_gap = robot_dist - 2.0 * radius
+        robot_away = _unit(nb.pos - _rows_at(nb.pos, nb.nearest), robot_dist)
     else:
         robot_gap = np.full(boundary_gap.shape, np.inf)
         robot_away = np.zeros(nb.pos.shape)

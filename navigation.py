@@ -112,17 +112,17 @@ class RouteStrategy:
         cur = nav
         nxt = np.minimum(cur + 1, last)
         # Only the current and the next point matter to each robot.
-        d_cur = _distance(pos, self.points[cur])
-        d_nxt = _distance(pos, self.points[nxt])
+        d_cur = _distance(pos, np.take(self.points, cur, axis=0))
+        d_nxt = _distance(pos, np.take(self.points, nxt, axis=0))
         sensed_nxt = d_nxt <= self.sensing_range
         # Move on when the current point is reached, or when the next point is
         # nearer than it is from the current one (the robot is already past the
         # current one); and only towards a point it can sense.
-        ahead = d_nxt < self.spacing[cur]
+        ahead = d_nxt < np.take(self.spacing, cur)
         passed = sensed_nxt & ((d_cur < self.reach) | (d_nxt < d_cur) | ahead)
         moved = (cur < last) & passed
         nav = np.where(moved, nxt, cur)
-        attractor = self.points[nav]
+        attractor = np.take(self.points, nav, axis=0)
         sensed = np.where(moved, sensed_nxt, d_cur <= self.sensing_range)
         attractor[~sensed] = np.nan
         return attractor, nav
@@ -750,7 +750,7 @@ class PlannedRouteStrategy:
         cell = grid.cells(pos)
         nxt = np.minimum(nav + 1, last)
         nav = np.where((nav < last) & self.visible.sees(nxt, cell), nxt, nav)
-        attractor = self.points[nav].copy()
+        attractor = np.take(self.points, nav, axis=0).copy()
         ahead = self.flow.ahead[cell[:, 0] * grid.shape[1] + cell[:, 1]]
         lost = ~self.visible.sees(nav, cell) & (ahead >= 0)
         if lost.any():
