@@ -345,7 +345,6 @@ WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 _WALL_AXES = np.array([0, 0, 1, 1])
 _WALL_SIGNS = np.array([1.0, -1.0, 1.0, -1.0])
 _WALL_OFFSETS: dict = {}
-_EVEN, _ODD = np.array([0, 2]), np.array([1, 3])
 
 
 def _wall_offsets(arena) -> np.ndarray:
@@ -514,7 +513,8 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
     n = nb.pos.shape[-2]
     span = avoidance_distance - radius
     wall_push = np.maximum((avoidance_distance - env.walls) / span, 0.0)
-    push = wall_push[..., _EVEN] - wall_push[..., _ODD]     # (left - right, bottom - top)
+    pairs = wall_push.reshape(wall_push.shape[:-1] + (2, 2))   # (left, right), (bottom, top)
+    push = pairs[..., 0] - pairs[..., 1]
     strength = np.maximum((avoidance_distance - env.obstacle_dist) / span, 0.0)
     push += strength[..., None] * env.obstacle_normal
 
@@ -530,16 +530,17 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
         robot_away = np.zeros(nb.pos.shape)
     robot_first = robot_gap < boundary_gap
     gap = np.where(robot_first, robot_gap, boundary_gap)
-    away = np.where(robot_first[..., None], robot_away, env.boundary_normal)
 
     angle = _uniform(rng, nb.pos.shape[:-1]) * (2.0 * np.pi)   # drawn in danger or not
     danger = gap < 0.5 * (avoidance_distance - 2.0 * radius)
     if not danger.any():
         return push
-    cos, sin = np.cos(angle), np.sin(angle)
+    away = np.where(robot_first[..., None], robot_away, env.boundary_normal)
+    escape = np.empty(nb.pos.shape)
+    cos = np.cos(angle, out=escape[..., 0])
+    sin = np.sin(angle, out=escape[..., 1])
     closing = cos * away[..., 0] + sin * away[..., 1]
     # Reflect directions that would close the gap into the safe half-plane.
-    escape = _last_axis(cos, sin)
     escape -= (2.0 * np.minimum(closing, 0.0))[..., None] * away
     return push + np.where(danger[..., None], escape, 0.0)
 
