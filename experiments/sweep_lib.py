@@ -67,10 +67,11 @@ METRICS_EVERY = 100         # record flocking metrics every 100 steps (1 s at dt
 
 
 def auto_group_size(population: int) -> int:
-    """Runs per task when --group-size is 0: about 2,000 robots per batch, at most 50
-    runs (measured: at 70 robots 28 runs step 9 % faster per run than 14; beyond
-    2,000 robots the gain stops), at least 4."""
-    return max(4, min(50, 2000 // max(1, population)))
+    """Runs per task when --group-size is 0: about 2,000 robots per batch, at most 100
+    runs, at least 4. Measured: at 70 robots 28 runs step 9 % faster per run than 14,
+    and beyond 2,000 robots the gain stops; at 5 robots 100 runs take 5 us per
+    run-step against 7.5 for 50."""
+    return max(4, min(100, 2000 // max(1, population)))
 
 
 def even_groups(runs: list, size: int) -> list:
