@@ -25,8 +25,8 @@ import numpy as np
 from behaviors import (DenseBuffers, Surroundings, _entries_at, flocking_velocity,
                        neighbourhood, norms, pair_distances, surroundings)
 from config import Config, ConfigError
-from flocking_sim import (ARRIVALS, RunResult, arrival_flags, init_state, make_world,
-                          run_summary, sim_time, trajectory_dict, uses_sparse)
+from flocking_sim import (ARRIVALS, RunResult, arrival_flags, back_off, init_state,
+                          make_world, run_summary, sim_time, trajectory_dict, uses_sparse)
 from scipy.spatial.distance import squareform
 
 
@@ -117,12 +117,9 @@ def safe_move_batch(pos: np.ndarray, vel: np.ndarray, dt: float, world, radius: 
         bad = env.boundary_dist < radius
         if n > 1:
             bad |= nearest_dist < diameter
+        scale = back_off(scale, bad)
         if scale is None:
-            scale = np.ones(pos.shape[:-1])
-        bad &= scale > 0.0
-        if not bad.any():
             return new, dist, env, nearest, nearest_dist
-        scale[bad] = np.where(scale[bad] == 1.0, 0.5, 0.0)
 
 
 class BatchRunner:

@@ -260,6 +260,23 @@ def init_state(cfg: Config, world: World, rng: np.random.Generator) -> State:
 # --------------------------------------------------------------------------------------
 # One step
 # --------------------------------------------------------------------------------------
+def back_off(scale: np.ndarray | None, bad: np.ndarray) -> np.ndarray | None:
+    """One round of the safety check: the move of each robot in ``bad`` is halved, and
+    if it was halved already, cancelled (a cancelled robot stays where it was safe).
+
+    ``scale`` is the fraction of its move each robot makes (None: all whole moves);
+    ``bad`` (modified) marks the robots whose move at that scale is unsafe. Returns
+    the next scales, or None when no robot with a move left is unsafe.
+    """
+    if scale is None:
+        scale = np.ones(bad.shape)
+    bad &= scale > 0.0
+    if not bad.any():
+        return None
+    scale[bad] = np.where(scale[bad] == 1.0, 0.5, 0.0)
+    return scale
+
+
 def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius: float,
               obstacles: ObstacleSet | None = None):
     """Move every robot by ``vel * dt`` unless that breaks the safety invariant.
@@ -295,12 +312,9 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
             i, j = np.triu_indices(n, 1)
             bad[i[close_pairs]] = True
             bad[j[close_pairs]] = True
+        scale = back_off(scale, bad)
         if scale is None:
-            scale = np.ones(n)
-        bad &= scale > 0.0
-        if not bad.any():
             return new, pair_dist, env, sep
-        scale[bad] = np.where(scale[bad] == 1.0, 0.5, 0.0)
 
 
 def safe_move_sparse(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius: float,
@@ -330,16 +344,14 @@ def safe_move_sparse(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, 
         hit = d < diameter
         bad[a[hit]] = True
         bad[b[hit]] = True
-        if scale is None:
-            scale = np.ones(n)
-        bad &= scale > 0.0
-        if not bad.any():
+        scale_next = back_off(scale, bad)
+        if scale_next is None:
             if len(d):
                 sep = float(d.min())
             else:
                 sep = float(tree.query(new, k=2)[0][:, 1].min()) if n > 1 else math.inf
             return new, tree, env, sep
-        scale[bad] = np.where(scale[bad] == 1.0, 0.5, 0.0)
+        scale = scale_next
 
 
 def sim_time(steps: int, dt: float) -> float:

@@ -148,10 +148,11 @@ class ObstacleSet:
         d = self.seg_b - self.seg_a
         length2 = d[:, 0] ** 2 + d[:, 1] ** 2
         inv = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0)
-        object.__setattr__(self, "_edges", (self.seg_a[:, 0].copy(), self.seg_a[:, 1].copy(),
-                                            d[:, 0].copy(), d[:, 1].copy(), inv))
+        # (E, 1) columns: edges along the first axis of the (E, n) query arrays.
+        object.__setattr__(self, "_edge_columns", tuple(
+            c.reshape(-1, 1).copy() for c in (self.seg_a[:, 0], self.seg_a[:, 1],
+                                              d[:, 0], d[:, 1], inv)))
         object.__setattr__(self, "_delta", d)
-        object.__setattr__(self, "_edge_columns", tuple(c[:, None] for c in self._edges))
 
     @classmethod
     def from_vertices(cls, obstacles) -> "ObstacleSet":

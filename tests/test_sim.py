@@ -285,3 +285,14 @@ def test_allocator_tuning_changes_no_result():
     if sys.platform.startswith("linux") and os.path.exists("/lib/x86_64-linux-gnu/libc.so.6"):
         assert outputs[""][0] == "True"
     assert outputs[""][1] == outputs["system"][1]
+
+
+def test_back_off_halves_then_cancels_and_ends():
+    bad = np.array([True, False, True])
+    scale = fs.back_off(None, bad)
+    assert scale.tolist() == [0.5, 1.0, 0.5]
+    scale = fs.back_off(scale, np.array([True, False, False]))
+    assert scale.tolist() == [0.0, 1.0, 0.5]
+    # A cancelled robot counts as safe: nothing left to shorten ends the loop.
+    assert fs.back_off(scale, np.array([True, False, False])) is None
+    assert fs.back_off(None, np.zeros(3, dtype=bool)) is None
