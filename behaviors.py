@@ -191,14 +191,6 @@ def sparse_neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distan
     return SparseNeighbourhood(pos, i, j, dd, count, nearest, nearest_dist, avoidance_distance)
 
 
-def _last_axis(*columns) -> np.ndarray:
-    """Stack equal-shape arrays along a new last axis (np.stack(axis=-1), cheaper)."""
-    out = np.empty(columns[0].shape + (len(columns),))
-    for k, c in enumerate(columns):
-        out[..., k] = c
-    return out
-
-
 # Gathers go through np.take on flat indices: several times cheaper than fancy
 # indexing or np.take_along_axis at these sizes, and exact all the same.
 _OFFSETS: dict = {}
@@ -279,8 +271,8 @@ def _differences(x: np.ndarray, out: np.ndarray) -> np.ndarray:
 class DenseBuffers:
     """Reusable (B, n, n) arrays for the batched engine, sized for its first batch.
 
-    :meth:`take` gives views of the first ``B`` runs (C-contiguous prefixes), so a
-    batch that shrinks as runs finish keeps using the same memory.
+    The batch uses views of the first ``B`` runs (``buffers.dist[0][:B]``: C-contiguous
+    prefixes), so a batch that shrinks as runs finish keeps using the same memory.
     """
 
     def __init__(self, batch: int, n: int):
