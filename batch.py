@@ -22,12 +22,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from behaviors import (DenseBuffers, Surroundings, _entries_at, flocking_velocity,
-                       neighbourhood, norms, pair_distances, surroundings)
+from behaviors import (DenseBuffers, Surroundings, flocking_velocity, nearest_by_squares,
+                       neighbourhood, norms, pair_squares, surroundings)
 from config import Config, ConfigError
 from flocking_sim import (ARRIVALS, RunResult, arrival_flags, back_off, init_state,
                           make_world, run_summary, sim_time, trajectory_dict, uses_sparse)
-from scipy.spatial.distance import squareform
 
 
 def batch_supported(cfg: Config) -> bool:
@@ -95,9 +94,9 @@ def safe_move_batch(pos: np.ndarray, vel: np.ndarray, dt: float, world, radius: 
     ``buffers`` and ``out`` (a (B, n, n) array not holding anything still needed)
     may pass where to compute the distances.
 
-    Returns new positions (B, n, 2), distance matrices (B, n, n) with inf on the
-    diagonal, Surroundings, each robot's nearest other robot (B, n) and the
-    distance to it (B, n, inf when alone).
+    Returns new positions (B, n, 2), squared distance matrices (B, n, n) with inf
+    on the diagonal (:func:`behaviors.pair_squares`), Surroundings, each robot's
+    nearest other robot (B, n) and the distance to it (B, n, inf when alone).
     """
     n = pos.shape[-2]
     diameter = 2.0 * radius
@@ -108,12 +107,11 @@ def safe_move_batch(pos: np.ndarray, vel: np.ndarray, dt: float, world, radius: 
     while True:
         new = pos + move if scale is None else pos + scale[..., None] * move
         env = surroundings(new, world.obstacles, world.arena)
-        dist = pair_distances(new, out, scratch)
+        dist = pair_squares(new, out, scratch)
         dist[..., diagonal, diagonal] = np.inf      # a robot is never its own neighbour
-        # One pass finds each robot's nearest robot: the next step's neighbourhood
-        # needs it, and the nearest distance decides the safety check and separation.
-        nearest = np.argmin(dist, axis=-1)
-        nearest_dist = _entries_at(dist, nearest)
+        # Each robot's nearest robot: the next step's neighbourhood needs it, and the
+        # nearest distance decides the safety check and separation.
+        nearest, nearest_dist = nearest_by_squares(dist)
         bad = env.boundary_dist < radius
         if n > 1:
             bad |= nearest_dist < diameter
@@ -173,11 +171,11 @@ class BatchRunner:
         self.nav = np.stack([s.nav for s in states]) if self.flat_nav else [s.nav for s in states]
         self.buffers = DenseBuffers(B, n)
         self._current = 0                     # which of buffers.dist holds self.dist
-        self.dist = self.buffers.dist[0]
-        for b, s in enumerate(states):
-            self.dist[b] = squareform(s.pair_dist) if n > 1 else 0.0
+        # Squared distances (behaviors.pair_squares): the square roots are taken only
+        # where a behaviour needs a distance, and give the single run's bits.
+        self.dist = pair_squares(self.pos, self.buffers.dist[0], self.buffers.scratch)
         self.dist[:, np.arange(n), np.arange(n)] = np.inf
-        self.nearest = np.argmin(self.dist, axis=-1)
+        self.nearest = nearest_by_squares(self.dist)[0]
         self.env = _stack_env([s.env for s in states])
         self.arrivals = np.full((B, len(ARRIVALS)), math.nan)
         self.min_separation = np.array([s.min_separation for s in states])
@@ -292,7 +290,8 @@ class BatchRunner:
         cfg = self.cfg
         attractor, self.nav = self._attractors()
         nb = neighbourhood(self.pos, cfg.sensing_range, cfg.avoidance_distance, self.dist,
-                           diagonal_masked=True, nearest=self.nearest, buffers=self.buffers)
+                           diagonal_masked=True, nearest=self.nearest, buffers=self.buffers,
+                           squared=True)
         desired = flocking_velocity(self.vel, attractor, self.speeds, nb, self.env, cfg,
                                     self.rngs)
         # The new distances go to the buffer this step's distances are not in.

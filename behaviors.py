@@ -17,7 +17,9 @@ the same result alone or in a batch; tests/test_batch.py checks it.
 
 from __future__ import annotations
 
+import functools
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,6 +72,9 @@ class Neighbourhood:
     # An all-zero array shaped like ``dist`` that close_push may fill and must zero
     # again (the batched engine's reusable buffer); None allocates one per call.
     zeros: np.ndarray | None = None
+    # ``dist`` holds squared distances dx * dx + dy * dy (the batched engine: the
+    # distances are their square roots, taken only where a behaviour needs them).
+    squared: bool = False
 
     def offsets_to(self, index: np.ndarray) -> np.ndarray:
         """Vectors from each robot i to robot ``index[i]``, (n, 2) metres."""
@@ -77,7 +82,8 @@ class Neighbourhood:
 
     def dist_to(self, index: np.ndarray) -> np.ndarray:
         """Distance from each robot i to robot ``index[i]``, (n,) metres."""
-        return _entries_at(self.dist, index)
+        d = _entries_at(self.dist, index)
+        return np.sqrt(d) if self.squared else d
 
     def neighbour_sum(self, values: np.ndarray) -> np.ndarray:
         """sum_j neighbours_ij values_j for values (n, 2): (n, 2)."""
@@ -91,6 +97,8 @@ class Neighbourhood:
         # coincident robots (no direction), and fill only their weights.
         where = np.flatnonzero(self.close)
         d = np.take(self.dist.reshape(-1), where)
+        if self.squared:
+            d = np.sqrt(d)
         apart = d > 0
         if not apart.all():
             where, d = where[apart], d[apart]
@@ -229,6 +237,18 @@ def pair_distances(pos: np.ndarray, out: np.ndarray | None = None,
     ``out`` and ``scratch`` (both (B, n, n), C-contiguous) may pass reusable
     buffers: for a batch of 100-robot runs a fresh matrix is most of the cost.
     """
+    squares = pair_squares(pos, out, scratch)
+    return np.sqrt(squares, out=squares)
+
+
+def pair_squares(pos: np.ndarray, out: np.ndarray | None = None,
+                 scratch: np.ndarray | None = None) -> np.ndarray:
+    """Squared distance matrices dx * dx + dy * dy of positions (B, n, 2): (B, n, n).
+
+    Their square roots are bitwise :func:`pair_distances`; buffers as there. The
+    square root is most of the cost of a distance matrix (six times a multiply),
+    and the batched engine needs it only for a few entries per robot.
+    """
     n = pos.shape[-2]
     shape = pos.shape[:-1] + (n,)
     out = np.empty(shape) if out is None else out
@@ -244,8 +264,60 @@ def pair_distances(pos: np.ndarray, out: np.ndarray | None = None,
         np.multiply(out, out, out=out)
         np.subtract(y[..., :, None], y[..., None, :], out=scratch)
     np.multiply(scratch, scratch, out=scratch)
-    np.add(out, scratch, out=out)
-    return np.sqrt(out, out=out)
+    return np.add(out, scratch, out=out)
+
+
+@functools.lru_cache(maxsize=64)
+def square_threshold(limit: float, strict: bool = False) -> float:
+    """The largest double s with sqrt(s) <= limit (sqrt(s) < limit when ``strict``).
+
+    The square root is correctly rounded and monotone, so for every square s >= 0,
+    ``s <= square_threshold(r)`` exactly when ``sqrt(s) <= r`` and
+    ``s <= square_threshold(r, strict=True)`` exactly when ``sqrt(s) < r``.
+    """
+    limit = float(limit)
+    if not limit > 0:
+        return -math.inf if strict or limit < 0 else 0.0
+    if math.isinf(limit):
+        return math.inf if not strict else sys.float_info.max
+
+    def inside(s):
+        return math.sqrt(s) < limit if strict else math.sqrt(s) <= limit
+
+    s = limit * limit
+    while s > 0 and not inside(s):
+        s = math.nextafter(s, -math.inf)
+    while inside(math.nextafter(s, math.inf)):
+        s = math.nextafter(s, math.inf)
+    return s
+
+
+def nearest_by_squares(squares: np.ndarray):
+    """Each row's nearest other robot from squared distances (..., n, n), C-contiguous,
+    inf on the diagonal: ``(argmin(sqrt(squares), -1), min(sqrt(squares), -1))``,
+    exactly, without taking n x n square roots.
+
+    The square root maps a few neighbouring squares to the same distance, and
+    argmin takes the first of equal distances, which may come before the smallest
+    square. So each row's second-smallest square is looked at too; in the rare row
+    where it has the same distance (a tie to the last bit), the row is decided on
+    its distances. ``squares`` is written and restored.
+    """
+    if not squares.flags.c_contiguous:
+        raise ValueError("nearest_by_squares: squares must be C-contiguous")
+    nearest = np.argmin(squares, axis=-1)
+    flat = squares.reshape(-1)
+    where = nearest + _offsets(nearest.shape, squares.shape[-1])
+    smallest = np.take(flat, where)
+    dist = np.sqrt(smallest)
+    flat[where] = np.inf
+    second = squares.min(axis=-1)
+    flat[where] = smallest
+    tie = np.sqrt(second) == dist
+    if tie.any():
+        rows = np.nonzero(tie)
+        nearest[rows] = np.argmin(np.sqrt(squares[rows]), axis=-1)
+    return nearest, dist
 
 
 _OUTER_BY_MATMUL = 16       # robots from which _differences beats broadcasting (measured)
@@ -287,7 +359,7 @@ class DenseBuffers:
 def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: float,
                   pair_dist: np.ndarray | None = None,
                   diagonal_masked: bool = False, nearest: np.ndarray | None = None,
-                  buffers: DenseBuffers | None = None) -> Neighbourhood:
+                  buffers: DenseBuffers | None = None, squared: bool = False) -> Neighbourhood:
     """Pairwise distances and neighbour masks for positions ``pos`` (n, 2), metres.
 
     ``pair_dist`` may pass the distances when already known: the condensed
@@ -296,15 +368,28 @@ def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: flo
     leaves it so). Only off-diagonal distances enter the behaviours, so both give
     the same results. With the diagonal masked, ``nearest`` may pass its row-wise
     argmin, and ``buffers`` (:class:`DenseBuffers`) the arrays to write into.
+    With ``squared`` (batches with buffers only), ``pair_dist`` holds squared
+    distances (:func:`pair_squares`); the masks compare them with the exact
+    thresholds of :func:`square_threshold`, so they are the same masks.
     """
     if buffers is not None and diagonal_masked and pos.ndim == 3:
         B = len(pos)
-        neighbours = np.less_equal(pair_dist, sensing_range, out=buffers.neighbours[:B])
-        close = np.less(pair_dist, avoidance_distance, out=buffers.close[:B])
-        if nearest is None:
-            nearest = np.argmin(pair_dist, axis=-1)
+        if squared:
+            neighbours = np.less_equal(pair_dist, square_threshold(sensing_range),
+                                       out=buffers.neighbours[:B])
+            close = np.less_equal(pair_dist, square_threshold(avoidance_distance, True),
+                                  out=buffers.close[:B])
+            if nearest is None:
+                nearest = nearest_by_squares(pair_dist)[0]
+        else:
+            neighbours = np.less_equal(pair_dist, sensing_range, out=buffers.neighbours[:B])
+            close = np.less(pair_dist, avoidance_distance, out=buffers.close[:B])
+            if nearest is None:
+                nearest = np.argmin(pair_dist, axis=-1)
         return Neighbourhood(pos, pair_dist, neighbours, close, neighbours.sum(axis=-1),
-                             nearest, buffers.zeros[:B])
+                             nearest, buffers.zeros[:B], squared)
+    if squared:
+        raise ValueError("neighbourhood: squared distances need a batch with buffers")
     n = pos.shape[-2]
     if pos.ndim == 2:
         condensed = pdist(pos) if pair_dist is None else pair_dist

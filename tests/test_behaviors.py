@@ -1,5 +1,7 @@
 """Direction and magnitude of each basic behaviour on hand-made two- and three-robot cases."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -213,3 +215,64 @@ def test_batched_distances_are_bitwise_pdist(n):
         assert np.array_equal(dist[k], squareform(pdist(pos[k])))
     x = pos[..., 0]
     assert np.array_equal(b._differences(x, np.empty((4, n, n))), x[..., :, None] - x[..., None, :])
+
+
+def test_square_thresholds_decide_exactly_as_the_square_root():
+    """s <= square_threshold(r) exactly when sqrt(s) <= r (and < r when strict),
+    checked at the threshold and the doubles next to it."""
+    rng = np.random.default_rng(5)
+    for r in [3.5, 0.5, 0.21, 1.0, 2.0, 1e-3, 123.456, *rng.uniform(0.01, 50, 20)]:
+        for strict in (False, True):
+            s = b.square_threshold(r, strict)
+            inside = (lambda v: math.sqrt(v) < r) if strict else (lambda v: math.sqrt(v) <= r)
+            assert inside(s) and not inside(math.nextafter(s, math.inf))
+    assert b.square_threshold(0.0) == 0.0 and b.square_threshold(0.0, True) < 0
+    # The masks of a batch neighbourhood from squared distances are the distance masks,
+    # also for pairs exactly at the sensing range and the avoidance distance.
+    pos = np.array([[[0.0, 0.0], [SENSE, 0.0], [0.0, AVOID], [0.1, 0.2], [SENSE, 0.3]]])
+    n = pos.shape[1]
+    eye = np.arange(n)
+    dist = b.pair_distances(pos)
+    dist[:, eye, eye] = np.inf
+    squares = b.pair_squares(pos)
+    squares[:, eye, eye] = np.inf
+    plain = b.neighbourhood(pos, SENSE, AVOID, dist.copy(), diagonal_masked=True,
+                            buffers=b.DenseBuffers(1, n))
+    sq = b.neighbourhood(pos, SENSE, AVOID, squares, diagonal_masked=True,
+                         buffers=b.DenseBuffers(1, n), squared=True)
+    assert plain.neighbours[0, 0, 1] == 1.0 and plain.close[0, 0, 2] == False  # noqa: E712
+    assert np.array_equal(plain.neighbours, sq.neighbours)
+    assert np.array_equal(plain.close, sq.close)
+    assert np.array_equal(plain.nearest, sq.nearest)
+    assert np.array_equal(plain.dist_to(plain.nearest), sq.dist_to(sq.nearest))
+    assert np.array_equal(plain.close_push(R, AVOID), sq.close_push(R, AVOID))
+
+
+def test_nearest_by_squares_breaks_ties_as_argmin_over_distances():
+    # Two different squares with the same square root: argmin over the squares takes
+    # the smaller (later) one, argmin over the distances the first of the equal ones.
+    a = 2.0
+    b_ = math.nextafter(a, math.inf)
+    while math.sqrt(b_) != math.sqrt(a):        # pragma: no cover - nextafter suffices
+        b_ = math.nextafter(b_, math.inf)
+    assert b_ > a and math.sqrt(b_) == math.sqrt(a)
+    squares = np.array([[[np.inf, b_, a, 9.0], [b_, np.inf, 4.0, a],
+                         [a, 4.0, np.inf, 1.0], [9.0, a, 1.0, np.inf]]])
+    before = squares.copy()
+    nearest, dist = b.nearest_by_squares(squares)
+    roots = np.sqrt(squares)
+    assert np.argmin(squares, axis=-1)[0, 0] == 2            # the trap
+    assert np.array_equal(nearest, np.argmin(roots, axis=-1))
+    assert nearest[0].tolist() == [1, 0, 3, 2]
+    assert np.array_equal(dist, roots.min(axis=-1))
+    assert np.array_equal(squares, before)                     # restored
+    rng = np.random.default_rng(2)
+    for n in (1, 2, 5, 40):
+        pos = rng.random((3, n, 2)) * 5
+        sq = b.pair_squares(pos)
+        sq[:, np.arange(n), np.arange(n)] = np.inf
+        nearest, dist = b.nearest_by_squares(sq)
+        assert np.array_equal(nearest, np.argmin(np.sqrt(sq), axis=-1))
+        assert np.array_equal(dist, np.sqrt(sq).min(axis=-1))
+    with pytest.raises(ValueError, match="C-contiguous"):
+        b.nearest_by_squares(np.ones((4, 4)).T[:, :3])
