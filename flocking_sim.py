@@ -145,7 +145,9 @@ def make_world(cfg: Config) -> World:
     for i, p in enumerate(cfg.route):
         if not (xmin <= p[0] <= xmax and ymin <= p[1] <= ymax):
             raise ConfigError(f"route[{i}]: {p} is outside the arena {cfg.arena}")
-    obstacles = ObstacleSet.from_vertices(cfg.obstacles)
+    # Static obstacles are queried every step in the arena: let big queries use a grid.
+    obstacles = ObstacleSet.from_vertices(cfg.obstacles,
+                                          None if cfg.moving_obstacles else cfg.arena)
     world = World(cfg, obstacles, None, np.asarray(cfg.target, dtype=float), cfg.arena)
     strategy = make_strategy(cfg, world)
     return World(cfg, obstacles, strategy, world.target, cfg.arena)

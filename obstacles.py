@@ -2,12 +2,15 @@
 
 Every obstacle is a simple closed polygon, shape (k, 2), metres, k >= 3 (a
 rectangle is a 4-vertex polygon). Distances are computed for all robots against
-all obstacle edges at once, as (n, E) arrays.
+all obstacle edges at once, as (E, n) arrays; big queries on a static set (a
+world's, which knows its arena) first look up in an :class:`EdgeGrid` which few
+edges can be nearest, with the same results.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -127,6 +130,9 @@ def _segment_distance_xy(points, ax, ay, dx, dy):
 # --------------------------------------------------------------------------------------
 # The obstacle set
 # --------------------------------------------------------------------------------------
+_GRIDS: dict = {}       # EdgeGrids by edges and bounds: worlds of one scenario share one
+
+
 @dataclass(frozen=True)
 class ObstacleSet:
     """All obstacles of a world with their edges flattened for vectorised queries.
@@ -142,6 +148,9 @@ class ObstacleSet:
     seg_a: np.ndarray
     seg_b: np.ndarray
     seg_owner: np.ndarray
+    # (xmin, xmax, ymin, ymax) where queries fall (the arena), for a static set:
+    # big queries inside it go through an :class:`EdgeGrid` (same results).
+    bounds: tuple | None = field(default=None, compare=False)
 
     def __post_init__(self):
         # Edge columns cached for the per-step distance query.
@@ -153,9 +162,14 @@ class ObstacleSet:
             c.reshape(-1, 1).copy() for c in (self.seg_a[:, 0], self.seg_a[:, 1],
                                               d[:, 0], d[:, 1], inv)))
         object.__setattr__(self, "_delta", d)
+        object.__setattr__(self, "_edges", (self.seg_a[:, 0].copy(), self.seg_a[:, 1].copy(),
+                                            d[:, 0].copy(), d[:, 1].copy(), inv))
+        object.__setattr__(self, "_grid", None)
 
     @classmethod
-    def from_vertices(cls, obstacles) -> "ObstacleSet":
+    def from_vertices(cls, obstacles, bounds=None) -> "ObstacleSet":
+        """``bounds`` (xmin, xmax, ymin, ymax): where the set will be queried, for a
+        set queried many times (a static world's): see :class:`EdgeGrid`."""
         polys = tuple(np.asarray(p, dtype=float).reshape(-1, 2) for p in obstacles)
         if polys:
             seg_a = np.concatenate(polys)
@@ -164,7 +178,8 @@ class ObstacleSet:
         else:
             seg_a = seg_b = np.zeros((0, 2))
             owner = np.zeros(0, dtype=int)
-        return cls(polys, seg_a, seg_b, owner)
+        return cls(polys, seg_a, seg_b, owner,
+                   None if bounds is None else tuple(float(v) for v in bounds))
 
     def __len__(self) -> int:
         return len(self.polygons)
@@ -187,23 +202,36 @@ class ObstacleSet:
         n = len(points)
         if len(self.seg_a) == 0:
             return np.full(n, np.inf), np.zeros((n, 2))
-        # Edges along the first axis, points along the second (contiguous): every
-        # operation runs long inner loops over the points.
-        ax, ay, dx, dy, inv = self._edge_columns
         px = np.ascontiguousarray(points[:, 0])
         py = np.ascontiguousarray(points[:, 1])
-        rx, ry = px - ax, py - ay                                # (E, n)
-        t = (rx * dx + ry * dy) * inv
-        np.maximum(t, 0.0, out=t)
-        np.minimum(t, 1.0, out=t)
-        ex, ey = rx - t * dx, ry - t * dy
-        d2 = ex * ex + ey * ey
-        idx = np.argmin(d2, axis=0)                             # the first on ties
-        cols = np.arange(n)
+        found = None
+        grid = self._edge_grid(n)
+        if grid is not None:
+            found = grid.nearest(px, py)
+        if found is None:
+            # Edges along the first axis, points along the second (contiguous): every
+            # operation runs long inner loops over the points.
+            found = _nearest_among(px, py, self._edge_columns, None)
+        d2, t, idx = found
         # ax + t dx, ay + t dy of each point's nearest edge, both columns at once.
         closest = (np.take(self.seg_a, idx, axis=0)
-                   + t[idx, cols][:, None] * np.take(self._delta, idx, axis=0))
-        return np.sqrt(d2[idx, cols]), closest
+                   + t[:, None] * np.take(self._delta, idx, axis=0))
+        return np.sqrt(d2), closest
+
+    def _edge_grid(self, n: int):
+        """The set's EdgeGrid for a query of n points, built on the first big one."""
+        if (self.bounds is None or n < EdgeGrid.MIN_POINTS
+                or len(self.seg_a) < EdgeGrid.MIN_EDGES):
+            return None
+        if self._grid is None:
+            key = (self.seg_a.tobytes(), self.seg_b.tobytes(), self.bounds)
+            grid = _GRIDS.get(key)
+            if grid is None:
+                if len(_GRIDS) >= 8:
+                    _GRIDS.clear()
+                grid = _GRIDS[key] = EdgeGrid(self, self.bounds)
+            object.__setattr__(self, "_grid", grid)
+        return self._grid if self._grid.pays else None
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance to the nearest obstacle: negative inside one. (n,) float."""
@@ -218,6 +246,110 @@ class ObstacleSet:
             return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
         return (np.concatenate(self.polygons),
                 np.array([len(p) for p in self.polygons], dtype=np.int64))
+
+
+def _nearest_among(px, py, edges, candidates):
+    """Each point's nearest edge among ``candidates`` (K, n) edge indices (ascending
+    down each column), or among all edges when None (``edges`` then (E, 1) columns).
+
+    Returns (squared distance, position t along the edge, edge index), each (n,).
+    The arithmetic per point and edge is the same either way, and argmin takes the
+    first of equal squares, so the answer is the same edge to the bit.
+    """
+    ax, ay, dx, dy, inv = (edges if candidates is None
+                           else [np.take(c, candidates) for c in edges])
+    rx, ry = px - ax, py - ay                                    # (K, n)
+    t = (rx * dx + ry * dy) * inv
+    np.maximum(t, 0.0, out=t)
+    np.minimum(t, 1.0, out=t)
+    ex, ey = rx - t * dx, ry - t * dy
+    d2 = ex * ex + ey * ey
+    if len(d2) == 2:
+        k = (d2[1] < d2[0]).astype(np.intp)                      # argmin of two rows
+        best = np.minimum(d2[0], d2[1])
+    else:
+        k = np.argmin(d2, axis=0)                                # the first on ties
+        best = None
+    at = k * len(px) + np.arange(len(px))
+    idx = k if candidates is None else np.take(candidates, at)
+    return np.take(d2, at) if best is None else best, np.take(t, at), idx
+
+
+class EdgeGrid:
+    """Which edges can be nearest to a point, cell by cell: fewer edges per query.
+
+    A square grid covers the set's bounds (the arena). For a cell with centre c and
+    half-diagonal r, every point p in it has d(p, e) >= d(c, e) - r for each edge e
+    and d(p, e*) <= d(c, e*) + r for the edge e* nearest to c, so only edges with
+    d(c, e) <= d(c, e*) + 2 r (plus a margin far above rounding) can be nearest to p;
+    the cell keeps those, in ascending order. A query evaluates each point's
+    candidates with the same arithmetic as against all edges, and argmin over them
+    in ascending order gives the same edge (the first of equal squares), so the
+    results are bitwise those of the full query (tests/test_obstacles.py checks).
+
+    Most cells keep one or two edges (two where a corner is nearest: both edges end
+    there). Points in cells that keep more are redone with the full candidate
+    lists. Points outside the bounds, or NaN, make the query use all edges.
+    """
+
+    MIN_POINTS = 1500       # smaller queries are cheaper against all edges (measured)
+    MIN_EDGES = 6
+    CELLS = 256             # along the longer side of the bounds
+
+    def __init__(self, obstacles: ObstacleSet, bounds):
+        xmin, xmax, ymin, ymax = bounds
+        side = max(xmax - xmin, ymax - ymin, 1e-9)
+        pad = 1e-6 * (1.0 + side)
+        self.h = h = (side + 2 * pad) / self.CELLS
+        self.x0, self.y0 = xmin - pad, ymin - pad
+        self.nx = max(1, math.ceil((xmax - xmin + 2 * pad) / h))
+        self.ny = max(1, math.ceil((ymax - ymin + 2 * pad) / h))
+        self.inv_h = 1.0 / h
+        self.edges = obstacles._edges
+        a, b = obstacles.seg_a, obstacles.seg_b
+        E = len(a)
+        cx = self.x0 + (np.arange(self.nx) + 0.5) * h
+        cy = self.y0 + (np.arange(self.ny) + 0.5) * h
+        centres = np.stack(np.meshgrid(cx, cy, indexing="ij"), axis=-1).reshape(-1, 2)
+        slack = 1e-7 * (1.0 + side)
+        keep = np.empty((len(centres), E), dtype=bool)
+        chunk = max(1, 2 ** 20 // E)
+        for s in range(0, len(centres), chunk):
+            d, _, _ = _segment_distance_xy(centres[s:s + chunk], a[:, 0], a[:, 1],
+                                           b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])
+            keep[s:s + chunk] = d <= d.min(axis=1, keepdims=True) + (h * math.sqrt(2) + slack)
+        count = keep.sum(axis=1)
+        self.width = int(count.max())
+        # Candidate lists, ascending, padded by repeating the last (argmin takes the
+        # first of equal values, so a repeat never wins): (width, cells).
+        order = np.argsort(~keep, axis=1, kind="stable")[:, :self.width]
+        last = np.take_along_axis(order, (count - 1)[:, None], axis=1)
+        pos = np.arange(self.width)[None, :]
+        self.table = np.where(pos < count[:, None], order, last).T.copy()
+        # The width most cells need; the rest of the points are redone at full width.
+        self.narrow = int(np.searchsorted(np.cumsum(np.bincount(count)), 0.97 * len(count))) 
+        self.narrow = max(1, min(self.narrow, self.width))
+        self.wide = count > self.narrow
+        self.pays = self.narrow * 2 <= E
+        self.cells_kept = count
+
+    def nearest(self, px, py):
+        """(squared distance, t, edge) of each point's nearest edge, or None when a
+        point lies outside the grid."""
+        fx = (px - self.x0) * self.inv_h
+        fy = (py - self.y0) * self.inv_h
+        if not (fx.min() >= 0.0 and fy.min() >= 0.0
+                and fx.max() < self.nx and fy.max() < self.ny):
+            return None
+        cell = fx.astype(np.intp) * self.ny + fy.astype(np.intp)
+        candidates = np.take(self.table[:self.narrow], cell, axis=1)
+        d2, t, idx = _nearest_among(px, py, self.edges, candidates)
+        wide = np.flatnonzero(np.take(self.wide, cell))
+        if len(wide):
+            candidates = np.take(self.table, np.take(cell, wide), axis=1)
+            d2[wide], t[wide], idx[wide] = _nearest_among(px[wide], py[wide], self.edges,
+                                                          candidates)
+        return d2, t, idx
 
 
 def wall_clearance(points: np.ndarray, arena) -> np.ndarray:

@@ -73,3 +73,60 @@ def test_obstacle_covering_target_or_start_region():
         ob.validate_obstacles([SQUARE], ARENA, target=(6.05, 5), radius=0.105)  # too close
     with pytest.raises(ObstacleError, match="cover the whole start region"):
         ob.validate_obstacles([SQUARE], ARENA, start_region=(4.2, 5.8, 4.2, 5.8), radius=0.105)
+
+
+def _adversarial_points(obs: ObstacleSet, rng, n: int) -> np.ndarray:
+    """Uniform points plus vertices, edge midpoints, points a hair off them, and points
+    on the bisectors between edges (where two edges are equally near)."""
+    v = obs.seg_a
+    mid = (obs.seg_a + obs.seg_b) / 2
+    near = np.concatenate([v + 1e-12, v - 1e-9, mid + 1e-13, mid])
+    pairs = rng.integers(0, len(v), size=(n // 4, 2))
+    between = (mid[pairs[:, 0]] + mid[pairs[:, 1]]) / 2
+    return np.concatenate([rng.uniform(0, 10, size=(n, 2)), v, near,
+                           np.clip(between, 0, 10)])
+
+
+@pytest.mark.parametrize("polygons", [
+    [SQUARE, ELL],
+    [[(4.9, 7.2), (5.9, 7.2), (5.9, 8.4), (4.9, 8.4)], [(2, 1.8), (5.6, 1.8), (5.6, 5.2), (2, 5.2)],
+     [(7.6, 5.0), (8.8, 5.2), (8.6, 6.4), (7.5, 6.0)]],
+    # Many edges: a 40-gon and a thin sliver next to it.
+    [[(5 + 2 * np.cos(a), 5 + 2 * np.sin(a)) for a in np.linspace(0, 2 * np.pi, 40, endpoint=False)],
+     [(1.0, 8.0), (9.0, 8.05), (9.0, 8.1)]],
+])
+def test_edge_grid_gives_the_full_querys_bits(polygons):
+    """A static set queried with many points goes through its EdgeGrid: the distances
+    and closest points are bitwise those of the query against every edge."""
+    rng = np.random.default_rng(len(polygons))
+    gridded = ObstacleSet.from_vertices(polygons, bounds=ARENA)
+    plain = ObstacleSet.from_vertices(polygons)
+    pts = _adversarial_points(plain, rng, 6000)
+    assert len(pts) >= ob.EdgeGrid.MIN_POINTS
+    got, want = gridded.nearest(pts), plain.nearest(pts)
+    assert gridded._grid is not None and gridded._grid.pays and plain._grid is None
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+    # The same, with the candidate lists of every cell at full width.
+    grid = gridded._grid
+    saved = grid.narrow, grid.wide
+    grid.narrow, grid.wide = grid.width, np.zeros_like(grid.wide)
+    try:
+        got = gridded.nearest(pts)
+    finally:
+        grid.narrow, grid.wide = saved
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+    # Some cell keeps fewer edges than the set has, else the grid saves nothing.
+    assert grid.cells_kept.min() < len(plain.seg_a)
+
+
+def test_edge_grid_falls_back_outside_its_bounds():
+    gridded = ObstacleSet.from_vertices([SQUARE, ELL], bounds=ARENA)
+    plain = ObstacleSet.from_vertices([SQUARE, ELL])
+    pts = np.random.default_rng(1).uniform(0, 10, size=(3000, 2))
+    pts[7] = (-3.0, 12.0)                       # outside the arena: every edge is asked
+    pts[8] = (np.nan, 1.0)
+    got, want = gridded.nearest(pts), plain.nearest(pts)
+    assert gridded._grid.nearest(pts[:, 0].copy(), pts[:, 1].copy()) is None
+    assert np.array_equal(got[0], want[0], equal_nan=True)
+    assert np.array_equal(got[1], want[1], equal_nan=True)
+    assert np.isnan(got[0][8]) and np.isfinite(got[0][7])
