@@ -356,6 +356,19 @@ class DenseBuffers:
         self.zeros = np.zeros(shape)
 
 
+def _count(neighbours: np.ndarray) -> np.ndarray:
+    """Row sums of a 0/1 matrix (..., n, n): whole numbers, so exact in any order; a
+    matrix-vector product is three times as fast as ``sum(axis=-1)``."""
+    n = neighbours.shape[-1]
+    ones = _ONES.get(n)
+    if ones is None:
+        ones = _ONES[n] = np.ones(n)
+    return neighbours @ ones
+
+
+_ONES: dict = {}
+
+
 def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: float,
                   pair_dist: np.ndarray | None = None,
                   diagonal_masked: bool = False, nearest: np.ndarray | None = None,
@@ -386,7 +399,7 @@ def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: flo
             close = np.less(pair_dist, avoidance_distance, out=buffers.close[:B])
             if nearest is None:
                 nearest = np.argmin(pair_dist, axis=-1)
-        return Neighbourhood(pos, pair_dist, neighbours, close, neighbours.sum(axis=-1),
+        return Neighbourhood(pos, pair_dist, neighbours, close, _count(neighbours),
                              nearest, buffers.zeros[:B], squared)
     if squared:
         raise ValueError("neighbourhood: squared distances need a batch with buffers")
@@ -413,7 +426,7 @@ def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: flo
     nearest = np.argmin(masked, axis=-1) if n > 1 else np.zeros(pos.shape[:-1], dtype=np.int64)
     neighbours = np.less_equal(masked, sensing_range, out=np.empty(masked.shape))
     close = masked < avoidance_distance
-    return Neighbourhood(pos, dist, neighbours, close, neighbours.sum(axis=-1), nearest)
+    return Neighbourhood(pos, dist, neighbours, close, _count(neighbours), nearest)
 
 
 WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
@@ -601,10 +614,8 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
         # |p_i - p_nearest| is that pair's distance to the bit (pdist's formula).
         robot_dist = nb.dist_to(nb.nearest)
         robot_gap = robot_dist - 2.0 * radius
-        robot_away = _unit(nb.pos - _rows_at(nb.pos, nb.nearest), robot_dist)
     else:
         robot_gap = np.full(boundary_gap.shape, np.inf)
-        robot_away = np.zeros(nb.pos.shape)
     robot_first = robot_gap < boundary_gap
     gap = np.where(robot_first, robot_gap, boundary_gap)
 
@@ -612,14 +623,30 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
     danger = gap < 0.5 * (avoidance_distance - 2.0 * radius)
     if not danger.any():
         return push
-    away = np.where(robot_first[..., None], robot_away, env.boundary_normal)
-    escape = np.empty(nb.pos.shape)
-    cos = np.cos(angle, out=escape[..., 0])
-    sin = np.sin(angle, out=escape[..., 1])
-    closing = cos * away[..., 0] + sin * away[..., 1]
+    # Only the robots in danger (a few) escape: work on them alone, by flat index.
+    at = np.flatnonzero(danger)
+    pos = nb.pos.reshape(-1, 2)
+    away = np.take(env.boundary_normal.reshape(-1, 2), at, axis=0)
+    if n > 1:
+        first = np.flatnonzero(np.take(robot_first.reshape(-1), at))
+        robots = np.take(at, first)
+        nearest = nb.nearest
+        if nearest.ndim > 1:                       # a batch: rows of pos.reshape(-1, 2)
+            nearest = nearest + _offsets(nearest.shape[:-1] + (1,), n)
+        other = np.take(nearest.reshape(-1), robots)
+        away[first] = _unit(np.take(pos, robots, axis=0) - np.take(pos, other, axis=0),
+                            np.take(robot_dist.reshape(-1), robots))
+    escape = np.empty((len(at), 2))
+    cos = np.cos(np.take(angle.reshape(-1), at), out=escape[:, 0])
+    sin = np.sin(np.take(angle.reshape(-1), at), out=escape[:, 1])
+    closing = cos * away[:, 0] + sin * away[:, 1]
     # Reflect directions that would close the gap into the safe half-plane.
-    escape -= (2.0 * np.minimum(closing, 0.0))[..., None] * away
-    return push + np.where(danger[..., None], escape, 0.0)
+    escape -= (2.0 * np.minimum(closing, 0.0))[:, None] * away
+    # push + 0 is push (push holds no -0), so only the escaping rows change.
+    push = np.ascontiguousarray(push)          # a view of it by flat rows, not a copy
+    flat = push.reshape(-1, 2)
+    flat[at] += escape
+    return push
 
 
 # --------------------------------------------------------------------------------------
