@@ -589,6 +589,16 @@ def homing_velocity(pos: np.ndarray, attractor: np.ndarray) -> np.ndarray:
     return _unit(delta)
 
 
+_ESCAPE_BY_ROWS = 500      # robots from which escapes are computed only where needed
+
+
+def _away_from_nearest(nb: Neighbourhood, robot_dist: np.ndarray | None) -> np.ndarray:
+    """Unit vectors from each robot's nearest robot to it (zero when alone), (n, 2)."""
+    if robot_dist is None:
+        return np.zeros(nb.pos.shape)
+    return _unit(nb.pos - _rows_at(nb.pos, nb.nearest), robot_dist)
+
+
 def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
                             avoidance_distance: float, rng) -> np.ndarray:
     """Keep clear of walls and obstacles; escape in a random safe direction, (n, 2).
@@ -615,6 +625,7 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
         robot_dist = nb.dist_to(nb.nearest)
         robot_gap = robot_dist - 2.0 * radius
     else:
+        robot_dist = None
         robot_gap = np.full(boundary_gap.shape, np.inf)
     robot_first = robot_gap < boundary_gap
     gap = np.where(robot_first, robot_gap, boundary_gap)
@@ -623,7 +634,11 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
     danger = gap < 0.5 * (avoidance_distance - 2.0 * radius)
     if not danger.any():
         return push
-    # Only the robots in danger (a few) escape: work on them alone, by flat index.
+    if danger.size < _ESCAPE_BY_ROWS:
+        away = np.where(robot_first[..., None], _away_from_nearest(nb, robot_dist),
+                        env.boundary_normal)
+        return push + np.where(danger[..., None], _escape(angle, away), 0.0)
+    # Many robots (a batch): only the few in danger, by flat index; the same arithmetic.
     at = np.flatnonzero(danger)
     pos = nb.pos.reshape(-1, 2)
     away = np.take(env.boundary_normal.reshape(-1, 2), at, axis=0)
@@ -636,17 +651,22 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
         other = np.take(nearest.reshape(-1), robots)
         away[first] = _unit(np.take(pos, robots, axis=0) - np.take(pos, other, axis=0),
                             np.take(robot_dist.reshape(-1), robots))
-    escape = np.empty((len(at), 2))
-    cos = np.cos(np.take(angle.reshape(-1), at), out=escape[:, 0])
-    sin = np.sin(np.take(angle.reshape(-1), at), out=escape[:, 1])
-    closing = cos * away[:, 0] + sin * away[:, 1]
-    # Reflect directions that would close the gap into the safe half-plane.
-    escape -= (2.0 * np.minimum(closing, 0.0))[:, None] * away
     # push + 0 is push (push holds no -0), so only the escaping rows change.
     push = np.ascontiguousarray(push)          # a view of it by flat rows, not a copy
     flat = push.reshape(-1, 2)
-    flat[at] += escape
+    flat[at] += _escape(np.take(angle.reshape(-1), at), away)
     return push
+
+
+def _escape(angle: np.ndarray, away: np.ndarray) -> np.ndarray:
+    """Unit directions at ``angle`` (...,), reflected into the half-plane that does not
+    close the gap along ``away`` (..., 2): (..., 2)."""
+    escape = np.empty(away.shape)
+    cos = np.cos(angle, out=escape[..., 0])
+    sin = np.sin(angle, out=escape[..., 1])
+    closing = cos * away[..., 0] + sin * away[..., 1]
+    escape -= (2.0 * np.minimum(closing, 0.0))[..., None] * away
+    return escape
 
 
 # --------------------------------------------------------------------------------------

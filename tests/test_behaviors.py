@@ -276,3 +276,34 @@ def test_nearest_by_squares_breaks_ties_as_argmin_over_distances():
         assert np.array_equal(dist, np.sqrt(sq).min(axis=-1))
     with pytest.raises(ValueError, match="C-contiguous"):
         b.nearest_by_squares(np.ones((4, 4)).T[:, :3])
+
+
+@pytest.mark.parametrize("batch", [False, True])
+def test_escapes_by_rows_equal_the_dense_escapes(monkeypatch, batch):
+    """Big populations compute the random escapes only for the robots in danger; that
+    gives bitwise the dense computation, for one run and for a batch."""
+    rng = np.random.default_rng(4)
+    n = 60
+    pos = rng.uniform(0.2, 3.0, size=(3, n, 2) if batch else (n, 2))   # crowded: danger
+    walls = np.concatenate([pos, 10.0 - pos], axis=-1)[..., [0, 2, 1, 3]]
+    env = b.Surroundings(walls, np.full(pos.shape[:-1], np.inf), np.zeros(pos.shape),
+                         walls.min(axis=-1),
+                         np.take(b.WALL_NORMALS, walls.argmin(axis=-1), axis=0))
+    if batch:
+        buffers = b.DenseBuffers(3, n)
+        squares = b.pair_squares(pos)
+        squares[:, np.arange(n), np.arange(n)] = np.inf
+        nb = b.neighbourhood(pos, SENSE, AVOID, squares, diagonal_masked=True,
+                             buffers=buffers, squared=True)
+    else:
+        nb = b.neighbourhood(pos, SENSE, AVOID)
+    results = []
+    for threshold in (10 ** 9, 0):
+        monkeypatch.setattr(b, "_ESCAPE_BY_ROWS", threshold)
+        draws = [np.random.default_rng(k) for k in range(3)] if batch else np.random.default_rng(0)
+        results.append(b.safe_wandering_velocity(nb, env, R, AVOID, draws))
+    dense, rows = results
+    assert np.array_equal(dense, rows)
+    # Some robots escape and some do not, so both kinds of rows were compared.
+    danger = nb.dist_to(nb.nearest) - 2 * R < 0.5 * (AVOID - 2 * R)
+    assert danger.any() and not danger.all()
