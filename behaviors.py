@@ -58,7 +58,9 @@ class Neighbourhood:
     neighbours : (n, n) float, 1 where j is within sensing range of i (never i itself)
     close : (n, n) bool, j closer than the avoidance distance to i (never i)
     count : (n,) float, number of neighbours of each robot
-    nearest : (n,) int, index of each robot's nearest other robot (0 when alone)
+    nearest : (n,) int, index of each robot's nearest other robot (0 when alone); from
+        squared distances, the first of the smallest squares (see
+        :func:`nearest_by_squares`)
 
     With a batch of runs every array gains a leading axis B.
     """
@@ -138,6 +140,7 @@ class SparseNeighbourhood:
     nearest: np.ndarray
     nearest_dist: np.ndarray
     avoidance_distance: float
+    squared = False                      # distances, not squares (not a field)
 
     def offsets_to(self, index: np.ndarray) -> np.ndarray:
         return self.pos[index] - self.pos
@@ -293,31 +296,34 @@ def square_threshold(limit: float, strict: bool = False) -> float:
 
 
 def nearest_by_squares(squares: np.ndarray):
-    """Each row's nearest other robot from squared distances (..., n, n), C-contiguous,
-    inf on the diagonal: ``(argmin(sqrt(squares), -1), min(sqrt(squares), -1))``,
-    exactly, without taking n x n square roots.
+    """Each row's nearest other robot from squared distances (..., n, n), inf on the
+    diagonal: ``(argmin(squares, -1), min(sqrt(squares), -1))``.
 
-    The square root maps a few neighbouring squares to the same distance, and
-    argmin takes the first of equal distances, which may come before the smallest
-    square. So each row's second-smallest square is looked at too; in the rare row
-    where it has the same distance (a tie to the last bit), the row is decided on
-    its distances. ``squares`` is written and restored.
+    The distance is exact (the square root is monotone). The index is the first of
+    the smallest squares: a robot at that distance, but where sqrt rounds a smaller
+    square of a later robot to the same distance as an earlier one's (a tie to the
+    last bit), argmin over distances takes the earlier robot. The only use of the
+    index that can tell them apart, the escape direction of safe wandering, breaks
+    such ties itself (:func:`_nearest_rows`), so no pass over the matrix is spent
+    on them here.
     """
-    if not squares.flags.c_contiguous:
-        raise ValueError("nearest_by_squares: squares must be C-contiguous")
     nearest = np.argmin(squares, axis=-1)
-    flat = squares.reshape(-1)
-    where = nearest + _offsets(nearest.shape, squares.shape[-1])
-    smallest = np.take(flat, where)
-    dist = np.sqrt(smallest)
-    flat[where] = np.inf
-    second = squares.min(axis=-1)
-    flat[where] = smallest
-    tie = np.sqrt(second) == dist
-    if tie.any():
-        rows = np.nonzero(tie)
-        nearest[rows] = np.argmin(np.sqrt(squares[rows]), axis=-1)
-    return nearest, dist
+    return nearest, np.sqrt(_entries_at(squares, nearest))
+
+
+def _nearest_rows(nb: Neighbourhood, robots: np.ndarray) -> np.ndarray:
+    """Each listed robot's nearest other robot as argmin over its distances picks it
+    (the first of equal distances), as flat indices into ``nb.pos.reshape(-1, 2)``;
+    ``robots`` are flat indices too."""
+    n = nb.pos.shape[-2]
+    nearest = nb.nearest
+    if nb.squared:
+        # argmin over the distances themselves (see nearest_by_squares).
+        rows = np.take(nb.dist.reshape(-1, n), robots, axis=0)
+        return robots - robots % n + np.argmin(np.sqrt(rows), axis=-1)
+    if nearest.ndim > 1:                       # a batch: rows of pos.reshape(-1, 2)
+        nearest = nearest + _offsets(nearest.shape[:-1] + (1,), n)
+    return np.take(nearest.reshape(-1), robots)
 
 
 _OUTER_BY_MATMUL = 16       # robots from which _differences beats broadcasting (measured)
@@ -393,7 +399,7 @@ def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: flo
             close = np.less_equal(pair_dist, square_threshold(avoidance_distance, True),
                                   out=buffers.close[:B])
             if nearest is None:
-                nearest = nearest_by_squares(pair_dist)[0]
+                nearest = np.argmin(pair_dist, axis=-1)
         else:
             neighbours = np.less_equal(pair_dist, sensing_range, out=buffers.neighbours[:B])
             close = np.less(pair_dist, avoidance_distance, out=buffers.close[:B])
@@ -634,7 +640,7 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
     danger = gap < 0.5 * (avoidance_distance - 2.0 * radius)
     if not danger.any():
         return push
-    if danger.size < _ESCAPE_BY_ROWS:
+    if danger.size < _ESCAPE_BY_ROWS and not nb.squared:
         away = np.where(robot_first[..., None], _away_from_nearest(nb, robot_dist),
                         env.boundary_normal)
         return push + np.where(danger[..., None], _escape(angle, away), 0.0)
@@ -645,10 +651,7 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
     if n > 1:
         first = np.flatnonzero(np.take(robot_first.reshape(-1), at))
         robots = np.take(at, first)
-        nearest = nb.nearest
-        if nearest.ndim > 1:                       # a batch: rows of pos.reshape(-1, 2)
-            nearest = nearest + _offsets(nearest.shape[:-1] + (1,), n)
-        other = np.take(nearest.reshape(-1), robots)
+        other = _nearest_rows(nb, robots)
         away[first] = _unit(np.take(pos, robots, axis=0) - np.take(pos, other, axis=0),
                             np.take(robot_dist.reshape(-1), robots))
     # push + 0 is push (push holds no -0), so only the escaping rows change.

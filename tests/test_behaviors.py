@@ -248,34 +248,43 @@ def test_square_thresholds_decide_exactly_as_the_square_root():
     assert np.array_equal(plain.close_push(R, AVOID), sq.close_push(R, AVOID))
 
 
-def test_nearest_by_squares_breaks_ties_as_argmin_over_distances():
-    # Two different squares with the same square root: argmin over the squares takes
-    # the smaller (later) one, argmin over the distances the first of the equal ones.
-    a = 2.0
-    b_ = math.nextafter(a, math.inf)
-    while math.sqrt(b_) != math.sqrt(a):        # pragma: no cover - nextafter suffices
-        b_ = math.nextafter(b_, math.inf)
-    assert b_ > a and math.sqrt(b_) == math.sqrt(a)
-    squares = np.array([[[np.inf, b_, a, 9.0], [b_, np.inf, 4.0, a],
-                         [a, 4.0, np.inf, 1.0], [9.0, a, 1.0, np.inf]]])
-    before = squares.copy()
+def test_nearest_by_squares_and_escapes_on_a_tie_to_the_last_bit():
+    """Robot 2's square is smaller than robot 1's but both round to the same distance:
+    argmin over the squares names robot 2, argmin over the distances (the single run)
+    robot 1. The distance is exact either way, and the escape direction, the only use
+    of the index, is the single run's to the bit."""
+    x, e = 0.29, 3e-9
+    pos = np.array([[5.0, 5.0], [5.0 + x, 5.0 + e], [5.0 + x, 5.0], [9.0, 9.0]])
+    squares = b.pair_squares(pos[None])
+    n = len(pos)
+    squares[:, np.arange(n), np.arange(n)] = np.inf
+    assert squares[0, 0, 1] > squares[0, 0, 2]
+    assert math.sqrt(squares[0, 0, 1]) == math.sqrt(squares[0, 0, 2])
     nearest, dist = b.nearest_by_squares(squares)
-    roots = np.sqrt(squares)
-    assert np.argmin(squares, axis=-1)[0, 0] == 2            # the trap
-    assert np.array_equal(nearest, np.argmin(roots, axis=-1))
-    assert nearest[0].tolist() == [1, 0, 3, 2]
-    assert np.array_equal(dist, roots.min(axis=-1))
-    assert np.array_equal(squares, before)                     # restored
+    single = b.neighbourhood(pos, SENSE, AVOID)
+    assert nearest[0, 0] == 2 and single.nearest[0] == 1            # the trap
+    assert np.array_equal(dist[0], single.dist_to(single.nearest))
+    batch = b.neighbourhood(pos[None], SENSE, AVOID, squares, diagonal_masked=True,
+                            nearest=nearest, buffers=b.DenseBuffers(1, n), squared=True)
+    walls = np.concatenate([pos, 10.0 - pos], axis=-1)[..., [0, 2, 1, 3]]
+    env = b.Surroundings(walls, np.full(n, np.inf), np.zeros((n, 2)), walls.min(axis=-1),
+                         np.take(b.WALL_NORMALS, walls.argmin(axis=-1), axis=0))
+    env_b = b.Surroundings(*(a[None] for a in (env.walls, env.obstacle_dist,
+                                                env.obstacle_normal, env.boundary_dist,
+                                                env.boundary_normal)))
+    for seed in range(20):         # escapes that robot 1 and robot 2 would reflect apart
+        one = b.safe_wandering_velocity(single, env, R, AVOID, np.random.default_rng(seed))
+        many = b.safe_wandering_velocity(batch, env_b, R, AVOID, [np.random.default_rng(seed)])
+        assert np.array_equal(one, many[0])
+    assert np.array_equal(b._nearest_rows(batch, np.array([0, 1])), single.nearest[:2])
     rng = np.random.default_rng(2)
     for n in (1, 2, 5, 40):
         pos = rng.random((3, n, 2)) * 5
         sq = b.pair_squares(pos)
         sq[:, np.arange(n), np.arange(n)] = np.inf
         nearest, dist = b.nearest_by_squares(sq)
-        assert np.array_equal(nearest, np.argmin(np.sqrt(sq), axis=-1))
         assert np.array_equal(dist, np.sqrt(sq).min(axis=-1))
-    with pytest.raises(ValueError, match="C-contiguous"):
-        b.nearest_by_squares(np.ones((4, 4)).T[:, :3])
+        assert np.array_equal(nearest, np.argmin(sq, axis=-1))
 
 
 @pytest.mark.parametrize("batch", [False, True])
