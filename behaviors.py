@@ -11,8 +11,9 @@ robots within ``sensing_range``, and the walls and obstacles around it.
 Every function also accepts a batch of independent runs: positions of shape
 (B, n, 2) give results of shape (B, n, 2). The arithmetic on each run is the same
 element by element as for a single (n, 2) run (distances are differences,
-squares and a square root, as ``pdist`` computes them), so a run gives bitwise
-the same result alone or in a batch; tests/test_batch.py checks it.
+squares and a square root, as ``pdist`` computes them; a batch keeps the squared
+distances and takes the root only where a behaviour needs a distance), so a run
+gives bitwise the same result alone or in a batch; tests/test_batch.py checks it.
 """
 
 from __future__ import annotations
@@ -54,12 +55,13 @@ class Neighbourhood:
     ----------
     pos : (n, 2) float, metres, the positions it was computed for
     dist : (n, n) float, metres, centre-to-centre (inf on the diagonal, or 0 for a batch
-        whose distances were passed unmasked; only off-diagonal entries are used)
+        whose distances were passed unmasked; only off-diagonal entries are used);
+        square metres, dx * dx + dy * dy, when ``squared``
     neighbours : (n, n) float, 1 where j is within sensing range of i (never i itself)
     close : (n, n) bool, j closer than the avoidance distance to i (never i)
     count : (n,) float, number of neighbours of each robot
-    nearest : (n,) int, index of each robot's nearest other robot (0 when alone); from
-        squared distances, the first of the smallest squares (see
+    nearest : (n,) int, index of each robot's nearest other robot (0 when alone); for a
+        batch with squared distances, the first of the smallest squares (see
         :func:`nearest_by_squares`)
 
     With a batch of runs every array gains a leading axis B.
@@ -279,6 +281,8 @@ def square_threshold(limit: float, strict: bool = False) -> float:
     ``s <= square_threshold(r, strict=True)`` exactly when ``sqrt(s) < r``.
     """
     limit = float(limit)
+    if math.isnan(limit):
+        raise ValueError("square_threshold: limit is NaN")
     if not limit > 0:
         return -math.inf if strict or limit < 0 else 0.0
     if math.isinf(limit):
@@ -398,13 +402,11 @@ def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: flo
                                        out=buffers.neighbours[:B])
             close = np.less_equal(pair_dist, square_threshold(avoidance_distance, True),
                                   out=buffers.close[:B])
-            if nearest is None:
-                nearest = np.argmin(pair_dist, axis=-1)
         else:
             neighbours = np.less_equal(pair_dist, sensing_range, out=buffers.neighbours[:B])
             close = np.less(pair_dist, avoidance_distance, out=buffers.close[:B])
-            if nearest is None:
-                nearest = np.argmin(pair_dist, axis=-1)
+        if nearest is None:
+            nearest = np.argmin(pair_dist, axis=-1)
         return Neighbourhood(pos, pair_dist, neighbours, close, _count(neighbours),
                              nearest, buffers.zeros[:B], squared)
     if squared:
@@ -644,7 +646,8 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
         away = np.where(robot_first[..., None], _away_from_nearest(nb, robot_dist),
                         env.boundary_normal)
         return push + np.where(danger[..., None], _escape(angle, away), 0.0)
-    # Many robots (a batch): only the few in danger, by flat index; the same arithmetic.
+    # Many robots (a batch, a big swarm) or squared distances: only the few in danger,
+    # by flat index, with the same arithmetic.
     at = np.flatnonzero(danger)
     pos = nb.pos.reshape(-1, 2)
     away = np.take(env.boundary_normal.reshape(-1, 2), at, axis=0)

@@ -157,13 +157,13 @@ class ObstacleSet:
         d = self.seg_b - self.seg_a
         length2 = d[:, 0] ** 2 + d[:, 1] ** 2
         inv = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0)
-        # (E, 1) columns: edges along the first axis of the (E, n) query arrays.
-        object.__setattr__(self, "_edge_columns", tuple(
-            c.reshape(-1, 1).copy() for c in (self.seg_a[:, 0], self.seg_a[:, 1],
-                                              d[:, 0], d[:, 1], inv)))
+        # ax, ay, dx, dy, 1 / length^2 of every edge, (E,) each; and as (E, 1) columns,
+        # edges along the first axis of the (E, n) query arrays.
+        edges = tuple(np.ascontiguousarray(c) for c in (self.seg_a[:, 0], self.seg_a[:, 1],
+                                                         d[:, 0], d[:, 1], inv))
+        object.__setattr__(self, "_edges", edges)
+        object.__setattr__(self, "_edge_columns", tuple(c.reshape(-1, 1) for c in edges))
         object.__setattr__(self, "_delta", d)
-        object.__setattr__(self, "_edges", (self.seg_a[:, 0].copy(), self.seg_a[:, 1].copy(),
-                                            d[:, 0].copy(), d[:, 1].copy(), inv))
         object.__setattr__(self, "_grid", None)
 
     @classmethod
@@ -221,10 +221,10 @@ class ObstacleSet:
     def _edge_grid(self, n: int):
         """The set's EdgeGrid for a query of n points, built on the first big one."""
         if (self.bounds is None or n < EdgeGrid.MIN_POINTS
-                or len(self.seg_a) < EdgeGrid.MIN_EDGES):
+                or not EdgeGrid.MIN_EDGES <= len(self.seg_a) <= EdgeGrid.MAX_EDGES):
             return None
         if self._grid is None:
-            key = (self.seg_a.tobytes(), self.seg_b.tobytes(), self.bounds)
+            key = (self.seg_a.tobytes(), self.seg_b.tobytes(), self.bounds, EdgeGrid.CELLS)
             grid = _GRIDS.get(key)
             if grid is None:
                 if len(_GRIDS) >= 8:
@@ -294,6 +294,7 @@ class EdgeGrid:
 
     MIN_POINTS = 1500       # smaller queries are cheaper against all edges (measured)
     MIN_EDGES = 6
+    MAX_EDGES = 1024        # the build keeps a cells x edges mask (64 MiB at this many)
     CELLS = 256             # along the longer side of the bounds
 
     def __init__(self, obstacles: ObstacleSet, bounds):
@@ -311,9 +312,10 @@ class EdgeGrid:
         cx = self.x0 + (np.arange(self.nx) + 0.5) * h
         cy = self.y0 + (np.arange(self.ny) + 0.5) * h
         centres = np.stack(np.meshgrid(cx, cy, indexing="ij"), axis=-1).reshape(-1, 2)
-        slack = 1e-7 * (1.0 + side)
+        # Far above the rounding of distances and of cell coordinates, at any scale.
+        slack = 1e-7 * (1.0 + side + max(abs(v) for v in bounds))
         keep = np.empty((len(centres), E), dtype=bool)
-        chunk = max(1, 2 ** 20 // E)
+        chunk = max(1, 2 ** 18 // E)
         for s in range(0, len(centres), chunk):
             d, _, _ = _segment_distance_xy(centres[s:s + chunk], a[:, 0], a[:, 1],
                                            b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])
@@ -322,15 +324,20 @@ class EdgeGrid:
         self.width = int(count.max())
         # Candidate lists, ascending, padded by repeating the last (argmin takes the
         # first of equal values, so a repeat never wins): (width, cells).
-        order = np.argsort(~keep, axis=1, kind="stable")[:, :self.width]
-        last = np.take_along_axis(order, (count - 1)[:, None], axis=1)
+        self.table = np.empty((self.width, len(centres)), dtype=np.intp)
         pos = np.arange(self.width)[None, :]
-        self.table = np.where(pos < count[:, None], order, last).T.copy()
+        for s in range(0, len(centres), chunk):
+            order = np.argsort(~keep[s:s + chunk], axis=1, kind="stable")[:, :self.width]
+            c = count[s:s + chunk, None]
+            last = np.take_along_axis(order, c - 1, axis=1)
+            self.table[:, s:s + chunk] = np.where(pos < c, order, last).T
         # The width most cells need; the rest of the points are redone at full width.
-        self.narrow = int(np.searchsorted(np.cumsum(np.bincount(count)), 0.97 * len(count))) 
+        self.narrow = int(np.searchsorted(np.cumsum(np.bincount(count)), 0.97 * len(count)))
         self.narrow = max(1, min(self.narrow, self.width))
         self.wide = count > self.narrow
-        self.pays = self.narrow * 2 <= E
+        # An edge too short for 1 / length^2 (inf) gives NaN, which the two-row
+        # shortcut of _nearest_among would not rank as argmin does: no grid then.
+        self.pays = self.narrow * 2 <= E and bool(np.isfinite(obstacles._edges[4]).all())
         self.cells_kept = count
 
     def nearest(self, px, py):

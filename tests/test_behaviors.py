@@ -227,6 +227,8 @@ def test_square_thresholds_decide_exactly_as_the_square_root():
             inside = (lambda v: math.sqrt(v) < r) if strict else (lambda v: math.sqrt(v) <= r)
             assert inside(s) and not inside(math.nextafter(s, math.inf))
     assert b.square_threshold(0.0) == 0.0 and b.square_threshold(0.0, True) < 0
+    with pytest.raises(ValueError, match="NaN"):
+        b.square_threshold(math.nan)
     # The masks of a batch neighbourhood from squared distances are the distance masks,
     # also for pairs exactly at the sensing range and the avoidance distance.
     pos = np.array([[[0.0, 0.0], [SENSE, 0.0], [0.0, AVOID], [0.1, 0.2], [SENSE, 0.3]]])
@@ -266,12 +268,7 @@ def test_nearest_by_squares_and_escapes_on_a_tie_to_the_last_bit():
     assert np.array_equal(dist[0], single.dist_to(single.nearest))
     batch = b.neighbourhood(pos[None], SENSE, AVOID, squares, diagonal_masked=True,
                             nearest=nearest, buffers=b.DenseBuffers(1, n), squared=True)
-    walls = np.concatenate([pos, 10.0 - pos], axis=-1)[..., [0, 2, 1, 3]]
-    env = b.Surroundings(walls, np.full(n, np.inf), np.zeros((n, 2)), walls.min(axis=-1),
-                         np.take(b.WALL_NORMALS, walls.argmin(axis=-1), axis=0))
-    env_b = b.Surroundings(*(a[None] for a in (env.walls, env.obstacle_dist,
-                                                env.obstacle_normal, env.boundary_dist,
-                                                env.boundary_normal)))
+    env, env_b = _walls_env(pos), _walls_env(pos[None])
     for seed in range(20):         # escapes that robot 1 and robot 2 would reflect apart
         one = b.safe_wandering_velocity(single, env, R, AVOID, np.random.default_rng(seed))
         many = b.safe_wandering_velocity(batch, env_b, R, AVOID, [np.random.default_rng(seed)])
@@ -287,32 +284,41 @@ def test_nearest_by_squares_and_escapes_on_a_tie_to_the_last_bit():
         assert np.array_equal(nearest, np.argmin(sq, axis=-1))
 
 
-@pytest.mark.parametrize("batch", [False, True])
-def test_escapes_by_rows_equal_the_dense_escapes(monkeypatch, batch):
-    """Big populations compute the random escapes only for the robots in danger; that
-    gives bitwise the dense computation, for one run and for a batch."""
-    rng = np.random.default_rng(4)
-    n = 60
-    pos = rng.uniform(0.2, 3.0, size=(3, n, 2) if batch else (n, 2))   # crowded: danger
+def _walls_env(pos):
     walls = np.concatenate([pos, 10.0 - pos], axis=-1)[..., [0, 2, 1, 3]]
-    env = b.Surroundings(walls, np.full(pos.shape[:-1], np.inf), np.zeros(pos.shape),
-                         walls.min(axis=-1),
-                         np.take(b.WALL_NORMALS, walls.argmin(axis=-1), axis=0))
-    if batch:
-        buffers = b.DenseBuffers(3, n)
-        squares = b.pair_squares(pos)
-        squares[:, np.arange(n), np.arange(n)] = np.inf
-        nb = b.neighbourhood(pos, SENSE, AVOID, squares, diagonal_masked=True,
-                             buffers=buffers, squared=True)
-    else:
-        nb = b.neighbourhood(pos, SENSE, AVOID)
-    results = []
+    return b.Surroundings(walls, np.full(pos.shape[:-1], np.inf), np.zeros(pos.shape),
+                          walls.min(axis=-1),
+                          np.take(b.WALL_NORMALS, walls.argmin(axis=-1), axis=0))
+
+
+def test_escapes_by_rows_equal_the_dense_escapes(monkeypatch):
+    """Big populations and squared batches compute the random escapes only for the
+    robots in danger; that gives bitwise the dense computation of each single run."""
+    rng = np.random.default_rng(4)
+    B, n = 3, 60
+    pos = rng.uniform(0.2, 3.0, size=(B, n, 2))                 # crowded: some in danger
+
+    def single(k, threshold):
+        monkeypatch.setattr(b, "_ESCAPE_BY_ROWS", threshold)
+        nb = b.neighbourhood(pos[k], SENSE, AVOID)
+        danger = nb.dist_to(nb.nearest) - 2 * R < 0.5 * (AVOID - 2 * R)
+        assert danger.any() and not danger.all()               # both kinds of rows
+        return b.safe_wandering_velocity(nb, _walls_env(pos[k]), R, AVOID,
+                                         np.random.default_rng(k))
+
+    dense = np.stack([single(k, 10 ** 9) for k in range(B)])
+    rows = np.stack([single(k, 0) for k in range(B)])
+    assert np.array_equal(dense, rows)
+    # A batch from squared distances always takes the rows; from distances, the dense
+    # form below the threshold and the rows above it.
+    squares = b.pair_squares(pos)
+    squares[:, np.arange(n), np.arange(n)] = np.inf
+    dist = np.sqrt(squares)
     for threshold in (10 ** 9, 0):
         monkeypatch.setattr(b, "_ESCAPE_BY_ROWS", threshold)
-        draws = [np.random.default_rng(k) for k in range(3)] if batch else np.random.default_rng(0)
-        results.append(b.safe_wandering_velocity(nb, env, R, AVOID, draws))
-    dense, rows = results
-    assert np.array_equal(dense, rows)
-    # Some robots escape and some do not, so both kinds of rows were compared.
-    danger = nb.dist_to(nb.nearest) - 2 * R < 0.5 * (AVOID - 2 * R)
-    assert danger.any() and not danger.all()
+        for d, squared in ((squares, True), (dist, False)):
+            nb = b.neighbourhood(pos, SENSE, AVOID, d.copy(), diagonal_masked=True,
+                                 buffers=b.DenseBuffers(B, n), squared=squared)
+            got = b.safe_wandering_velocity(nb, _walls_env(pos), R, AVOID,
+                                            [np.random.default_rng(k) for k in range(B)])
+            assert np.array_equal(got, dense)
