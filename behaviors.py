@@ -597,7 +597,7 @@ def homing_velocity(pos: np.ndarray, attractor: np.ndarray) -> np.ndarray:
     return _unit(delta)
 
 
-_ESCAPE_BY_ROWS = 500      # robots from which escapes are computed only where needed
+_BY_ROWS = 500      # robots from which escapes and slides are computed only where needed
 
 
 def _away_from_nearest(nb: Neighbourhood, robot_dist: np.ndarray | None) -> np.ndarray:
@@ -642,7 +642,7 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
     danger = gap < 0.5 * (avoidance_distance - 2.0 * radius)
     if not danger.any():
         return push
-    if danger.size < _ESCAPE_BY_ROWS and not nb.squared:
+    if danger.size < _BY_ROWS and not nb.squared:
         away = np.where(robot_first[..., None], _away_from_nearest(nb, robot_dist),
                         env.boundary_normal)
         return push + np.where(danger[..., None], _escape(angle, away), 0.0)
@@ -708,6 +708,21 @@ def slide_along_boundary(total: np.ndarray, env: Surroundings, avoidance_distanc
     near = (env.boundary_dist < avoidance_distance) & (into < 0)
     if not near.any():
         return total
+    if near.size < _BY_ROWS:
+        return np.where(near[..., None], _slide(total, normal, into), total)
+    # Many robots: slide only the rows near a boundary (same arithmetic per row).
+    at = np.flatnonzero(near)
+    out = np.array(total, order="C")
+    rows = out.reshape(-1, 2)
+    rows[at] = _slide(np.take(rows, at, axis=0),
+                      np.take(normal.reshape(-1, 2), at, axis=0),
+                      np.take(into.reshape(-1), at))
+    return out
+
+
+def _slide(total: np.ndarray, normal: np.ndarray, into: np.ndarray) -> np.ndarray:
+    """``total`` (..., 2) turned along the boundary of unit normal ``normal``, its
+    length kept (at most 1); ``into`` = total . normal."""
     tangent = total - into[..., None] * normal
     tnorm = _norm(tangent)
     size = _norm(total)
@@ -715,5 +730,4 @@ def slide_along_boundary(total: np.ndarray, env: Surroundings, avoidance_distanc
     default = normal @ _QUARTER_CLOCKWISE          # (ny, -nx)
     direction = np.where((tnorm > 1e-3 * np.maximum(size, 1e-12))[..., None],
                          _unit(tangent, tnorm), default)
-    slid = direction * np.minimum(size, 1.0)[..., None]
-    return np.where(near[..., None], slid, total)
+    return direction * np.minimum(size, 1.0)[..., None]

@@ -299,7 +299,7 @@ def test_escapes_by_rows_equal_the_dense_escapes(monkeypatch):
     pos = rng.uniform(0.2, 3.0, size=(B, n, 2))                 # crowded: some in danger
 
     def single(k, threshold):
-        monkeypatch.setattr(b, "_ESCAPE_BY_ROWS", threshold)
+        monkeypatch.setattr(b, "_BY_ROWS", threshold)
         nb = b.neighbourhood(pos[k], SENSE, AVOID)
         danger = nb.dist_to(nb.nearest) - 2 * R < 0.5 * (AVOID - 2 * R)
         assert danger.any() and not danger.all()               # both kinds of rows
@@ -315,10 +315,33 @@ def test_escapes_by_rows_equal_the_dense_escapes(monkeypatch):
     squares[:, np.arange(n), np.arange(n)] = np.inf
     dist = np.sqrt(squares)
     for threshold in (10 ** 9, 0):
-        monkeypatch.setattr(b, "_ESCAPE_BY_ROWS", threshold)
+        monkeypatch.setattr(b, "_BY_ROWS", threshold)
         for d, squared in ((squares, True), (dist, False)):
             nb = b.neighbourhood(pos, SENSE, AVOID, d.copy(), diagonal_masked=True,
                                  buffers=b.DenseBuffers(B, n), squared=squared)
             got = b.safe_wandering_velocity(nb, _walls_env(pos), R, AVOID,
                                             [np.random.default_rng(k) for k in range(B)])
             assert np.array_equal(got, dense)
+
+
+def test_slides_by_rows_equal_the_dense_slides(monkeypatch):
+    """From _BY_ROWS robots only the rows near a boundary are slid; bitwise the same,
+    including head-on pushes (the quarter turn) and the input left unchanged."""
+    rng = np.random.default_rng(8)
+    pos = rng.uniform(0.0, 10.0, size=(4, 50, 2))
+    pos[0, :5] = [[0.2, 1.0 + k] for k in range(5)]            # near the left wall
+    env = _walls_env(pos)
+    total = rng.normal(size=pos.shape)
+    total[0, :5] = -env.boundary_normal[0, :5] * 0.7          # straight into the wall
+    before = total.copy()
+    results = []
+    for threshold in (10 ** 9, 0):
+        monkeypatch.setattr(b, "_BY_ROWS", threshold)
+        results.append(b.slide_along_boundary(total, env, AVOID))
+    assert np.array_equal(results[0], results[1])
+    assert np.array_equal(total, before)
+    near = env.boundary_dist < AVOID
+    assert near.any() and not near.all()
+    assert not np.array_equal(results[0], total)
+    # Head-on: turned a quarter clockwise from the normal (1, 0), length kept.
+    assert np.allclose(results[0][0, :5], [[0.0, -0.7]] * 5)
