@@ -60,9 +60,7 @@ class Neighbourhood:
     neighbours : (n, n) float, 1 where j is within sensing range of i (never i itself)
     close : (n, n) bool, j closer than the avoidance distance to i (never i)
     count : (n,) float, number of neighbours of each robot
-    nearest : (n,) int, index of each robot's nearest other robot (0 when alone); for a
-        batch with squared distances, the first of the smallest squares (see
-        :func:`nearest_by_squares`)
+    nearest : (n,) int, index of each robot's nearest other robot (0 when alone)
 
     With a batch of runs every array gains a leading axis B.
     """
@@ -300,33 +298,39 @@ def square_threshold(limit: float, strict: bool = False) -> float:
 
 
 def nearest_by_squares(squares: np.ndarray):
-    """Each row's nearest other robot from squared distances (..., n, n), inf on the
-    diagonal: ``(argmin(squares, -1), min(sqrt(squares), -1))``.
+    """Each row's nearest other robot from squared distances (..., n, n), C-contiguous,
+    inf on the diagonal: ``(argmin(sqrt(squares), -1), min(sqrt(squares), -1))``,
+    exactly, without taking n x n square roots.
 
-    The distance is exact (the square root is monotone). The index is the first of
-    the smallest squares: a robot at that distance, but where sqrt rounds a smaller
-    square of a later robot to the same distance as an earlier one's (a tie to the
-    last bit), argmin over distances takes the earlier robot. The only use of the
-    index that can tell them apart, the escape direction of safe wandering, breaks
-    such ties itself (:func:`_nearest_rows`), so no pass over the matrix is spent
-    on them here.
+    The square root maps a few neighbouring squares to the same distance, and
+    argmin takes the first of equal distances, which may come before the smallest
+    square. So each row's second-smallest square is looked at too; in the rare row
+    where it has the same distance (a tie to the last bit), the row is decided on
+    its distances. ``squares`` is written and restored.
     """
+    if not squares.flags.c_contiguous:
+        raise ValueError("nearest_by_squares: squares must be C-contiguous")
     nearest = np.argmin(squares, axis=-1)
-    return nearest, np.sqrt(_entries_at(squares, nearest))
+    flat = squares.reshape(-1)
+    where = nearest + _offsets(nearest.shape, squares.shape[-1])
+    smallest = np.take(flat, where)
+    dist = np.sqrt(smallest)
+    flat[where] = np.inf
+    second = squares.min(axis=-1)
+    flat[where] = smallest
+    tie = np.sqrt(second) == dist
+    if tie.any():
+        rows = np.nonzero(tie)
+        nearest[rows] = np.argmin(np.sqrt(squares[rows]), axis=-1)
+    return nearest, dist
 
 
-def _nearest_rows(nb: Neighbourhood, robots: np.ndarray) -> np.ndarray:
-    """Each listed robot's nearest other robot as argmin over its distances picks it
-    (the first of equal distances), as flat indices into ``nb.pos.reshape(-1, 2)``;
-    ``robots`` are flat indices too."""
-    n = nb.pos.shape[-2]
+def _nearest_rows(nb, robots: np.ndarray) -> np.ndarray:
+    """Each listed robot's nearest other robot, as flat indices into
+    ``nb.pos.reshape(-1, 2)``; ``robots`` are flat indices too."""
     nearest = nb.nearest
-    if nb.squared:
-        # argmin over the distances themselves (see nearest_by_squares).
-        rows = np.take(nb.dist.reshape(-1, n), robots, axis=0)
-        return robots - robots % n + np.argmin(np.sqrt(rows), axis=-1)
     if nearest.ndim > 1:                       # a batch: rows of pos.reshape(-1, 2)
-        nearest = nearest + _offsets(nearest.shape[:-1] + (1,), n)
+        nearest = nearest + _offsets(nearest.shape[:-1] + (1,), nb.pos.shape[-2])
     return np.take(nearest.reshape(-1), robots)
 
 
@@ -642,12 +646,12 @@ def safe_wandering_velocity(nb: Neighbourhood, env: Surroundings, radius: float,
     danger = gap < 0.5 * (avoidance_distance - 2.0 * radius)
     if not danger.any():
         return push
-    if danger.size < _BY_ROWS and not nb.squared:
+    if danger.size < _BY_ROWS:
         away = np.where(robot_first[..., None], _away_from_nearest(nb, robot_dist),
                         env.boundary_normal)
         return push + np.where(danger[..., None], _escape(angle, away), 0.0)
-    # Many robots (a batch, a big swarm) or squared distances: only the few in danger,
-    # by flat index, with the same arithmetic.
+    # Many robots (a batch, a big swarm): only the robots in danger, by flat index,
+    # with the same arithmetic.
     at = np.flatnonzero(danger)
     pos = nb.pos.reshape(-1, 2)
     away = np.take(env.boundary_normal.reshape(-1, 2), at, axis=0)

@@ -253,8 +253,8 @@ def test_square_thresholds_decide_exactly_as_the_square_root():
 def test_nearest_by_squares_and_escapes_on_a_tie_to_the_last_bit():
     """Robot 2's square is smaller than robot 1's but both round to the same distance:
     argmin over the squares names robot 2, argmin over the distances (the single run)
-    robot 1. The distance is exact either way, and the escape direction, the only use
-    of the index, is the single run's to the bit."""
+    robot 1, and so does nearest_by_squares; the escape direction, which uses the
+    index, is the single run's to the bit."""
     x, e = 0.29, 3e-9
     pos = np.array([[5.0, 5.0], [5.0 + x, 5.0 + e], [5.0 + x, 5.0], [9.0, 9.0]])
     squares = b.pair_squares(pos[None])
@@ -264,7 +264,9 @@ def test_nearest_by_squares_and_escapes_on_a_tie_to_the_last_bit():
     assert math.sqrt(squares[0, 0, 1]) == math.sqrt(squares[0, 0, 2])
     nearest, dist = b.nearest_by_squares(squares)
     single = b.neighbourhood(pos, SENSE, AVOID)
-    assert nearest[0, 0] == 2 and single.nearest[0] == 1            # the trap
+    assert np.argmin(squares, axis=-1)[0, 0] == 2 and single.nearest[0] == 1   # the trap
+    assert np.array_equal(nearest[0], single.nearest)
+    assert np.array_equal(squares[0, :, :], b.pair_squares(pos[None])[0] + np.diag([np.inf] * n))
     assert np.array_equal(dist[0], single.dist_to(single.nearest))
     batch = b.neighbourhood(pos[None], SENSE, AVOID, squares, diagonal_masked=True,
                             nearest=nearest, buffers=b.DenseBuffers(1, n), squared=True)
@@ -281,7 +283,9 @@ def test_nearest_by_squares_and_escapes_on_a_tie_to_the_last_bit():
         sq[:, np.arange(n), np.arange(n)] = np.inf
         nearest, dist = b.nearest_by_squares(sq)
         assert np.array_equal(dist, np.sqrt(sq).min(axis=-1))
-        assert np.array_equal(nearest, np.argmin(sq, axis=-1))
+        assert np.array_equal(nearest, np.argmin(np.sqrt(sq), axis=-1))
+    with pytest.raises(ValueError, match="C-contiguous"):
+        b.nearest_by_squares(np.ones((4, 4)).T[:, :3])
 
 
 def _walls_env(pos):
