@@ -140,7 +140,6 @@ class SparseNeighbourhood:
     nearest: np.ndarray
     nearest_dist: np.ndarray
     avoidance_distance: float
-    squared = False                      # distances, not squares (not a field)
 
     def offsets_to(self, index: np.ndarray) -> np.ndarray:
         return self.pos[index] - self.pos
