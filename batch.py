@@ -170,10 +170,9 @@ class BatchRunner:
         self.speeds = np.stack([s.speeds for s in states])
         self.nav = np.stack([s.nav for s in states]) if self.flat_nav else [s.nav for s in states]
         self.buffers = DenseBuffers(B, n)
-        self._current = 0                     # which of buffers.dist holds self.dist
         # Squared distances (behaviors.pair_squares): the square roots are taken only
         # where a behaviour needs a distance, and give the single run's bits.
-        self.dist = pair_squares(self.pos, self.buffers.dist[0], self.buffers.scratch)
+        self.dist = pair_squares(self.pos, self.buffers.dist, self.buffers.scratch)
         self.dist[:, np.arange(n), np.arange(n)] = np.inf
         self.nearest = nearest_by_squares(self.dist)[0]
         self.env = _stack_env([s.env for s in states])
@@ -294,12 +293,9 @@ class BatchRunner:
                            squared=True)
         desired = flocking_velocity(self.vel, attractor, self.speeds, nb, self.env, cfg,
                                     self.rngs)
-        # The new distances go to the buffer this step's distances are not in.
-        B = len(self.active)
-        self._current = 1 - self._current
-        spare = self.buffers.dist[self._current][:B]
+        # The new distances go where this step's were (no longer needed).
         new, self.dist, self.env, self.nearest, nearest_dist = safe_move_batch(
-            self.pos, desired, cfg.dt, self.world, cfg.radius, self.buffers, spare)
+            self.pos, desired, cfg.dt, self.world, cfg.radius, self.buffers, self.dist)
         self.vel = (new - self.pos) / cfg.dt
         self.pos = new
         self.steps += 1
