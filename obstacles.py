@@ -205,9 +205,10 @@ class ObstacleSet:
         px = np.ascontiguousarray(points[:, 0])
         py = np.ascontiguousarray(points[:, 1])
         found = None
-        grid = self._edge_grid(n)
-        if grid is not None:
-            found = grid.nearest(px, py)
+        if n >= EdgeGrid.MIN_POINTS:
+            grid = self._edge_grid(n)
+            if grid is not None:
+                found = grid.nearest(px, py)
         if found is None:
             # Edges along the first axis, points along the second (contiguous): every
             # operation runs long inner loops over the points.
@@ -270,9 +271,11 @@ def _nearest_among(px, py, edges, candidates):
     else:
         k = np.argmin(d2, axis=0)                                # the first on ties
         best = None
-    at = k * len(px) + np.arange(len(px))
-    idx = k if candidates is None else np.take(candidates, at)
-    return np.take(d2, at) if best is None else best, np.take(t, at), idx
+    cols = np.arange(len(px))
+    if candidates is None:
+        return d2[k, cols], t[k, cols], k
+    at = k * len(px) + cols
+    return np.take(d2, at) if best is None else best, np.take(t, at), np.take(candidates, at)
 
 
 class EdgeGrid:
