@@ -102,22 +102,28 @@ def safe_move_batch(pos: np.ndarray, vel: np.ndarray, dt: float, world, radius: 
     diameter = 2.0 * radius
     move = vel * dt
     scale = None
-    diagonal = np.arange(n)
     scratch = None if buffers is None else buffers.scratch[:len(pos)]
     while True:
         new = pos + move if scale is None else pos + scale[..., None] * move
         env = surroundings(new, world.obstacles, world.arena)
-        dist = pair_squares(new, out, scratch)
-        dist[..., diagonal, diagonal] = np.inf      # a robot is never its own neighbour
         # Each robot's nearest robot: the next step's neighbourhood needs it, and the
         # nearest distance decides the safety check and separation.
-        nearest, nearest_dist = nearest_by_squares(dist)
+        dist, nearest, nearest_dist = _squares_and_nearest(new, out, scratch)
         bad = env.boundary_dist < radius
         if n > 1:
             bad |= nearest_dist < diameter
         scale = back_off(scale, bad)
         if scale is None:
             return new, dist, env, nearest, nearest_dist
+
+
+def _squares_and_nearest(pos: np.ndarray, out=None, scratch=None):
+    """Squared distances of positions (B, n, 2) with inf on the diagonal (a robot is
+    never its own neighbour), each robot's nearest robot and the distance to it."""
+    n = pos.shape[-2]
+    squares = pair_squares(pos, out, scratch)
+    squares[..., np.arange(n), np.arange(n)] = np.inf
+    return (squares,) + nearest_by_squares(squares)
 
 
 class BatchRunner:
@@ -172,9 +178,8 @@ class BatchRunner:
         self.buffers = DenseBuffers(B, n)
         # Squared distances (behaviors.pair_squares): the square roots are taken only
         # where a behaviour needs a distance, and give the single run's bits.
-        self.dist = pair_squares(self.pos, self.buffers.dist, self.buffers.scratch)
-        self.dist[:, np.arange(n), np.arange(n)] = np.inf
-        self.nearest = nearest_by_squares(self.dist)[0]
+        self.dist, self.nearest, _ = _squares_and_nearest(self.pos, self.buffers.dist,
+                                                          self.buffers.scratch)
         self.env = _stack_env([s.env for s in states])
         self.arrivals = np.full((B, len(ARRIVALS)), math.nan)
         self.min_separation = np.array([s.min_separation for s in states])

@@ -304,7 +304,7 @@ class EdgeGrid:
         xmin, xmax, ymin, ymax = bounds
         side = max(xmax - xmin, ymax - ymin, 1e-9)
         pad = 1e-6 * (1.0 + side)
-        self.h = h = (side + 2 * pad) / self.CELLS
+        h = (side + 2 * pad) / self.CELLS
         self.x0, self.y0 = xmin - pad, ymin - pad
         self.nx = max(1, math.ceil((xmax - xmin + 2 * pad) / h))
         self.ny = max(1, math.ceil((ymax - ymin + 2 * pad) / h))
