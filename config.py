@@ -619,6 +619,18 @@ def check_writable(path, what: str = "file", error=ConfigError) -> None:
         raise error(f"{path}: cannot write the {what}: it is a directory")
 
 
+def check_png(path, what: str = "image", error=ConfigError) -> None:
+    """Raise ``error`` naming ``path`` unless it ends in .png and can be created."""
+    import os
+
+    ext = os.path.splitext(os.fspath(path))[1].lower()
+    if ext != ".png":
+        shown = f"'{ext}'" if ext else "(no extension)"
+        raise error(f"{path}: unsupported {what} format {shown}; the file name must end "
+                    f"in .png")
+    check_writable(path, what, error)
+
+
 def atomic_write(path, write, what: str = "file", error=ConfigError) -> None:
     """Write through ``write(tmp_path)`` to a temporary name, then rename into place.
 

@@ -21,6 +21,7 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -831,19 +832,34 @@ def _print_summary(summary: dict, args) -> None:
     elif not args.quiet:
         s = summary
         status = (f"reached the target at {s['time_to_target_s']:.2f} s" if s["success"]
-                  else f"did not reach the target within {s['sim_time_s']:.0f} s")
+                  else f"did not reach the target within {s['sim_time_s']:g} s")
         print(f"{s['robots']} robots, strategy {s['strategy']}, seed {s['seed']}: {status}; "
               f"{s['steps']} steps in {s['wall_s']:.1f} s wall; min separation "
               f"{s['min_separation_m']:.3f} m, min clearance {s['min_clearance_m']:.3f} m, "
               f"violations {s['violations']}")
 
 
+_PATH_OPTIONS = (("--output", "output"), ("--replay", "replay"), ("--snapshot", "snapshot"),
+                 ("--save-trajectory", "save_trajectory"), ("--save-metrics", "save_metrics"))
+
+
 def _check_video_options(args) -> None:
+    for flag, name in _PATH_OPTIONS:
+        value = getattr(args, name)
+        if value is not None and not value.strip():
+            raise ConfigError(f"{flag}: the path is empty")
     if args.snapshot_at is not None and not (math.isfinite(args.snapshot_at)
                                              and args.snapshot_at >= 0):
         raise ConfigError(f"--snapshot-at: must be a finite time >= 0 s, got {args.snapshot_at}")
     if args.snapshot_at is not None and not args.snapshot:
         raise ConfigError("--snapshot-at: needs --snapshot PATH.png")
+    if args.snapshot or not args.no_video:
+        import render
+
+        # --speed and --fps shape the video and the snapshot's time: check them before
+        # simulating, not after.
+        render._check_rates(None if args.no_video else (args.output or "flocking.mp4"),
+                            args.speed, args.fps)
 
 
 def _main(args) -> int:
@@ -916,6 +932,8 @@ def main(argv=None) -> int:
     if args.strategy == "help":
         print_strategy_help()
         return 0
+    # `kill PID` stops as cleanly as Ctrl-C: no half-written video or trajectory.
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return _main(args)
     except ConfigError as exc:
@@ -924,6 +942,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt
 
 
 def main_entry() -> None:

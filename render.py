@@ -22,6 +22,7 @@ sizes, so browsers and common players open them.
 from __future__ import annotations
 
 import functools
+import logging
 import math
 import numbers
 import os
@@ -685,6 +686,22 @@ def _atomic_write(path: str, write) -> None:
     atomic_write(path, write, what, VideoError)
 
 
+def _drop_writer_output(record: logging.LogRecord) -> bool:
+    return not str(record.msg).startswith("MovieWriter std")
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised while a KeyboardInterrupt was being handled (the
+    writer's cleanup finding ffmpeg dead of the same Ctrl-C)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__context__
+    return False
+
+
 def _ffmpeg_reason(exc: subprocess.CalledProcessError) -> str:
     lines = [ln.strip() for ln in str(exc.stderr or "").splitlines() if ln.strip()]
     return lines[-1] if lines else f"exit status {exc.returncode}"
@@ -809,12 +826,22 @@ def _film(fig, frames: _Frames, frame_source, output, fps: int, renderer) -> Non
     writer, rc = make_writer(output, fps, renderer.rgba)
 
     def write(tmp):
+        # matplotlib logs ffmpeg's whole stderr when it fails; the one-line error
+        # below (or "interrupted") says it, with ffmpeg's last line.
+        log = logging.getLogger("matplotlib.animation")
+        log.addFilter(_drop_writer_output)
         try:
             with mpl.rc_context(rc):
                 anim.save(tmp, writer=writer, dpi=fig.dpi)
         except subprocess.CalledProcessError as exc:
+            if _interrupted(exc):   # Ctrl-C reached ffmpeg too: an interruption, not an error
+                raise KeyboardInterrupt from None
             raise VideoError(f"{output}: ffmpeg failed: {_ffmpeg_reason(exc)}") from None
-        except BrokenPipeError:
+        except BrokenPipeError as exc:
+            if _interrupted(exc):
+                raise KeyboardInterrupt from None
             raise VideoError(f"{output}: ffmpeg stopped before the end of the video") from None
+        finally:
+            log.removeFilter(_drop_writer_output)
 
     _atomic_write(output, write)

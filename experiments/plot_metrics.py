@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from config import ArgumentParser  # noqa: E402
+from config import ArgumentParser, ConfigError, atomic_write, check_png  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -75,21 +75,33 @@ def plot_metrics(series: dict, path, radius: float, title: str | None = None) ->
     for ax in axes:
         ax.grid(True, alpha=0.3)
     fig.suptitle(title or "Flocking metrics over time")
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        atomic_write(path, lambda tmp: fig.savefig(tmp, format="png"), "plot")
+    finally:
+        plt.close(fig)
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     import metrics
 
+    out = args.out or str(Path(args.csv).with_suffix(".png"))
     try:
+        check_png(out, "plot")
         series = metrics.read_csv(args.csv)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     except FileNotFoundError:
         print(f"error: {args.csv}: no such file", file=sys.stderr)
         return 2
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except ValueError as exc:   # UnicodeDecodeError too: not a text file
+        reason = str(exc) if not isinstance(exc, UnicodeDecodeError) else "not a text file"
+        print(f"error: {reason if str(args.csv) in reason else f'{args.csv}: {reason}'}",
+              file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"error: {args.csv}: cannot read: {exc.strerror or exc}", file=sys.stderr)
         return 2
     if len(series["t_s"]) == 0:
         print(f"error: {args.csv}: no rows", file=sys.stderr)
@@ -102,8 +114,11 @@ def main(argv=None) -> int:
     if not (radius > 0 and math.isfinite(radius)):
         print(f"error: --radius: must be > 0, got {radius}", file=sys.stderr)
         return 2
-    out = args.out or str(Path(args.csv).with_suffix(".png"))
-    plot_metrics(series, out, radius, args.title)
+    try:
+        plot_metrics(series, out, radius, args.title)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(f"wrote {out}", file=sys.stderr)
     return 0
 

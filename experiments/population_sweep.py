@@ -118,6 +118,11 @@ def plan_from_args(args) -> sweep_lib.Plan:
         overrides["max_time"] = args.max_time
     if args.seed is not None:
         overrides["seed"] = args.seed
+    for assignment in args.sets:
+        name = assignment.split("=", 1)[0].strip().lower().replace("-", "_")
+        if name in ("robots", "population"):
+            raise sweep_lib.SweepError(f"--set {assignment}: the population is swept by "
+                                       f"--populations")
     base = config_module.load_config(args.scenario, args.sets, overrides)
     vary = [sweep_lib.parse_vary(text, base) for text in args.vary]
     populations = ([n for group in args.populations for n in group] if args.populations

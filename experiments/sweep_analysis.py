@@ -28,6 +28,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from config import atomic_write, check_png  # noqa: E402
 from experiments.sweep_lib import (  # noqa: E402
     ResultsFolder, SweepError, _atomic_write_text, _sort_key, read_results,
 )
@@ -528,8 +529,11 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
                                    f"not in the boxes)"))
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2,
               fontsize=8, frameon=False)
-    fig.savefig(path, bbox_inches="tight")  # "tight" keeps the legend below the axes
-    plt.close(fig)
+    try:  # "tight" keeps the legend below the axes
+        atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", bbox_inches="tight"),
+                     "box plot", SweepError)
+    finally:
+        plt.close(fig)
 
 
 # --------------------------------------------------------------------------------------
@@ -538,14 +542,15 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
 def analyse(folder, png=None, title=None) -> dict:
     """Write summary.csv, fit.json and boxplot.png of a sweep folder; return a report."""
     folder = Path(folder)
+    png = Path(png) if png else folder / "boxplot.png"
     meta, vary_names, rows = load(folder)
     if not rows:
         raise SweepError(f"{folder}/results.csv: no finished runs yet")
+    check_png(png, "box plot", SweepError)      # before rewriting anything
     summary = summarize(rows, vary_names)
     write_summary(folder / "summary.csv", summary, vary_names)
     fit = fit_sweep(rows, vary_names)
     _atomic_write_text(folder / "fit.json", json.dumps(_json_safe(fit), indent=2) + "\n")
-    png = Path(png) if png else folder / "boxplot.png"
     plot_box(rows, vary_names, fit, png, meta, title)
     lines = []
     for entry in fit["series"]:

@@ -40,6 +40,9 @@ if ROOT not in sys.path:
 
 SIM = "flocking_sim.py"
 SWEEP = "experiments/population_sweep.py"
+PLOT_METRICS = "experiments/plot_metrics.py"
+PLOT_SWEEP = "experiments/plot_sweep.py"
+METRICS_CSV = "t_s,order\n0.0,1.0\n"
 DOC = os.path.join(ROOT, "docs", "errors.md")
 TIMEOUT = 120  # [s] a wrongly accepted input must still end
 
@@ -519,6 +522,34 @@ OTHER_CASES = [
          expect=("--set dt", "'abc'")),
     Case("sweep-unknown-strategy", sweep("--out", "new", *SWEEP_BASE, "--strategy", "teleport"),
          expect=("strategy", "'teleport'")),
+    Case("sweep-set-robots", sweep("--out", "new", *SWEEP_BASE, "--set", "robots=50"),
+         expect=("--set robots=50", "--populations")),
+    # Empty paths are not "no path".
+    Case("video-path-empty", sim("--max-time", "0.05", "--robots", "3", "--output", ""),
+         expect=("--output", "empty")),
+    Case("snapshot-path-empty", sim("--no-video", "--max-time", "0.05", "--snapshot", ""),
+         expect=("--snapshot", "empty")),
+    Case("metrics-path-empty", sim("--no-video", "--max-time", "0.05", "--save-metrics", " "),
+         expect=("--save-metrics", "empty")),
+    Case("trajectory-path-empty", sim("--no-video", "--max-time", "0.05",
+                                      "--save-trajectory", ""),
+         expect=("--save-trajectory", "empty")),
+    Case("snapshot-only-fps-zero", sim("--no-video", "--max-time", "0.05", "--snapshot", "s.png",
+                                       "--fps", "0"), expect=("--fps", "0")),
+    # The plotting scripts.
+    Case("plot-metrics-not-png", [PLOT_METRICS, "m.csv", "--out", "m.txt"],
+         {"m.csv": text(METRICS_CSV)}, expect=("m.txt", ".png")),
+    Case("plot-metrics-dir-missing", [PLOT_METRICS, "m.csv", "--out", "/nonexistent/m.png"],
+         {"m.csv": text(METRICS_CSV)}, expect=("/nonexistent/m.png", "does not exist")),
+    Case("plot-metrics-binary-file", [PLOT_METRICS, "r.npz"],
+         {"r.npz": raw(b"PK\x03\x04\xd8\xff\x00", "a binary file")},
+         expect=("r.npz", "not a text file")),
+    Case("plot-metrics-folder", [PLOT_METRICS, "d"], {"d": folder()},
+         expect=("d", "directory")),
+    Case("plot-sweep-not-png", [PLOT_SWEEP, "sweep", "--out", "x.txt"],
+         {"sweep": sweep_folder()}, expect=("x.txt", ".png")),
+    Case("plot-sweep-dir-missing", [PLOT_SWEEP, "sweep", "--out", "/nonexistent/x.png"],
+         {"sweep": sweep_folder()}, expect=("/nonexistent/x.png", "does not exist")),
 ]
 
 

@@ -314,3 +314,36 @@ def test_system_ffmpeg_is_used_only_if_it_encodes_h264(tmp_path, monkeypatch, en
     finally:
         render.find_ffmpeg.cache_clear()
     assert exe == (str(fake) if chosen == "system" else imageio_ffmpeg.get_ffmpeg_exe())
+
+
+@pytest.mark.parametrize("how", ["ctrl-c", "kill"])
+def test_interrupting_a_video_run_leaves_no_file_and_says_interrupted(tmp_path, how):
+    """Ctrl-C (SIGINT to the whole process group, ffmpeg included) or `kill PID`
+    (SIGTERM to Python alone) while an MP4 is being written: exit 130, one line
+    `error: interrupted` (not an ffmpeg error), and no video or partial file left."""
+    import signal
+    import subprocess
+    import time
+
+    script = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                          "flocking_sim.py")
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.Popen([sys.executable, script, "--robots", "5", "--quiet",
+                             "--output", "v.mp4"], cwd=tmp_path, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    deadline = time.monotonic() + 60
+    # Wait until frames are being streamed to ffmpeg (the partial file exists).
+    while not any(p.name.startswith(".v.partial") for p in tmp_path.iterdir()):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "no partial video appeared"
+        time.sleep(0.05)
+    time.sleep(0.5)
+    if how == "ctrl-c":
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["error: interrupted"], err
+    assert list(tmp_path.iterdir()) == []
