@@ -13,6 +13,7 @@ given as ``(xmin, xmax, ymin, ymax)``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
 import sys
@@ -617,6 +618,22 @@ def check_writable(path, what: str = "file", error=ConfigError) -> None:
         raise error(f"{path}: cannot write the {what}: directory {directory} is not writable")
     if os.path.isdir(path):
         raise error(f"{path}: cannot write the {what}: it is a directory")
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt():
+    """Within the block, SIGTERM (``kill PID``) raises KeyboardInterrupt, so a command
+    stops as cleanly as on Ctrl-C: no half-written output."""
+    import signal
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def check_png(path, what: str = "image", error=ConfigError) -> None:

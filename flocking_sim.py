@@ -21,7 +21,6 @@ import argparse
 import json
 import math
 import os
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -33,7 +32,7 @@ from scipy.spatial import cKDTree
 
 from behaviors import (Surroundings, flocking_velocity, neighbourhood, norms, pdist,
                        sparse_neighbourhood, surroundings)
-from config import Config, ConfigError, atomic_write, check_writable
+from config import Config, ConfigError, atomic_write, check_writable, sigterm_as_interrupt
 from navigation import make_strategy, print_strategy_help
 from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clearance
 
@@ -858,7 +857,7 @@ def _check_video_options(args) -> None:
 
         # --speed and --fps shape the video and the snapshot's time: check them before
         # simulating, not after.
-        render._check_rates(None if args.no_video else (args.output or "flocking.mp4"),
+        render.check_rates(None if args.no_video else (args.output or "flocking.mp4"),
                             args.speed, args.fps)
 
 
@@ -932,22 +931,15 @@ def main(argv=None) -> int:
     if args.strategy == "help":
         print_strategy_help()
         return 0
-    # `kill PID` stops as cleanly as Ctrl-C: no half-written video or trajectory.
-    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
-        return _main(args)
+        with sigterm_as_interrupt():
+            return _main(args)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
-def _terminate(signum, frame):
-    raise KeyboardInterrupt
 
 
 def main_entry() -> None:

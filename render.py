@@ -149,7 +149,7 @@ def steps_per_frame(speed: float, dt: float, fps: int) -> int:
     return max(1, int(round(speed / (fps * dt))))
 
 
-def _check_rates(output, speed, fps) -> tuple[float, int]:
+def check_rates(output, speed, fps) -> tuple[float, int]:
     speed = DEFAULT_SPEED if speed is None else float(speed)
     if not (math.isfinite(speed) and speed > 0):
         raise VideoError(f"--speed: must be a positive number of simulated seconds per "
@@ -729,7 +729,7 @@ def _prepare(output, speed, fps, snapshot, size):
     if snapshot is not None:
         snapshot = str(snapshot)
         check_snapshot(snapshot)
-    speed, fps = _check_rates(output, speed, fps)
+    speed, fps = check_rates(output, speed, fps)
     return output, speed, fps, snapshot, _even_size(size)
 
 

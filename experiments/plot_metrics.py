@@ -95,10 +95,11 @@ def main(argv=None) -> int:
     except FileNotFoundError:
         print(f"error: {args.csv}: no such file", file=sys.stderr)
         return 2
-    except ValueError as exc:   # UnicodeDecodeError too: not a text file
-        reason = str(exc) if not isinstance(exc, UnicodeDecodeError) else "not a text file"
-        print(f"error: {reason if str(args.csv) in reason else f'{args.csv}: {reason}'}",
-              file=sys.stderr)
+    except UnicodeDecodeError:
+        print(f"error: {args.csv}: not a text file", file=sys.stderr)
+        return 2
+    except ValueError as exc:   # read_csv's messages name the file
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
         print(f"error: {args.csv}: cannot read: {exc.strerror or exc}", file=sys.stderr)

@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
 from pathlib import Path
 
@@ -145,10 +144,6 @@ def _report(outcome, analysis, out) -> None:
     print("wrote " + ", ".join(analysis["files"]))
 
 
-def _terminate(signum, frame):  # `kill PID` stops as cleanly as Ctrl-C
-    raise KeyboardInterrupt
-
-
 def main(argv=None) -> int:
     """The command line; returns the exit code (2 with one ``error:`` line on bad input)."""
     args = build_parser().parse_args(argv)
@@ -158,25 +153,27 @@ def main(argv=None) -> int:
         print_strategy_help()
         return 0
     workers = default_workers() if args.workers is None else args.workers
-    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
-        plan = plan_from_args(args)
-        command = [os.path.basename(sys.argv[0])] + list(sys.argv[1:] if argv is None else argv)
-        outcome = sweep_lib.execute(plan, args.out, workers=workers, dask=args.dask,
-                                    quiet=args.quiet, retries=args.retries, command=command)
-        if outcome.status == "interrupted":
-            print(f"interrupted: {outcome.done_before + outcome.finished} of {outcome.planned} "
-                  f"runs are in {args.out}/results.csv; rerun the same command to resume",
-                  file=sys.stderr)
-            return 130
-        analysis = None
-        if not args.no_plots:
-            from experiments import sweep_analysis
+        with config_module.sigterm_as_interrupt():
+            plan = plan_from_args(args)
+            command = ([os.path.basename(sys.argv[0])]
+                       + list(sys.argv[1:] if argv is None else argv))
+            outcome = sweep_lib.execute(plan, args.out, workers=workers, dask=args.dask,
+                                        quiet=args.quiet, retries=args.retries, command=command)
+            if outcome.status == "interrupted":
+                done = outcome.done_before + outcome.finished
+                print(f"interrupted: {done} of {outcome.planned} runs are in "
+                      f"{args.out}/results.csv; rerun the same command to resume",
+                      file=sys.stderr)
+                return 130
+            analysis = None
+            if not args.no_plots:
+                from experiments import sweep_analysis
 
-            analysis = sweep_analysis.analyse(args.out)
-        if not args.quiet:
-            _report(outcome, analysis, args.out)
-        return 0
+                analysis = sweep_analysis.analyse(args.out)
+            if not args.quiet:
+                _report(outcome, analysis, args.out)
+            return 0
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -188,8 +185,6 @@ def main(argv=None) -> int:
               f"are kept in {args.out}/results.csv; rerun the same command to resume",
               file=sys.stderr)
         return 1
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":
