@@ -280,6 +280,20 @@ def test_ctrl_c_stops_cleanly_and_keeps_finished_runs(tmp_path):
     assert len({(r["population"], r["run"]) for r in rows}) == len(rows)
 
 
+def test_kill_stops_cleanly_and_keeps_finished_runs(tmp_path):
+    out = tmp_path / "terminated"
+    proc = _start(out, runs="5", workers="2")
+    _wait_for_rows(proc, out, 1)
+    proc.send_signal(signal.SIGTERM)                        # `kill PID`: the main process only
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130
+    assert "Traceback" not in err and "rerun the same command to resume" in err
+    assert json.loads((out / "meta.json").read_text())["status"] == "interrupted"
+    rows = rows_of(out)
+    assert len(rows) >= 1
+    assert len({(r["population"], r["run"]) for r in rows}) == len(rows)
+
+
 def test_a_folder_made_with_different_settings_is_refused(reference, tmp_path, capsys):
     import shutil
 
