@@ -536,9 +536,13 @@ def apply_overrides(cfg: Config, overrides: Mapping[str, Any],
     Setting ``robot_profile`` first sets radius and max speed from the profile; an
     explicit ``radius`` or ``max_speed`` in the same overrides wins.
     """
-    keyed = {}
+    keyed, given = {}, {}
     for name, value in overrides.items():
-        keyed[_lookup(name, where)] = value
+        key = _lookup(name, where)
+        if key in keyed:
+            raise ConfigError(f"{_at(where)}{given[key]!r} and {name!r} set the same constant "
+                              f"{key}; keep one")
+        keyed[key], given[key] = value, name
     changes: dict = {}
     extras = dict(cfg.extras)
     if "robot_profile" in keyed:
@@ -576,7 +580,9 @@ def read_scenario(path) -> dict:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
     # Allow one optional [scenario] table for readability; everything else is flat.
-    if set(data) == {"scenario"} and isinstance(data["scenario"], Mapping):
+    # (a description may stand above it).
+    if ("scenario" in data and isinstance(data["scenario"], Mapping)
+            and set(data) <= {"scenario", "description"}):
         data = dict(data["scenario"])
     data.pop("description", None)
     return data

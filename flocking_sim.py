@@ -802,9 +802,32 @@ def _json_value(v):
     return v
 
 
+# Options that shape a simulation, not the picture: meaningless with --replay.
+_SIMULATION_OPTIONS = (("--robots", "robots"), ("--seed", "seed"), ("--scenario", "scenario"),
+                       ("--set", "sets"), ("--strategy", "strategy"),
+                       ("--max-time", "max_time"), ("--scaled", "scaled"),
+                       ("--record-every", "record_every"),
+                       ("--save-trajectory", "save_trajectory"),
+                       ("--save-metrics", "save_metrics"), ("--json", "json"))
+# What --scaled sets from --robots (config.scaled_overrides).
+_SCALED_NAMES = ("arena", "obstacles", "start_region", "route", "target")
+
+
+def _check_scaled(args) -> None:
+    if args.scenario is not None:
+        raise ConfigError(f"--scaled: grows config.py's default layout with --robots; it "
+                          f"cannot be combined with --scenario {args.scenario}")
+    for assignment in args.sets:
+        name = assignment.split("=", 1)[0].strip().lower().replace("-", "_")
+        if name in _SCALED_NAMES:
+            raise ConfigError(f"--set {assignment}: --scaled sets {name} from --robots; "
+                              f"drop one of the two")
+
+
 def config_from_args(args) -> Config:
     overrides = {}
     if args.scaled:
+        _check_scaled(args)
         robots = args.robots if args.robots is not None else config_module.ROBOTS
         overrides.update(config_module.scaled_overrides(robots))
     if args.robots is not None:
@@ -866,6 +889,10 @@ def _main(args) -> int:
     if args.replay:
         import render
 
+        for flag, name in _SIMULATION_OPTIONS:
+            if getattr(args, name) not in (None, False, []):
+                raise ConfigError(f"--replay: {flag} does not apply (a replay renders the saved "
+                                  f"trajectory; it simulates nothing)")
         traj = load_trajectory(args.replay)
         output = None if args.no_video else (args.output or "replay.mp4")
         if output is None and not args.snapshot:

@@ -600,13 +600,16 @@ def plan_route(cfg, obstacles: ObstacleSet | None = None, algorithm: str = "asta
     target = np.asarray(cfg.target, dtype=float)
     why = (f"inflated by {inflation:g} m (radius {cfg.radius:g} + planner_margin "
            f"{cfg.planner_margin:g})")
-    goal = None
-    if clearance_at(target[None, :], obstacles, arena)[0] >= inflation:
-        goal = _goal_cell(grid, target)
-    if goal is None:
+    if clearance_at(target[None, :], obstacles, arena)[0] < inflation:
         raise NavigationError(f"target: {_describe(target)} lies inside "
                               f"{_blocker(target, obstacles, arena)} {why}; move the target "
                               f"or lower planner_margin")
+    goal = _goal_cell(grid, target)
+    if goal is None:
+        # The target itself is clear, but no cell centre within two cells of it is.
+        raise NavigationError(f"target: {_describe(target)} has no free cell of the "
+                              f"{grid.resolution:g} m grid within two cells (cell centres "
+                              f"need a clearance of {inflation:g} m); lower grid_resolution")
     start, start_cell = _start_point(grid, cfg.start_region, obstacles, arena)
     result = grid_search(grid.free, start_cell, goal, grid.resolution, HEURISTICS[algorithm])
     if not result.found:

@@ -953,10 +953,11 @@ def draw_main(path: str, snap: float = 0.01) -> int:
 
 
 def _main(argv=None) -> int:
-    import argparse
     import sys
 
-    parser = argparse.ArgumentParser(prog="obstacles.py",
+    from config import ArgumentParser
+
+    parser = ArgumentParser(prog="obstacles.py",
                                      description="Obstacle geometry; --draw edits a scenario "
                                                  "file's obstacles with the mouse.")
     parser.add_argument("--draw", metavar="SCENARIO.toml", required=True,
@@ -965,6 +966,8 @@ def _main(argv=None) -> int:
                         help="round clicked coordinates to multiples of this (default 0.01)")
     args = parser.parse_args(argv)
     try:
+        if not (math.isfinite(args.snap) and args.snap > 0):
+            raise ConfigError(f"--snap: must be a positive number of metres, got {args.snap}")
         return draw_main(args.draw, args.snap)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)

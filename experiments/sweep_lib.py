@@ -1051,6 +1051,8 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
     """
     if workers < 1:
         raise SweepError(f"--workers: must be >= 1, got {workers}")
+    if retries < 0:
+        raise SweepError(f"--retries: must be >= 0, got {retries}")
     if dask:
         require_dask()
     plan.preflight()

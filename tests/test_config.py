@@ -81,6 +81,20 @@ def test_scenario_file_with_lower_case_names(tmp_path):
     assert cfg.obstacles[1] == ((6.0, 6.0), (8.0, 6.0), (7.0, 8.0))
 
 
+def test_scenario_table_may_have_a_description_above_it(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text('description = "a table"\n[scenario]\nrobots = 4\nseed = 2\n')
+    cfg = config.load_config(scenario=path)
+    assert cfg.robots == 4 and cfg.seed == 2
+
+
+def test_one_constant_named_twice_in_different_case_is_refused(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text("robots = 3\nROBOTS = 4\n")
+    with pytest.raises(ConfigError, match="'robots' and 'ROBOTS' set the same constant"):
+        config.load_config(scenario=path)
+
+
 @pytest.mark.parametrize("overrides, message", [
     ({"robotz": 3}, "unknown config name 'robotz'"),
     ({"robots": "many"}, "robots: expected an integer, got 'many'"),

@@ -42,6 +42,7 @@ SIM = "flocking_sim.py"
 SWEEP = "experiments/population_sweep.py"
 PLOT_METRICS = "experiments/plot_metrics.py"
 PLOT_SWEEP = "experiments/plot_sweep.py"
+OBSTACLES_PY = "obstacles.py"
 METRICS_CSV = "t_s,order\n0.0,1.0\n"
 DOC = os.path.join(ROOT, "docs", "errors.md")
 TIMEOUT = 120  # [s] a wrongly accepted input must still end
@@ -522,6 +523,8 @@ OTHER_CASES = [
          expect=("--set dt", "'abc'")),
     Case("sweep-unknown-strategy", sweep("--out", "new", *SWEEP_BASE, "--strategy", "teleport"),
          expect=("strategy", "'teleport'")),
+    Case("sweep-negative-retries", sweep("--out", "new", *SWEEP_BASE, "--retries", "-1"),
+         expect=("--retries", "-1")),
     Case("sweep-set-robots", sweep("--out", "new", *SWEEP_BASE, "--set", "robots=50"),
          expect=("--set robots=50", "--populations")),
     # Empty paths are not "no path".
@@ -536,6 +539,28 @@ OTHER_CASES = [
          expect=("--save-trajectory", "empty")),
     Case("snapshot-only-fps-zero", sim("--no-video", "--max-time", "0.05", "--snapshot", "s.png",
                                        "--fps", "0"), expect=("--fps", "0")),
+    Case("scenario-same-name-twice", sim("--no-video", "--max-time", "0.05", "--scenario",
+                                         "s.toml"), scenario("robots = 3\nROBOTS = 4\n"),
+         expect=("s.toml", "'robots' and 'ROBOTS'")),
+    # Options that cannot apply.
+    Case("replay-with-json", sim("--replay", "r.npz", "--no-video", "--snapshot", "s.png",
+                                 "--json"),
+         {"r.npz": trajectory("a real trajectory")}, expect=("--replay", "--json")),
+    Case("replay-with-set", sim("--replay", "r.npz", "--no-video", "--snapshot", "s.png",
+                                "--set", "dt=abc"),
+         {"r.npz": trajectory("a real trajectory")}, expect=("--replay", "--set")),
+    Case("scaled-with-scenario", sim("--no-video", "--max-time", "0.05", "--scaled",
+                                     "--scenario", "s.toml"),
+         scenario("robots = 4\n"), expect=("--scaled", "--scenario s.toml")),
+    Case("scaled-set-obstacles", sim("--no-video", "--max-time", "0.05", "--scaled",
+                                     "--set", "obstacles=[]"),
+         expect=("--set obstacles=[]", "--scaled")),
+    # The obstacle editor's command line (no display needed to refuse these).
+    Case("editor-no-arguments", [OBSTACLES_PY], expect=("--draw",)),
+    Case("editor-snap-zero", [OBSTACLES_PY, "--draw", "s.toml", "--snap", "0"],
+         expect=("--snap", "0")),
+    Case("editor-snap-nan", [OBSTACLES_PY, "--draw", "s.toml", "--snap", "nan"],
+         expect=("--snap", "nan")),
     # The plotting scripts.
     Case("plot-metrics-not-png", [PLOT_METRICS, "m.csv", "--out", "m.txt"],
          {"m.csv": text(METRICS_CSV)}, expect=("m.txt", ".png")),

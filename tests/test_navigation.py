@@ -192,6 +192,14 @@ def test_target_inside_an_inflated_obstacle_names_it():
         nv.plan_route(near_wall)
 
 
+def test_a_clear_target_on_a_too_coarse_grid_blames_the_grid():
+    cfg = config.load_config(overrides={"strategy": "dijkstra", "grid_resolution": 20.0})
+    with pytest.raises(NavigationError, match=r"no free cell of the 20 m grid.*lower "
+                                              r"grid_resolution") as info:
+        fs.make_world(cfg)
+    assert "obstacles[" not in str(info.value)
+
+
 def test_start_region_inside_the_inflated_walls_is_an_error():
     cfg = config.load_config(overrides={"strategy": "dijkstra", "obstacles": [],
                                         "start_region": [0.1, 0.2, 0.5, 9.5]})
