@@ -588,6 +588,11 @@ def read_scenario(path) -> dict:
     return data
 
 
+def set_name(assignment: str) -> str:
+    """The constant a ``NAME=VALUE`` assignment sets, as config names it (lower case)."""
+    return assignment.split("=", 1)[0].strip().lower().replace("-", "_")
+
+
 def parse_set(assignment: str) -> tuple[str, Any]:
     """Parse one ``NAME=VALUE`` from the command line; VALUE is read as TOML, else text."""
     if "=" not in assignment:

@@ -809,17 +809,16 @@ _SIMULATION_OPTIONS = (("--robots", "robots"), ("--seed", "seed"), ("--scenario"
                        ("--record-every", "record_every"),
                        ("--save-trajectory", "save_trajectory"),
                        ("--save-metrics", "save_metrics"), ("--json", "json"))
-# What --scaled sets from --robots (config.scaled_overrides).
-_SCALED_NAMES = ("arena", "obstacles", "start_region", "route", "target")
 
 
 def _check_scaled(args) -> None:
     if args.scenario is not None:
         raise ConfigError(f"--scaled: grows config.py's default layout with --robots; it "
                           f"cannot be combined with --scenario {args.scenario}")
+    grown = set(config_module.scaled_overrides(1)) - {"robots"}     # the layout it sets
     for assignment in args.sets:
-        name = assignment.split("=", 1)[0].strip().lower().replace("-", "_")
-        if name in _SCALED_NAMES:
+        name = config_module.set_name(assignment)
+        if name in grown:
             raise ConfigError(f"--set {assignment}: --scaled sets {name} from --robots; "
                               f"drop one of the two")
 

@@ -118,8 +118,7 @@ def plan_from_args(args) -> sweep_lib.Plan:
     if args.seed is not None:
         overrides["seed"] = args.seed
     for assignment in args.sets:
-        name = assignment.split("=", 1)[0].strip().lower().replace("-", "_")
-        if name in ("robots", "population"):
+        if config_module.set_name(assignment) in ("robots", "population"):
             raise sweep_lib.SweepError(f"--set {assignment}: the population is swept by "
                                        f"--populations")
     base = config_module.load_config(args.scenario, args.sets, overrides)
