@@ -706,32 +706,49 @@ def flocking_velocity(vel: np.ndarray, attractor: np.ndarray, speeds: np.ndarray
     total += cfg.weight_following * following_velocity(nb, vel, cfg.max_speed)
     total += cfg.weight_safe_wandering * safe_wandering_velocity(
         nb, env, cfg.radius, cfg.avoidance_distance, rng)
-    total = slide_along_boundary(total, env, cfg.avoidance_distance)
+    total = slide_along_boundary(total, env, cfg.avoidance_distance, vel)
     return _clip_norm(total, 1.0) * speeds[..., None]
 
 
-def slide_along_boundary(total: np.ndarray, env: Surroundings, avoidance_distance: float):
-    """Turn the part of ``total`` (n, 2) that points into a near boundary along it."""
+def slide_along_boundary(total: np.ndarray, env: Surroundings, avoidance_distance: float,
+                         vel: np.ndarray | None = None):
+    """Turn the part of ``total`` (n, 2) that points into a near boundary along it.
+
+    ``vel`` (n, 2), each robot's last velocity, keeps a robot sliding the way it
+    was going when the drive along the boundary is weak (:func:`_slide`).
+    """
     normal = env.boundary_normal
     into = total[..., 0] * normal[..., 0] + total[..., 1] * normal[..., 1]
     near = (env.boundary_dist < avoidance_distance) & (into < 0)
     if not near.any():
         return total
     if near.size < _BY_ROWS:
-        return np.where(near[..., None], _slide(total, normal, into), total)
+        return np.where(near[..., None], _slide(total, normal, into, vel), total)
     # Many robots: slide only the rows near a boundary (same arithmetic per row).
     at = np.flatnonzero(near)
     out = np.array(total, order="C")
     rows = out.reshape(-1, 2)
     rows[at] = _slide(np.take(rows, at, axis=0),
                       np.take(normal.reshape(-1, 2), at, axis=0),
-                      np.take(into.reshape(-1), at))
+                      np.take(into.reshape(-1), at),
+                      None if vel is None else np.take(vel.reshape(-1, 2), at, axis=0))
     return out
 
 
-def _slide(total: np.ndarray, normal: np.ndarray, into: np.ndarray) -> np.ndarray:
+_WEAK_SLIDE = 0.25      # a drive along the boundary below this share of the total is weak
+
+
+def _slide(total: np.ndarray, normal: np.ndarray, into: np.ndarray,
+           vel: np.ndarray | None = None) -> np.ndarray:
     """``total`` (..., 2) turned along the boundary of unit normal ``normal``, its
-    length kept (at most 1); ``into`` = total . normal."""
+    length kept (at most 1); ``into`` = total . normal.
+
+    Where the part of ``total`` along the boundary is weak (under a quarter of its
+    length: the robot is pushed nearly head-on into the boundary), a robot whose
+    last velocity ``vel`` went the other way along it keeps going that way. Without
+    this a robot heading for a point behind an obstacle edge stops for good at the
+    foot of the perpendicular from that point, where the two slide directions meet.
+    """
     tangent = total - into[..., None] * normal
     tnorm = _norm(tangent)
     size = _norm(total)
@@ -739,4 +756,8 @@ def _slide(total: np.ndarray, normal: np.ndarray, into: np.ndarray) -> np.ndarra
     default = normal @ _QUARTER_CLOCKWISE          # (ny, -nx)
     direction = np.where((tnorm > 1e-3 * np.maximum(size, 1e-12))[..., None],
                          _unit(tangent, tnorm), default)
+    if vel is not None:
+        back = (tnorm < _WEAK_SLIDE * size) & (
+            vel[..., 0] * direction[..., 0] + vel[..., 1] * direction[..., 1] < 0)
+        direction = np.where(back[..., None], -direction, direction)
     return direction * np.minimum(size, 1.0)[..., None]

@@ -254,6 +254,10 @@ def robot_velocity(i: int, P, V, attractor_i, speed: float, sensed: Sensed, u: f
             dx, dy = gx / tangential, gy / tangential
         else:
             dx, dy = ny, -nx
+        # A weak drive along the boundary does not turn back a robot already sliding.
+        vx, vy = V[i]
+        if tangential < 0.25 * size and vx * dx + vy * dy < 0.0:
+            dx, dy = -dx, -dy
         keep = min(size, 1.0)
         tx, ty = dx * keep, dy * keep
 

@@ -136,6 +136,37 @@ def test_slide_removes_the_component_into_a_near_wall():
     assert head_on[0, 0] == pytest.approx(0.0) and abs(head_on[0, 1]) == pytest.approx(1.0)
 
 
+def test_a_weak_drive_along_a_boundary_does_not_turn_a_sliding_robot_back():
+    """Pushed nearly head-on into the left wall (drive along it under a quarter of the
+    total), a robot that was going down keeps going down; a strong drive, or a robot
+    going the same way, decides as before; without a velocity nothing changes."""
+    pos = np.array([[0.3, 5.0]] * 4)
+    env = b.surroundings(pos, ObstacleSet.from_vertices([]), (0, 10, 0, 10))
+    total = np.array([[-1.0, 0.1], [-1.0, 0.1], [-1.0, 0.5], [-1.0, 0.0]])
+    vel = np.array([[0.0, -0.2], [0.0, 0.2], [0.0, -0.2], [0.0, 0.2]])
+    out = b.slide_along_boundary(total, env, AVOID, vel)
+    np.testing.assert_allclose(out[:, 0], 0.0, atol=1e-15)
+    assert out[0, 1] < 0                 # weak drive up, was going down: keeps going down
+    assert out[1, 1] > 0                 # weak drive up, was going up: up
+    assert out[2, 1] > 0                 # strong drive up (0.5 of 1.1): turns up
+    assert out[3, 1] > 0                 # head-on, was going up: up (not the quarter turn, -y)
+    np.testing.assert_allclose(np.abs(out[:, 1]), np.minimum(np.linalg.norm(total, axis=1), 1))
+    assert b.slide_along_boundary(total, env, AVOID)[0, 1] > 0   # no velocity: the drive
+
+
+def test_a_lone_robot_goes_round_an_obstacle_between_it_and_its_landmark():
+    """The default route's leg from (8.4, 6.9) to (8.2, 4.4) crosses obstacle O3. A lone
+    robot homing straight at it used to stop for good 0.5 m above O3's top edge, at the
+    foot of the perpendicular from the landmark, sliding back and forth across it (the
+    two slide directions meet there). Its own momentum now carries it round the corner."""
+    import flocking_sim
+    cfg = config.load_config(overrides={"robots": 1, "max_time": 120.0})
+    for seed in (0, 1):
+        summary = flocking_sim.run(cfg, seed=seed, record=False).summary
+        assert summary["success"], summary
+        assert summary["violations"] == 0
+
+
 def test_behaviours_permute_with_the_robots():
     cfg = config.default_config()
     rng = np.random.default_rng(5)
