@@ -76,8 +76,10 @@ class RouteStrategy:
     on to the next point when within ``reach`` of the current one, when it senses
     the next point more strongly than the current one, or when it senses the next
     point more strongly than that point shines at the current one (it is past
-    the current one, though perhaps off to the side of it). Robots only sense points within ``sensing_range`` (infinite
-    for explicit waypoints).
+    the current one, though perhaps off to the side of it). Robots only sense points
+    within ``sensing_range`` (infinite for explicit waypoints); a robot that senses
+    neither its point nor the next heads for the first later point it senses, and
+    has no attractor (NaN) only when it senses none.
 
     Attributes
     ----------
@@ -124,6 +126,21 @@ class RouteStrategy:
         nav = np.where(moved, nxt, cur)
         attractor = np.take(self.points, nav, axis=0)
         sensed = np.where(moved, sensed_nxt, d_cur <= self.sensing_range)
+        lost = ~sensed & (nav < last)
+        if lost.any():
+            # A robot that senses neither its point nor the next (it started far from
+            # the route, or was pushed off it) takes up the route at the first later
+            # point it senses; the rule above then moves it on if it is past that one.
+            rows = np.flatnonzero(lost)
+            later = np.arange(len(self.points)) > nav[rows, None]
+            for k in range(len(self.points)):
+                later[:, k] &= _distance(pos[rows], np.broadcast_to(
+                    self.points[k], (len(rows), 2))) <= self.sensing_range
+            found = later.any(axis=1)
+            rows, first = rows[found], np.argmax(later[found], axis=1)
+            nav[rows] = first
+            attractor[rows] = np.take(self.points, first, axis=0)
+            sensed[rows] = True
         attractor[~sensed] = np.nan
         return attractor, nav
 

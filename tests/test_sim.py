@@ -143,8 +143,18 @@ def test_reactive_robot_senses_only_landmarks_in_range():
     assert np.isnan(attractor[2]).all()            # nothing within 3.5 m
     # The second robot stands at the first landmark and senses the next one: it moves on.
     assert nav[1] == 1 and np.allclose(attractor[1], cfg.route[1])
-    # Per-robot state: the first one heads for landmark 0 it cannot sense yet.
-    assert nav[0] == 0 and np.isnan(attractor[0]).all()
+    # The first one senses neither landmark 0 nor 1: it takes up the route at the
+    # first later landmark it senses, (7.9, 8.4), 1.9 m away (landmark 3 is 2.6 m away).
+    points = strategy.points
+    assert np.linalg.norm(far[0] - points[:2], axis=1).min() > cfg.sensing_range
+    assert nav[0] == 2 and attractor[0].tolist() == [7.9, 8.4]
+    # A robot at index 0 next to the target senses the last landmark and the target;
+    # it takes the landmark (the first), then moves on to the target it is past.
+    near = np.array([[7.6, 3.2]])
+    attractor, nav = strategy.attractors(near, strategy.init(near))
+    assert nav[0] == len(points) - 2 and attractor[0].tolist() == list(points[-2])
+    attractor, nav = strategy.attractors(near, nav)
+    assert nav[0] == len(points) - 1 and attractor[0].tolist() == list(points[-1])
 
 
 def test_trajectory_file_round_trip(tmp_path):
