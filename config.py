@@ -594,17 +594,27 @@ def set_name(assignment: str) -> str:
 
 
 def parse_set(assignment: str) -> tuple[str, Any]:
-    """Parse one ``NAME=VALUE`` from the command line; VALUE is read as TOML, else text."""
+    """Parse one ``NAME=VALUE`` from the command line; VALUE is read as TOML, else text.
+
+    Python's tuple notation, as config.py and the README write points (``(8, 2)``,
+    ``((1, 1, 2, 2),)``), is read as the TOML arrays it stands for.
+    """
     if "=" not in assignment:
         raise ConfigError(f"--set {assignment}: expected NAME=VALUE")
     name, text = assignment.split("=", 1)
     name = name.strip()
     if not name:
         raise ConfigError(f"--set {assignment}: missing NAME before '='")
+    text = text.strip()
     try:
-        value = tomllib.loads(f"v = {text.strip()}")["v"]
+        value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
-        value = text.strip()
+        value = text
+        if text.startswith("(") and text.endswith(")"):
+            try:
+                value = tomllib.loads("v = " + text.replace("(", "[").replace(")", "]"))["v"]
+            except tomllib.TOMLDecodeError:
+                pass
     return name, value
 
 

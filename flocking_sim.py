@@ -23,6 +23,7 @@ import math
 import os
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -901,8 +902,7 @@ def _main(args) -> int:
         if args.snapshot:
             render.check_snapshot(args.snapshot)
         render.render_replay(traj, output, **_video_options(args))
-        if output and not args.quiet:
-            print(f"wrote {output}", file=sys.stderr)
+        _print_wrote(args, output, args.snapshot)
         return 0
 
     cfg = config_from_args(args)
@@ -946,9 +946,21 @@ def _main(args) -> int:
     if recorder is not None:
         recorder.write_csv(args.save_metrics)
     _print_summary(result.summary, args)
-    if output and not args.quiet and not args.json:
-        print(f"wrote {output}", file=sys.stderr)
+    if not args.json:
+        _print_wrote(args, output, args.snapshot, args.save_trajectory, args.save_metrics)
     return 0
+
+
+def _print_wrote(args, *paths) -> None:
+    """One ``wrote ...`` line on stderr naming the files written (none with --quiet)."""
+    written = [p for p in paths if p]
+    if written and not args.quiet:
+        print("wrote " + ", ".join(written), file=sys.stderr)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings on the command line: one ``warning: ...`` line, not the source line."""
+    print(f"warning: {message}", file=sys.stderr)
 
 
 def main(argv=None) -> int:
@@ -958,7 +970,8 @@ def main(argv=None) -> int:
         print_strategy_help()
         return 0
     try:
-        with sigterm_as_interrupt():
+        with sigterm_as_interrupt(), warnings.catch_warnings():
+            warnings.showwarning = _show_warning
             return _main(args)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)

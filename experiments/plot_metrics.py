@@ -66,7 +66,8 @@ def plot_metrics(series: dict, path, radius: float, title: str | None = None) ->
     ax.axhline(0.0, color="#dd8452", linestyle=":", linewidth=1,
                label="collision: clearance < 0")
     ax.set_ylabel("distance [m]")
-    ax.legend(fontsize=7, loc="upper right")
+    # Above the panel, not over the lines (they run along its top as well as its bottom).
+    ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=2, frameon=False)
     ax = axes[4]
     if "centroid_to_target_m" in series:
         ax.plot(t, series["centroid_to_target_m"], color="#937860")

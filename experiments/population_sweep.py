@@ -20,13 +20,14 @@ the plots from a folder.
 On a Dask cluster (``pip install -e '.[dask]'``), the same runs, the same rows::
 
     python experiments/population_sweep.py --dask local --workers 4 --out results/paper
-    dask scheduler                                   # prints tcp://HOST:8786
+    PYTHONPATH=/path/to/repo dask scheduler          # prints tcp://HOST:8786
     PYTHONPATH=/path/to/repo dask worker tcp://HOST:8786 --nworkers 8 --nthreads 1
     python experiments/population_sweep.py --dask tcp://HOST:8786 --out results/paper
 
-Workers must import this repository's modules (same checkout on PYTHONPATH, or
-``pip install -e .`` there). On SLURM, dask-jobqueue starts the workers as jobs;
-keep the Python session that owns the cluster open while the sweep runs::
+The scheduler and the workers must import this repository's modules (same checkout
+on PYTHONPATH, or ``pip install -e .`` there). On SLURM, dask-jobqueue starts the
+workers as jobs; keep the Python session that owns the cluster open while the sweep
+runs::
 
     from dask_jobqueue import SLURMCluster
     cluster = SLURMCluster(cores=1, processes=1, memory="2GB", walltime="02:00:00",
@@ -136,7 +137,10 @@ def _report(outcome, analysis, out) -> None:
         return
     ok, total = analysis["successes"], analysis["runs"]
     capped = total - ok
-    print(f"reached the target in {ok} of {total} runs"
+    # A folder resumed with fewer --runs keeps its earlier runs; the analysis covers them all.
+    held = (f" (all the folder holds: {total}, of which {outcome.planned} were asked for)"
+            if total > outcome.planned else "")
+    print(f"reached the target in {ok} of {total} runs{held}"
           + (f"; {capped} hit the {analysis['max_time']:g} s cap (censored)" if capped else ""))
     for line in analysis["fit_lines"]:
         print(line)

@@ -481,14 +481,17 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
                             label=f"fitted {entry['chosen']} law (min AIC): {text} s, "
                                   f"$R^2$ = {entry['r2']:.2f}")
             handles.append(line)
+    # One series: the legend draws the parts in the boxes' own colour; several: in grey,
+    # the series' colours being in their own entries.
+    part = "#4c72b0" if k == 1 else "gray"
     handles += [
         Patch(facecolor="#4c72b0" if k == 1 else "lightgray", alpha=0.35,
-              edgecolor="gray", label="quartiles Q1 to Q3 (successful runs)"),
+              edgecolor=part, label="quartiles Q1 to Q3 (successful runs)"),
         Line2D([], [], color="black", linewidth=2, label="median"),
         Line2D([], [], color="black", marker="D", markersize=4, markerfacecolor="white",
                linestyle="none", label="mean (the least-squares fit follows means)"),
-        Line2D([], [], color="gray", label=f"whiskers (furthest run within {WHISKER:g} IQR)"),
-        Line2D([], [], color="gray", marker="o", markerfacecolor="none", linestyle="none",
+        Line2D([], [], color=part, label=f"whiskers (furthest run within {WHISKER:g} IQR)"),
+        Line2D([], [], color=part, marker="o", markerfacecolor="none", linestyle="none",
                label="outliers"),
     ]
     if numeric:

@@ -68,6 +68,12 @@ def test_set_values_are_parsed_as_toml():
     assert config.parse_set("strategy='waypoints'") == ("strategy", "waypoints")
     cfg = config.load_config(sets=["robots=7", "target=[8.0, 2.5]", "dt=0.005"])
     assert cfg.robots == 7 and cfg.target == (8.0, 2.5) and cfg.dt == 0.005
+    # config.py's tuple notation, as the README's parameter table writes it.
+    assert config.parse_set("target=(8, 2)") == ("target", [8, 2])
+    assert config.parse_set("obstacles=((1, 1, 2, 2),)") == ("obstacles", [[1, 1, 2, 2]])
+    assert config.parse_set("strategy=(waypoints)") == ("strategy", "(waypoints)")
+    cfg = config.load_config(sets=["target=(8, 2)", "obstacles=((1, 1, 2, 2),)"])
+    assert cfg.target == (8.0, 2.0) and len(cfg.obstacles) == 1
 
 
 def test_scenario_file_with_lower_case_names(tmp_path):

@@ -347,3 +347,19 @@ def test_interrupting_a_video_run_leaves_no_file_and_says_interrupted(tmp_path, 
     assert proc.returncode == 130, err
     assert err.strip().splitlines() == ["error: interrupted"], err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_command_line_names_every_file_it_wrote(tmp_path, capsys):
+    import flocking_sim
+
+    snap, traj = tmp_path / "end.png", tmp_path / "run.npz"
+    argv = ["--robots", "3", "--max-time", "0.5", "--no-video", "--snapshot", str(snap),
+            "--save-trajectory", str(traj)]
+    assert flocking_sim.main(argv) == 0
+    assert capsys.readouterr().err.splitlines()[-1] == f"wrote {snap}, {traj}"
+    replayed = tmp_path / "replayed.png"
+    assert flocking_sim.main(["--replay", str(traj), "--no-video", "--snapshot",
+                              str(replayed)]) == 0
+    assert capsys.readouterr().err.splitlines()[-1] == f"wrote {replayed}"
+    assert flocking_sim.main(argv + ["--quiet"]) == 0
+    assert "wrote" not in capsys.readouterr().err

@@ -306,3 +306,19 @@ def test_back_off_halves_then_cancels_and_ends():
     # A cancelled robot counts as safe: nothing left to shorten ends the loop.
     assert fs.back_off(scale, np.array([True, False, False])) is None
     assert fs.back_off(None, np.zeros(3, dtype=bool)) is None
+
+
+def test_warnings_on_the_command_line_are_one_line(monkeypatch, capsys):
+    import warnings
+
+    from navigation import StallWarning
+
+    def warn(args):
+        warnings.warn("potential_field: robots keep stalling", StallWarning, stacklevel=2)
+        return 0
+
+    monkeypatch.setattr(fs, "_main", warn)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert fs.main(["--no-video"]) == 0
+    assert capsys.readouterr().err == "warning: potential_field: robots keep stalling\n"

@@ -294,6 +294,21 @@ def test_kill_stops_cleanly_and_keeps_finished_runs(tmp_path):
     assert len({(r["population"], r["run"]) for r in rows}) == len(rows)
 
 
+def test_a_resume_with_fewer_runs_says_the_report_covers_the_whole_folder(reference, tmp_path,
+                                                                          capsys):
+    import shutil
+
+    out = tmp_path / "fewer"
+    shutil.copytree(reference, out)
+    argv = ["--populations", "3", "5", "--runs", "2", "--workers", "1", "--out", str(out),
+            *QUICK]
+    assert population_sweep.main(argv) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith(f"{out}: 4 of 4 runs done (0 this time")
+    reached = next(line for line in lines if line.startswith("reached the target in"))
+    assert "of 6 runs (all the folder holds: 6, of which 4 were asked for)" in reached
+
+
 def test_a_folder_made_with_different_settings_is_refused(reference, tmp_path, capsys):
     import shutil
 
