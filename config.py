@@ -121,7 +121,9 @@ ROUTE = (
     (8.4, 6.9),
     (8.2, 4.4),
 )
-WAYPOINT_REACH = 1.0                          # [m] a robot this close to its route point moves on
+# The paper's "acceptable range to define that it has reached a certain point", +-0.5 m
+# (Section II). 1.0 m made runs about 5 % shorter; the paper's value is the default.
+WAYPOINT_REACH = 0.5                          # [m] a robot this close to its route point moves on
 # Global planners ("dijkstra", "astar") and the potential field ("potential_field").
 GRID_RESOLUTION = 0.1                         # [m] occupancy-grid cell size
 PLANNER_MARGIN = 0.1                          # [m] obstacle inflation beyond the robot radius
