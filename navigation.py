@@ -1102,7 +1102,7 @@ def plot_scenario(cfg, path, plan: Plan | None = None, title: str | None = None)
     from obstacles import make_patches
 
     xmin, xmax, ymin, ymax = cfg.arena
-    fig, ax = plt.subplots(figsize=(3.2, 3.2 * (ymax - ymin) / (xmax - xmin) + 0.5), dpi=100)
+    fig, ax = plt.subplots(figsize=(4.0, 4.0 * (ymax - ymin) / (xmax - xmin) + 0.6), dpi=110)
     if plan is not None:
         blocked = np.ma.masked_where(plan.grid.free, np.ones(plan.grid.shape))
         ax.imshow(blocked, origin="lower", extent=(xmin, xmax, ymin, ymax), cmap="Greys",
@@ -1125,12 +1125,14 @@ def plot_scenario(cfg, path, plan: Plan | None = None, title: str | None = None)
     ax.set_xlim(xmin - 0.1, xmax + 0.1)
     ax.set_ylim(ymin - 0.1, ymax + 0.1)
     ax.set_aspect("equal")
-    ax.tick_params(labelsize=6)
+    ax.tick_params(labelsize=7)
+    ax.set_xlabel("x [m]", fontsize=7)
+    ax.set_ylabel("y [m]", fontsize=7)
     ax.grid(True, linewidth=0.3)
     if title:
-        ax.set_title(title, fontsize=8)
+        ax.set_title(title, fontsize=9)
     fig.tight_layout(rect=(0, 0.1, 1, 1))
-    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=6,
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=7,
                frameon=False)
     fig.savefig(path)
     plt.close(fig)

@@ -17,23 +17,27 @@ one sample every 10 steps = 0.1 s):
 ====  ===============  =========  =====================================
 seed  time to target   fragments  mean order, 10 s to arrival
 ====  ===============  =========  =====================================
-0     80.07 s          1 always   0.665
-1     82.30 s          1 always   0.673
-2     82.98 s          1 always   0.661
-3     79.16 s          1 always   0.679
-4     77.79 s          1 always   0.688
-5     83.30 s          1 always   0.658
-6     79.75 s          1 always   0.683
-7     78.05 s          1 always   0.691
+0     80.18 s          1 always   0.688
+1     81.91 s          1 always   0.673
+2     84.92 s          1 always   0.661
+3     82.07 s          1 always   0.679
+4     77.51 s          1 always   0.686
+5     82.62 s          1 always   0.671
+6     84.95 s          1 always   0.670
+7     77.04 s          1 always   0.699
 ====  ===============  =========  =====================================
 
-Lowest mean order 0.658 (seed 5); the seeds spread over 0.033. The threshold is
+(Measured again on 13 Dec 2026, after slides kept their way under a weak drive, lost
+robots took up the route at a later landmark and the landmark reach became 0.5 m;
+before, the lowest order was 0.658 and arrivals took 78-83 s.)
+
+Lowest mean order 0.661 (seed 2); the seeds spread over 0.038. The threshold is
 0.60, about 0.06 below the lowest value (30 robots heading at random would give
-about 1 / sqrt(30) = 0.18). For scale, also measured on seed 0: without following
-and aggregation the order stays high (0.724: homing towards the landmarks aligns
-the robots too), while weak homing (0.3) with stronger avoidance drops it to 0.556
-and the flock does not arrive within 200 s. Arrival took 78-83 s; the test allows
-up to 200 s, so it flags a flock that stalls, not a small slowdown.
+about 1 / sqrt(30) = 0.18). For scale, measured on seed 0 before those changes:
+without following and aggregation the order stays high (0.724: homing towards the
+landmarks aligns the robots too), while weak homing (0.3) with stronger avoidance
+drops it to 0.556 and the flock does not arrive within 200 s. Arrival took 77-85 s;
+the test allows up to 200 s, so it flags a flock that stalls, not a small slowdown.
 """
 
 from __future__ import annotations
@@ -47,11 +51,11 @@ import flocking_sim as fs
 import metrics
 from obstacles import ObstacleSet, wall_clearance
 
-SEEDS = (0, 2, 5)              # 5 had the lowest measured order
-ORDER_THRESHOLD = 0.60         # lowest measured mean transit order: 0.658 (seed 5)
+SEEDS = (0, 2, 5)              # 2 has the lowest measured order
+ORDER_THRESHOLD = 0.60         # lowest measured mean transit order: 0.661 (seed 2)
 TRANSIT_START = 10.0           # [s] the random initial headings have aligned by then
 SAMPLE_EVERY = 10              # steps between samples of fragments and order (0.1 s)
-MAX_ARRIVAL = 200.0            # [s] measured 78-83 s
+MAX_ARRIVAL = 200.0            # [s] measured 77-85 s
 
 
 @pytest.fixture(scope="module", params=SEEDS, ids=[f"seed{s}" for s in SEEDS])
