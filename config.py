@@ -590,6 +590,14 @@ def read_scenario(path) -> dict:
     return data
 
 
+def show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """``warnings.showwarning`` for the command lines: one ``warning: ...`` line on
+    stderr, not Python's source path and code line."""
+    import sys
+
+    print(f"warning: {message}", file=sys.stderr)
+
+
 def set_name(assignment: str) -> str:
     """The constant a ``NAME=VALUE`` assignment sets, as config names it (lower case)."""
     return assignment.split("=", 1)[0].strip().lower().replace("-", "_")

@@ -958,11 +958,6 @@ def _print_wrote(args, *paths) -> None:
         print("wrote " + ", ".join(written), file=sys.stderr)
 
 
-def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    """Warnings on the command line: one ``warning: ...`` line, not the source line."""
-    print(f"warning: {message}", file=sys.stderr)
-
-
 def main(argv=None) -> int:
     """The command line; returns the exit code (2 with one ``error:`` line on bad input)."""
     args = build_parser().parse_args(argv)
@@ -971,7 +966,7 @@ def main(argv=None) -> int:
         return 0
     try:
         with sigterm_as_interrupt(), warnings.catch_warnings():
-            warnings.showwarning = _show_warning
+            warnings.showwarning = config_module.show_warning
             return _main(args)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -41,6 +41,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -157,7 +158,8 @@ def main(argv=None) -> int:
         return 0
     workers = default_workers() if args.workers is None else args.workers
     try:
-        with config_module.sigterm_as_interrupt():
+        with config_module.sigterm_as_interrupt(), warnings.catch_warnings():
+            warnings.showwarning = config_module.show_warning
             plan = plan_from_args(args)
             command = ([os.path.basename(sys.argv[0])]
                        + list(sys.argv[1:] if argv is None else argv))

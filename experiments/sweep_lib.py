@@ -43,6 +43,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -859,6 +860,7 @@ def _init_pool_worker() -> None:
     # Ctrl-C reaches the whole process group; only the parent handles it.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _limit_blas_threads()
+    warnings.showwarning = config_module.show_warning    # one line, as on the command line
 
 
 def _stop_pool(executor, kill: bool) -> None:

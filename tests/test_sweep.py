@@ -488,3 +488,12 @@ def test_auto_groups_are_even_and_cover_every_run_once():
     assert runs == sorted((n, r) for n in (5, 60, 100) for r in range(100))
     assert [len(g) for g in sweep_lib.even_groups(list(range(7)), 3)] == [3, 2, 2]
     assert sweep_lib.even_groups([], 5) == []
+
+
+def test_pool_workers_print_warnings_as_one_line():
+    code = ("from experiments import sweep_lib; sweep_lib._init_pool_worker(); "
+            "import warnings; warnings.warn('potential_field: robots keep stalling')")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0
+    assert done.stderr == "warning: potential_field: robots keep stalling\n"
