@@ -68,7 +68,8 @@ SPEED_MULTIPLIER = 1.0                        # fraction of MAX_SPEED, in (0, 1]
 SPEED_MULTIPLIER_MIN = 0.5                    # lower bound for SPEED_MODE = "random"
 
 # --------------------------------------------------------------------------------------
-# Behaviour weights (paper: small homing, high avoidance, moderate aggregation)
+# Behaviour weights (paper: "small homing, high avoidance, moderate aggregation";
+# here avoidance outweighs homing three to one and aggregation is half of homing)
 # Each behaviour gives a dimensionless vector (1 = full speed); the weighted sum is
 # limited to length 1 and scaled by the robot's speed. Homing alone moves a robot
 # at full speed, avoidance (dispersion, safe wandering) outweighs it three to one,
