@@ -695,7 +695,8 @@ def flocking_velocity(vel: np.ndarray, attractor: np.ndarray, speeds: np.ndarray
     length and scaled by each robot's speed ``speeds`` (n,), m/s, so
     ``|velocity[i]| <= speeds[i]``. Near a wall or obstacle the component into it
     is turned along its boundary, so robots slide round obstacles instead of
-    stalling against them.
+    stalling against them; a robot pushed nearly head-on keeps sliding the way its
+    last velocity ``vel`` went (:func:`_slide`).
     """
     pos = nb.pos
     total = homing_velocity(pos, attractor)
@@ -748,6 +749,9 @@ def _slide(total: np.ndarray, normal: np.ndarray, into: np.ndarray,
     last velocity ``vel`` went the other way along it keeps going that way. Without
     this a robot heading for a point behind an obstacle edge stops for good at the
     foot of the perpendicular from that point, where the two slide directions meet.
+    With it the robot swings about that foot, out to where the drive along the edge
+    passes a quarter of the total, and gets round when the edge ends within that
+    swing (as obstacle O3 of the default scenario does).
     """
     tangent = total - into[..., None] * normal
     tnorm = _norm(tangent)

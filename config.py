@@ -75,7 +75,9 @@ SPEED_MULTIPLIER_MIN = 0.5                    # lower bound for SPEED_MODE = "ra
 # at full speed, avoidance (dispersion, safe wandering) outweighs it three to one,
 # aggregation keeps the flock together without packing it. Measured on the default
 # scenario, aggregation 0.5 rather than 1.0 gave one fragment throughout, higher
-# order (0.68 vs 0.57 median, 30 robots) and 40 % shorter runs at 100 robots.
+# order (0.68 vs 0.57 median, 30 robots) and 40 % shorter runs at 100 robots
+# (measured before the model changes of 13 Dec 2026; rechecked after them at 30
+# robots, seeds 0 and 1: 80.2 and 81.9 s with 0.5 against 120.4 and 116.2 s with 1.0).
 # --------------------------------------------------------------------------------------
 WEIGHT_SAFE_WANDERING = 3.0                   # walls, obstacles, random escape
 WEIGHT_FOLLOWING = 0.5                        # match neighbours' velocity
@@ -608,7 +610,8 @@ def parse_set(assignment: str) -> tuple[str, Any]:
     """Parse one ``NAME=VALUE`` from the command line; VALUE is read as TOML, else text.
 
     Python's tuple notation, as config.py and the README write points (``(8, 2)``,
-    ``((1, 1, 2, 2),)``), is read as the TOML arrays it stands for.
+    ``((1, 1, 2, 2),)``), is read as the TOML arrays it stands for (numbers only: a
+    value with quotes or without a comma is left as it is).
     """
     if "=" not in assignment:
         raise ConfigError(f"--set {assignment}: expected NAME=VALUE")
@@ -621,7 +624,8 @@ def parse_set(assignment: str) -> tuple[str, Any]:
         value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         value = text
-        if text.startswith("(") and text.endswith(")"):
+        if (text.startswith("(") and text.endswith(")") and "," in text
+                and not any(q in text for q in "\"'")):
             try:
                 value = tomllib.loads("v = " + text.replace("(", "[").replace(")", "]"))["v"]
             except tomllib.TOMLDecodeError:

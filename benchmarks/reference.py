@@ -27,8 +27,9 @@ The rules, per robot i (units: metres, seconds, m/s; behaviours dimensionless):
   margin, add a random unit direction (angle 2 pi u, one uniform draw u per robot
   per step) reflected so it does not close that gap;
 * weighted sum; the part pointing into a boundary nearer than the avoidance
-  distance is turned along it (a quarter turn clockwise head on); limited to unit
-  length, scaled by the robot's speed.
+  distance is turned along it (a quarter turn clockwise head on; where the part along
+  it is under a quarter of the total, a robot whose velocity went the other way along
+  it keeps that way); limited to unit length, scaled by the robot's speed.
 
 Distances are computed as sqrt(dx * dx + dy * dy), the formula ``pdist`` uses,
 and "nearest" picks the first of equals (as ``argmin``), so the threshold tests

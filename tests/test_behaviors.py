@@ -145,6 +145,12 @@ def test_a_weak_drive_along_a_boundary_does_not_turn_a_sliding_robot_back():
     total = np.array([[-1.0, 0.1], [-1.0, 0.1], [-1.0, 0.5], [-1.0, 0.0]])
     vel = np.array([[0.0, -0.2], [0.0, 0.2], [0.0, -0.2], [0.0, 0.2]])
     out = b.slide_along_boundary(total, env, AVOID, vel)
+    # The threshold is a quarter of the total's length: drives of 0.24 and 0.26 of it.
+    for share, kept in ((0.24, True), (0.26, False)):
+        along = share / math.sqrt(1.0 - share * share)          # |(along)| / |total| = share
+        edge = b.slide_along_boundary(np.array([[-1.0, along]] * 4), env, AVOID,
+                                      np.array([[0.0, -0.2]] * 4))
+        assert (edge[0, 1] < 0) == kept, share
     np.testing.assert_allclose(out[:, 0], 0.0, atol=1e-15)
     assert out[0, 1] < 0                 # weak drive up, was going down: keeps going down
     assert out[1, 1] > 0                 # weak drive up, was going up: up
@@ -380,3 +386,14 @@ def test_slides_by_rows_equal_the_dense_slides(monkeypatch):
     assert not np.array_equal(results[0], total)
     # Head-on: turned a quarter clockwise from the normal (1, 0), length kept.
     assert np.allclose(results[0][0, :5], [[0.0, -0.7]] * 5)
+    # With velocities: robots 0-2 were going up (+y), against the quarter turn; the
+    # weak-drive rule keeps them going up, in both paths, with the same bits.
+    vel = rng.normal(size=pos.shape) * 0.2
+    vel[0, :3] = [0.0, 0.2]
+    with_vel = []
+    for threshold in (10 ** 9, 0):
+        monkeypatch.setattr(b, "_BY_ROWS", threshold)
+        with_vel.append(b.slide_along_boundary(total, env, AVOID, vel))
+    assert np.array_equal(with_vel[0], with_vel[1])
+    assert np.allclose(with_vel[0][0, :3], [[0.0, 0.7]] * 3)
+    assert not np.array_equal(with_vel[0], results[0])

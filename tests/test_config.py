@@ -72,6 +72,8 @@ def test_set_values_are_parsed_as_toml():
     assert config.parse_set("target=(8, 2)") == ("target", [8, 2])
     assert config.parse_set("obstacles=((1, 1, 2, 2),)") == ("obstacles", [[1, 1, 2, 2]])
     assert config.parse_set("strategy=(waypoints)") == ("strategy", "(waypoints)")
+    assert config.parse_set("robots=(5)") == ("robots", "(5)")          # not a tuple
+    assert config.parse_set('description=("a (b)", 1)') == ("description", '("a (b)", 1)')
     cfg = config.load_config(sets=["target=(8, 2)", "obstacles=((1, 1, 2, 2),)"])
     assert cfg.target == (8.0, 2.0) and len(cfg.obstacles) == 1
 

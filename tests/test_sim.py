@@ -139,7 +139,9 @@ def test_reactive_robot_senses_only_landmarks_in_range():
     world = fs.make_world(cfg)
     strategy = world.strategy
     far = np.array([[9.5, 9.5], [2.7, 8.1], [0.5, 0.5]])
-    attractor, nav = strategy.attractors(far, strategy.init(far))
+    start = strategy.init(far)
+    attractor, nav = strategy.attractors(far, start)
+    assert start.tolist() == [0, 0, 0]             # the caller's state is not changed
     assert np.isnan(attractor[2]).all()            # nothing within 3.5 m
     # The second robot stands at the first landmark and senses the next one: it moves on.
     assert nav[1] == 1 and np.allclose(attractor[1], cfg.route[1])
