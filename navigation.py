@@ -132,17 +132,45 @@ class RouteStrategy:
             # the route, or was pushed off it) takes up the route at the first later
             # point it senses; the rule above then moves it on if it is past that one.
             rows = np.flatnonzero(lost)
-            later = np.arange(len(self.points)) > nav[rows, None]
-            for k in range(len(self.points)):
-                later[:, k] &= _distance(pos[rows], np.broadcast_to(
-                    self.points[k], (len(rows), 2))) <= self.sensing_range
-            found = later.any(axis=1)
-            rows, first = rows[found], np.argmax(later[found], axis=1)
+            rows, first = self._first_sensed_after(pos[rows], nav[rows], rows)
             nav[rows] = first
             attractor[rows] = np.take(self.points, first, axis=0)
             sensed[rows] = True
         attractor[~sensed] = np.nan
         return attractor, nav
+
+    def _first_sensed_after(self, pos: np.ndarray, after: np.ndarray, rows: np.ndarray):
+        """For robots at ``pos`` (k, 2): the lowest route index above ``after`` (k,) whose
+        point each senses (distance <= sensing_range, as in :meth:`attractors`).
+
+        Returns ``(rows[found], index)`` for the robots that sense one. A k-d tree of
+        the route points gives each robot's candidates (a big swarm is mostly far from
+        every point), and the distances are then computed as everywhere else here.
+        """
+        m = len(self.points)
+        lookup = getattr(self, "_lookup", None)
+        if lookup is None:
+            from scipy.spatial import cKDTree
+
+            tree = cKDTree(self.points)
+            # Points a robot senses are at most 2 x range apart: so at most as many as
+            # any point has within 2 x range (a little more, for rounding).
+            most = int(np.max(tree.query_ball_point(self.points, 2.0 * self.sensing_range
+                                                    * (1 + 1e-8), return_length=True)))
+            lookup = (tree, min(max(most, 1), m))
+            object.__setattr__(self, "_lookup", lookup)
+        tree, most = lookup
+        bound = self.sensing_range * (1 + 1e-9) + 1e-12         # candidates, not the test
+        _, index = tree.query(pos, k=most, distance_upper_bound=bound)
+        index = index.reshape(len(pos), most)
+        ok = (index < m) & (index > after[:, None])
+        at = np.minimum(index, m - 1)
+        delta = pos[:, None, :] - np.take(self.points, at, axis=0)
+        delta *= delta
+        ok &= np.sqrt(delta[..., 0] + delta[..., 1]) <= self.sensing_range
+        first = np.where(ok, index, m).min(axis=1)
+        found = first < m
+        return rows[found], first[found]
 
 
 def _distance(pos: np.ndarray, points: np.ndarray) -> np.ndarray:

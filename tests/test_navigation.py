@@ -387,3 +387,30 @@ def test_planners_solve_the_wall_with_a_gap(strategy):
     summary = fs.run(cfg, record=False).summary
     assert summary["success"], summary
     assert summary["violations"] == 0
+
+
+@pytest.mark.parametrize("robots", [30, 3000])
+def test_lost_robots_take_up_the_route_at_the_first_later_point_they_sense(robots):
+    """The k-d tree lookup of RouteStrategy gives what a loop over every route point
+    gives, on robots scattered round the route, some exactly at sensing range."""
+    cfg = config.load_config(overrides=config.scaled_overrides(robots) if robots > 100 else None)
+    strategy = fs.make_world(cfg).strategy
+    points, reach = strategy.points, strategy.sensing_range
+    rng = np.random.default_rng(robots)
+    near = np.take(points, rng.integers(0, len(points), 400), axis=0)
+    angle = rng.uniform(0, 2 * np.pi, 400)
+    radius = np.where(rng.random(400) < 0.2, reach, rng.uniform(0, 1.5 * reach, 400))
+    pos = near + radius[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
+    after = rng.integers(0, len(points), 400)
+    rows, first = strategy._first_sensed_after(pos, after, np.arange(400))
+    got = np.full(400, -1)
+    got[rows] = first
+    expected = np.full(400, -1)
+    for i in range(400):
+        for k in range(after[i] + 1, len(points)):
+            d = (pos[i] - points[k]) ** 2
+            if math.sqrt(d[0] + d[1]) <= reach:
+                expected[i] = k
+                break
+    assert np.array_equal(got, expected)
+    assert (expected >= 0).sum() > 50 and (expected < 0).sum() > 50
