@@ -157,9 +157,25 @@ class RouteStrategy:
             # any point has within 2 x range (a little more, for rounding).
             most = int(np.max(tree.query_ball_point(self.points, 2.0 * self.sensing_range
                                                     * (1 + 1e-8), return_length=True)))
-            lookup = (tree, min(max(most, 1), m))
+            # Cells of side sensing_range that any point's sensing disc touches: a robot
+            # in another cell senses no point (most of a big swarm), and is not queried.
+            side = self.sensing_range
+            origin = self.points.min(axis=0) - 2.0 * side
+            shape = np.floor((self.points.max(axis=0) + 2.0 * side - origin) / side).astype(int) + 1
+            near = np.zeros(tuple(shape), dtype=bool)
+            # The disc's bounding square is 2 cells wide; one cell more for rounding.
+            low = np.floor((self.points - side * (1 + 1e-9) - 1e-12 - origin) / side).astype(int)
+            for (i0, j0) in low:
+                near[i0:i0 + 4, j0:j0 + 4] = True
+            lookup = (tree, min(max(most, 1), m), origin, side, near)
             object.__setattr__(self, "_lookup", lookup)
-        tree, most = lookup
+        tree, most, origin, side, near = lookup
+        cell = np.floor((pos - origin) / side)
+        inside = ((cell >= 0) & (cell < near.shape)).all(axis=1)
+        candidates = np.flatnonzero(inside)
+        cell = cell[candidates].astype(int)
+        candidates = candidates[near[cell[:, 0], cell[:, 1]]]
+        pos, after, rows = pos[candidates], after[candidates], rows[candidates]
         bound = self.sensing_range * (1 + 1e-9) + 1e-12         # candidates, not the test
         _, index = tree.query(pos, k=most, distance_upper_bound=bound)
         index = index.reshape(len(pos), most)
