@@ -596,8 +596,6 @@ def read_scenario(path) -> dict:
 def show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     """``warnings.showwarning`` for the command lines: one ``warning: ...`` line on
     stderr, not Python's source path and code line."""
-    import sys
-
     print(f"warning: {message}", file=sys.stderr)
 
 

@@ -132,68 +132,71 @@ class RouteStrategy:
             # the route, or was pushed off it) takes up the route at the first later
             # point it senses; the rule above then moves it on if it is past that one.
             rows = np.flatnonzero(lost)
-            rows, first = self._first_sensed_after(pos[rows], nav[rows], rows)
+            first = self._first_sensed_after(pos[rows], nav[rows])
+            rows, first = rows[first <= last], first[first <= last]
             nav[rows] = first
             attractor[rows] = np.take(self.points, first, axis=0)
             sensed[rows] = True
         attractor[~sensed] = np.nan
         return attractor, nav
 
-    def _first_sensed_after(self, pos: np.ndarray, after: np.ndarray, rows: np.ndarray):
+    def _first_sensed_after(self, pos: np.ndarray, after: np.ndarray) -> np.ndarray:
         """For robots at ``pos`` (k, 2): the lowest route index above ``after`` (k,) whose
-        point each senses (distance <= sensing_range, as in :meth:`attractors`).
+        point each senses (distance <= sensing_range, as in :meth:`attractors`), or the
+        number of points where a robot senses none: (k,) int.
 
-        Returns ``(rows[found], index)`` for the robots that sense one. A k-d tree of
-        the route points gives each robot's candidates (a big swarm is mostly far from
-        every point), and the distances are then computed as everywhere else here.
+        Only robots in cells near the route are looked at (a big swarm is mostly far
+        from every point); a k-d tree of the points gives their candidates, whose
+        distances are then computed as everywhere else here.
         """
         m = len(self.points)
+        tree, most, origin, near = self._route_lookup()
+        first = np.full(len(pos), m)
+        cell = np.floor((pos - origin) / self.sensing_range)
+        rows = np.flatnonzero(((cell >= 0) & (cell < near.shape)).all(axis=1))
+        cell = cell[rows].astype(int)
+        rows = rows[near[cell[:, 0], cell[:, 1]]]
+        bound = self.sensing_range * (1 + 1e-9) + 1e-12         # candidates, not the test
+        _, index = tree.query(pos[rows], k=most, distance_upper_bound=bound)
+        index = index.reshape(len(rows), most)
+        ok = (index < m) & (index > after[rows, None])
+        candidate = np.take(self.points, np.minimum(index, m - 1), axis=0)
+        ok &= _distance(pos[rows, None, :], candidate) <= self.sensing_range
+        first[rows] = np.where(ok, index, m).min(axis=1)
+        return first
+
+    def _route_lookup(self):
+        """(k-d tree of the points, most points one robot can sense, grid origin, cells
+        near the route), built on first use (only reactive robots that lose the route
+        need it)."""
         lookup = getattr(self, "_lookup", None)
         if lookup is None:
             from scipy.spatial import cKDTree
 
+            side = self.sensing_range
             tree = cKDTree(self.points)
             # Points a robot senses are at most 2 x range apart: so at most as many as
             # any point has within 2 x range (a little more, for rounding).
-            most = int(np.max(tree.query_ball_point(self.points, 2.0 * self.sensing_range
-                                                    * (1 + 1e-8), return_length=True)))
-            # Cells of side sensing_range that any point's sensing disc touches: a robot
-            # in another cell senses no point (most of a big swarm), and is not queried.
-            side = self.sensing_range
+            most = int(np.max(tree.query_ball_point(self.points, 2.0 * side * (1 + 1e-8),
+                                                    return_length=True)))
+            # Cells of side sensing_range that some point's sensing disc touches (its
+            # bounding square is 2 cells wide; one cell more for rounding).
             origin = self.points.min(axis=0) - 2.0 * side
-            shape = np.floor((self.points.max(axis=0) + 2.0 * side - origin) / side).astype(int) + 1
-            near = np.zeros(tuple(shape), dtype=bool)
-            # The disc's bounding square is 2 cells wide; one cell more for rounding.
-            low = np.floor((self.points - side * (1 + 1e-9) - 1e-12 - origin) / side).astype(int)
-            for (i0, j0) in low:
+            shape = np.floor((self.points.max(axis=0) + 2.0 * side - origin) / side)
+            near = np.zeros(tuple(shape.astype(int) + 1), dtype=bool)
+            low = np.floor((self.points - side * (1 + 1e-9) - 1e-12 - origin) / side)
+            for i0, j0 in low.astype(int):
                 near[i0:i0 + 4, j0:j0 + 4] = True
-            lookup = (tree, min(max(most, 1), m), origin, side, near)
+            lookup = (tree, min(max(most, 1), len(self.points)), origin, near)
             object.__setattr__(self, "_lookup", lookup)
-        tree, most, origin, side, near = lookup
-        cell = np.floor((pos - origin) / side)
-        inside = ((cell >= 0) & (cell < near.shape)).all(axis=1)
-        candidates = np.flatnonzero(inside)
-        cell = cell[candidates].astype(int)
-        candidates = candidates[near[cell[:, 0], cell[:, 1]]]
-        pos, after, rows = pos[candidates], after[candidates], rows[candidates]
-        bound = self.sensing_range * (1 + 1e-9) + 1e-12         # candidates, not the test
-        _, index = tree.query(pos, k=most, distance_upper_bound=bound)
-        index = index.reshape(len(pos), most)
-        ok = (index < m) & (index > after[:, None])
-        at = np.minimum(index, m - 1)
-        delta = pos[:, None, :] - np.take(self.points, at, axis=0)
-        delta *= delta
-        ok &= np.sqrt(delta[..., 0] + delta[..., 1]) <= self.sensing_range
-        first = np.where(ok, index, m).min(axis=1)
-        found = first < m
-        return rows[found], first[found]
+        return lookup
 
 
 def _distance(pos: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Row-wise distance between (n, 2) arrays, as pdist computes it: (n,)."""
+    """Row-wise distance between (..., 2) arrays (broadcast), as pdist computes it."""
     delta = pos - points
     delta *= delta
-    return np.sqrt(delta[:, 0] + delta[:, 1])
+    return np.sqrt(delta[..., 0] + delta[..., 1])
 
 
 # --------------------------------------------------------------------------------------

@@ -402,10 +402,8 @@ def test_lost_robots_take_up_the_route_at_the_first_later_point_they_sense(robot
     radius = np.where(rng.random(400) < 0.2, reach, rng.uniform(0, 1.5 * reach, 400))
     pos = near + radius[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
     after = rng.integers(0, len(points), 400)
-    rows, first = strategy._first_sensed_after(pos, after, np.arange(400))
-    got = np.full(400, -1)
-    got[rows] = first
-    expected = np.full(400, -1)
+    got = strategy._first_sensed_after(pos, after)
+    expected = np.full(400, len(points))
     for i in range(400):
         for k in range(after[i] + 1, len(points)):
             d = (pos[i] - points[k]) ** 2
@@ -413,4 +411,4 @@ def test_lost_robots_take_up_the_route_at_the_first_later_point_they_sense(robot
                 expected[i] = k
                 break
     assert np.array_equal(got, expected)
-    assert (expected >= 0).sum() > 50 and (expected < 0).sum() > 50
+    assert (expected < len(points)).sum() > 50 and (expected == len(points)).sum() > 50
