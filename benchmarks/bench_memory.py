@@ -78,6 +78,7 @@ def child(n: int, steps: int, ref_max: int) -> dict:
 
     sys.path.insert(0, os.path.dirname(HERE))
     sys.path.insert(0, HERE)
+    sys.path.insert(0, os.path.join(os.path.dirname(HERE), "tests"))   # reference.py
     import numpy as np
 
     import flocking_sim as fs

@@ -1,4 +1,4 @@
-"""The loop-based reference (benchmarks/reference.py) and the fast paths agree.
+"""The loop-based reference (tests/reference.py) and the fast paths agree.
 
 Velocities on many random states (populations 1 to 60, with and without
 obstacles, robots near walls and obstacles, close pairs, partial neighbourhoods,
@@ -15,7 +15,7 @@ import pytest
 import behaviors as b
 import config
 import flocking_sim as fs
-from benchmarks import reference as ref
+import reference as ref  # tests/reference.py, the loop oracle
 from obstacles import ObstacleSet
 
 RTOL, ATOL = 1e-9, 1e-12
