@@ -1,16 +1,19 @@
 """The paper's Fig. 5: the same task with 20, 30, 40 and 50 robots, each mid-route.
 
-    python experiments/figure5.py                         # docs/images/figure5.png
-    python experiments/figure5.py --seed 3 --out fig5.png --no-default
+    python experiments/figure5.py                         # figure5.png, here
+    python experiments/figure5.py --seed 3 --out fig5.png
     python experiments/figure5.py --populations 20 50 --at 0.3
+    python experiments/figure5.py --docs                  # the README's two pictures
 
 Each panel is one run of the default scenario (config.py) with that population and
 the same seed, shown when the run is ``--at`` (default 0.5) of the way to its
 time to target (of the time cap if the target is never reached). Panels are drawn
 by ``render.Scene``, the code that draws the videos, so they look the same.
 
-The script also writes ``docs/images/default_scenario.png`` (``--default-out``): one
-video-sized frame of the default scenario at the same moment, for the README.
+``--default-out PATH.png`` also writes one video-sized frame of the default
+scenario at the same moment. ``--docs`` regenerates the repository's pictures,
+``docs/images/figure5.png`` and ``docs/images/default_scenario.png`` (with
+``--no-default``, only the first); nothing under ``docs/`` is written without it.
 """
 
 from __future__ import annotations
@@ -33,32 +36,39 @@ from matplotlib.figure import Figure  # noqa: E402
 import config as config_module  # noqa: E402
 import flocking_sim as fs  # noqa: E402
 import render  # noqa: E402
+import resources  # noqa: E402
 from config import ConfigError  # noqa: E402
+from experiments import sweep_lib  # noqa: E402
 
 POPULATIONS = (20, 30, 40, 50)   # the paper's four panels
 AT = 0.5                         # fraction of the time to target shown
 RECORD_EVERY = 10                # keep every 10th step (0.1 s at dt = 0.01 s)
-DEFAULT_OUT = ROOT / "docs" / "images" / "figure5.png"
-DEFAULT_SCENARIO_OUT = ROOT / "docs" / "images" / "default_scenario.png"
+DEFAULT_OUT = "figure5.png"     # in the current folder
+DOCS_OUT = ROOT / "docs" / "images" / "figure5.png"
+DOCS_SCENARIO_OUT = ROOT / "docs" / "images" / "default_scenario.png"
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = config_module.ArgumentParser(
         prog="figure5.py", description="The paper's Fig. 5: four populations performing "
                                        "the same task, each shown mid-route, as one PNG.")
-    p.add_argument("--out", default=str(DEFAULT_OUT), metavar="PATH.png",
-                   help=f"figure file (default {DEFAULT_OUT.relative_to(ROOT)})")
+    p.add_argument("--out", metavar="PATH.png",
+                   help=f"figure file (default {DEFAULT_OUT} in the current folder)")
     p.add_argument("--seed", type=int, help="seed of every run (default config SEED)")
     p.add_argument("--populations", type=int, nargs="+", default=list(POPULATIONS),
                    metavar="N", help="robots per panel (default 20 30 40 50)")
     p.add_argument("--at", type=float, default=AT, metavar="FRACTION",
                    help="moment shown, as a fraction of each run's time to target "
                         "(default 0.5)")
-    p.add_argument("--default-out", default=str(DEFAULT_SCENARIO_OUT), metavar="PATH.png",
-                   help="also write one frame of the default scenario at that moment "
-                        f"(default {DEFAULT_SCENARIO_OUT.relative_to(ROOT)})")
+    p.add_argument("--default-out", metavar="PATH.png",
+                   help="also write one video-sized frame of the default scenario at "
+                        "that moment")
+    p.add_argument("--docs", action="store_true",
+                   help=f"regenerate the repository's pictures: write "
+                        f"{DOCS_OUT.relative_to(ROOT)} and "
+                        f"{DOCS_SCENARIO_OUT.relative_to(ROOT)}")
     p.add_argument("--no-default", action="store_true",
-                   help="do not write the default-scenario picture")
+                   help="with --docs, do not write the default-scenario picture")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
@@ -114,34 +124,73 @@ def _and(items) -> str:
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
 
 
+def output_paths(args) -> tuple[str, str | None]:
+    """(figure path, default-scenario picture path or None) from the options."""
+    sweep_lib.check_path_options([("--out", args.out), ("--default-out", args.default_out)])
+    if args.docs:
+        given = [flag for flag, value in (("--out", args.out),
+                                           ("--default-out", args.default_out)) if value]
+        if given:
+            raise ConfigError(f"--docs: writes {DOCS_OUT.relative_to(ROOT)} and "
+                              f"{DOCS_SCENARIO_OUT.relative_to(ROOT)}; give "
+                              f"{' and '.join(given)} without it")
+        return str(DOCS_OUT), None if args.no_default else str(DOCS_SCENARIO_OUT)
+    if args.no_default and args.default_out:
+        raise ConfigError("--no-default: contradicts --default-out")
+    return args.out or DEFAULT_OUT, args.default_out
+
+
+def preflight(base, populations, seed: int) -> None:
+    """Refuse, before simulating any panel, a population that cannot be placed or
+    whose recorded run cannot fit in memory."""
+    steps = int(base.max_time / base.dt) // RECORD_EVERY + 2
+    for n in populations:
+        try:
+            cfg = base.replace(robots=n)
+            resources.check_run_fits(cfg, fs.uses_sparse(cfg), 1, steps)
+            fs.place_robots(cfg, fs.make_world(cfg), np.random.default_rng(seed))
+        except ConfigError as exc:
+            raise ConfigError(f"--populations {n}: {exc}") from None
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        if not 0.0 <= args.at <= 1.0:
-            raise ConfigError(f"--at: must be a fraction in [0, 1], got {args.at}")
-        render.check_snapshot(args.out)
-        if not args.no_default:
-            render.check_snapshot(args.default_out)
-        base = config_module.load_config()
-        seed = base.seed if args.seed is None else args.seed
-        panels, runs = [], {}
-        for n in args.populations:
-            traj = simulate(base.replace(robots=n), seed, args.quiet)
-            runs[n] = traj
-            panels.append((n, traj, moment(traj, args.at)))
-        draw_figure(panels, args.out, seed)
-        if not args.quiet:
-            print(f"wrote {args.out}", file=sys.stderr)
-        if not args.no_default:
-            traj = runs.get(base.robots) or simulate(base, seed, args.quiet)
-            j = moment(traj, args.at)
-            render.render_replay(traj, None, quiet=True, snapshot=args.default_out,
-                                 snapshot_at=float(traj["t"][j]))
-            if not args.quiet:
-                print(f"wrote {args.default_out}", file=sys.stderr)
+        with config_module.sigterm_as_interrupt():
+            return _main(args)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(args) -> int:
+    if not 0.0 <= args.at <= 1.0:
+        raise ConfigError(f"--at: must be a fraction in [0, 1], got {args.at}")
+    out, default_out = output_paths(args)
+    render.check_snapshot(out)
+    if default_out:
+        render.check_snapshot(default_out)
+    base = config_module.load_config()
+    seed = base.seed if args.seed is None else args.seed
+    preflight(base, args.populations, seed)
+    panels, runs = [], {}
+    for n in args.populations:
+        traj = simulate(base.replace(robots=n), seed, args.quiet)
+        runs[n] = traj
+        panels.append((n, traj, moment(traj, args.at)))
+    draw_figure(panels, out, seed)
+    if not args.quiet:
+        print(f"wrote {out}", file=sys.stderr)
+    if default_out:
+        traj = runs.get(base.robots) or simulate(base, seed, args.quiet)
+        j = moment(traj, args.at)
+        render.render_replay(traj, None, quiet=True, snapshot=default_out,
+                             snapshot_at=float(traj["t"][j]))
+        if not args.quiet:
+            print(f"wrote {default_out}", file=sys.stderr)
     return 0
 
 

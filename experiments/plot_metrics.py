@@ -11,6 +11,7 @@ centroid's distance to the target.
 from __future__ import annotations
 
 import argparse
+import csv
 import math
 import sys
 from pathlib import Path
@@ -20,6 +21,10 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from config import ArgumentParser, ConfigError, atomic_write, check_png  # noqa: E402
+
+# The columns the panels draw; centroid_to_target_m is drawn when present.
+REQUIRED = ("t_s", "order", "cohesion_radius_m", "fragments", "min_separation_m",
+            "min_clearance_m")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -82,14 +87,30 @@ def plot_metrics(series: dict, path, radius: float, title: str | None = None) ->
         plt.close(fig)
 
 
-def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+def read_series(path) -> dict:
+    """The metrics CSV as column -> (T,) float array; ValueError naming ``path`` if a
+    column the plot draws is missing or there are no rows."""
     import metrics
 
-    out = args.out or str(Path(args.csv).with_suffix(".png"))
+    series = metrics.read_csv(path)
+    missing = [c for c in REQUIRED if c not in series]
+    if missing:
+        raise ValueError(f"{path}: missing column {', '.join(missing)} (a metrics CSV from "
+                         f"flocking_sim.py --save-metrics has {', '.join(REQUIRED)})")
+    if len(series["t_s"]) == 0:
+        raise ValueError(f"{path}: no rows")
+    return series
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    from experiments import sweep_lib
+
     try:
+        sweep_lib.check_path_options([("PATH.csv", args.csv), ("--out", args.out)])
+        out = args.out or str(Path(args.csv).with_suffix(".png"))
         check_png(out, "plot")
-        series = metrics.read_csv(args.csv)
+        series = read_series(args.csv)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -105,9 +126,12 @@ def main(argv=None) -> int:
     except OSError as exc:
         print(f"error: {args.csv}: cannot read: {exc.strerror or exc}", file=sys.stderr)
         return 2
-    if len(series["t_s"]) == 0:
-        print(f"error: {args.csv}: no rows", file=sys.stderr)
+    except csv.Error as exc:
+        print(f"error: {args.csv}: not a CSV file ({exc})", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
     radius = args.radius
     if radius is None:
         import config
@@ -121,6 +145,9 @@ def main(argv=None) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
     print(f"wrote {out}", file=sys.stderr)
     return 0
 

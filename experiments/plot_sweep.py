@@ -35,13 +35,17 @@ def main(argv=None) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
-    from experiments import sweep_analysis
+    from experiments import sweep_analysis, sweep_lib
 
     try:
+        sweep_lib.check_path_options([("DIR", args.folder), ("--out", args.out)])
         report = sweep_analysis.analyse(args.folder, png=args.out, title=args.title)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
     if not args.quiet:
         print(f"{args.folder}: {report['successes']} of {report['runs']} runs reached the "
               f"target")

@@ -64,10 +64,8 @@ def _populations(text: str) -> list[int]:
 
 
 def default_workers() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return max(1, os.cpu_count() or 1)
+    """One worker per CPU core this process may use."""
+    return sweep_lib.cpu_cores()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -91,7 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated-time cap per run; runs that hit it are failures with "
                         "censored times (default config MAX_TIME)")
     p.add_argument("--workers", type=int, default=None,
-                   help="parallel processes (default: one per CPU core; 1 = no pool)")
+                   help="parallel processes (default: one per CPU core; 1 = no pool; at "
+                        f"most {sweep_lib.WORKERS_PER_CORE} per core)")
     p.add_argument("--out", default="results/sweep", metavar="DIR",
                    help="output folder (default results/sweep); rerun to resume")
     p.add_argument("--dask", metavar="ADDRESS",
@@ -112,6 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def plan_from_args(args) -> sweep_lib.Plan:
+    sweep_lib.check_path_options([("--out", args.out), ("--scenario", args.scenario)])
     overrides = {}
     if args.strategy is not None:
         overrides["strategy"] = args.strategy
@@ -175,7 +175,12 @@ def main(argv=None) -> int:
             if not args.no_plots:
                 from experiments import sweep_analysis
 
-                analysis = sweep_analysis.analyse(args.out)
+                try:
+                    analysis = sweep_analysis.analyse(args.out)
+                except ConfigError as exc:
+                    raise ConfigError(f"{exc}; the runs are all in {args.out}/results.csv, "
+                                      f"redraw with experiments/plot_sweep.py "
+                                      f"{args.out}") from None
             if not args.quiet:
                 _report(outcome, analysis, args.out)
             return 0
@@ -185,8 +190,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
-    except Exception as exc:  # a run crashed: a bug, not bad input; keep what finished
-        print(f"error: a sweep task failed ({type(exc).__name__}: {exc}); the finished runs "
+    except sweep_lib.TaskFailed as exc:  # a run crashed: a bug, not bad input
+        print(f"error: a sweep task failed ({exc}); the finished runs are kept in "
+              f"{args.out}/results.csv; rerun the same command to resume", file=sys.stderr)
+        return 1
+    except Exception as exc:  # a bug outside the runs
+        print(f"error: the sweep failed ({type(exc).__name__}: {exc}); the finished runs "
               f"are kept in {args.out}/results.csv; rerun the same command to resume",
               file=sys.stderr)
         return 1

@@ -1,4 +1,4 @@
-"""Write docs/reproduction/: the paper's claims beside a finished sweep's results.
+"""A reproduction report: the paper's claims beside a finished sweep's results.
 
     python experiments/population_sweep.py --out results/paper
     for s in waypoints potential_field dijkstra astar; do
@@ -6,15 +6,17 @@
     done
     python experiments/reproduction_report.py results/paper \\
         --strategies results/waypoints results/potential_field results/dijkstra results/astar \\
-        --notes docs/reproduction/notes.md
+        --notes docs/reproduction/notes.md --docs
 
 Copies summary.csv, boxplot.png and fit.json of the main sweep into the output
 folder and writes REPORT.md from them and results.csv (nothing is re-simulated).
+The output folder is ``reproduction/`` in the current folder, or ``--out DIR``;
+``--docs`` writes the repository's committed report, ``docs/reproduction/``.
+Every input is read and checked before anything is written.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -29,14 +31,73 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+import config as config_module  # noqa: E402
+from config import ConfigError  # noqa: E402
+from experiments import sweep_analysis, sweep_lib  # noqa: E402
+from experiments.sweep_lib import SweepError  # noqa: E402
 
-def read_csv(path: Path) -> list[dict]:
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+DEFAULT_OUT = "reproduction"            # in the current folder
+DOCS_OUT = ROOT / "docs" / "reproduction"
+COPIED = ("summary.csv", "boxplot.png", "fit.json")
+SUMMARY_COLUMNS = ("population", "runs", "successes", "median_s", "q1_s", "q3_s", "outliers",
+                   "max_s", "mean_order")
+CONFIG_KEYS = ("strategy", "max_time", "completion", "target_tolerance", "radius")
+
+
+def read_csv(path: Path, columns=()) -> list[dict]:
+    """Rows of a CSV file as dicts of text; SweepError naming the file if it cannot be
+    read or lacks one of ``columns``."""
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            rows = list(reader)
+            header = reader.fieldnames or []
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise SweepError(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") \
+            from None
+    missing = [c for c in columns if c not in header]
+    if missing:
+        raise SweepError(f"{path}: missing column {', '.join(missing)}")
+    return rows
+
+
+def read_json(path: Path):
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SweepError(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") \
+            from None
+    except ValueError as exc:
+        raise SweepError(f"{path}: not valid JSON ({exc})") from None
 
 
 def num(text: str) -> float:
     return float(text) if text not in ("", None) else math.nan
+
+
+def summary_rows(folder: Path, columns=SUMMARY_COLUMNS) -> list[dict]:
+    """summary.csv of a sweep folder, its numbers checked; SweepError if malformed."""
+    path = folder / "summary.csv"
+    rows = read_csv(path, columns)
+    if not rows:
+        raise SweepError(f"{path}: no populations")
+    for line_no, row in enumerate(rows, start=2):
+        for name in columns:
+            try:
+                (int if name in ("population", "runs", "successes", "outliers") else num)(
+                    row[name])
+            except (TypeError, ValueError):
+                raise SweepError(f"{path}:{line_no}: {name}: not a number: "
+                                 f"{row[name]!r}") from None
+    return rows
+
+
+def sweep_strategy(folder: Path) -> str:
+    meta = read_json(folder / "meta.json")
+    try:
+        return str(meta["config"]["strategy"])
+    except (KeyError, TypeError):
+        raise SweepError(f"{folder / 'meta.json'}: no config.strategy") from None
 
 
 def cpu_model() -> str:
@@ -67,10 +128,11 @@ def strategy_rows(folders) -> tuple[list[int], dict]:
     table, populations = {}, set()
     for folder in folders:
         folder = Path(folder)
-        meta = json.loads((folder / "meta.json").read_text())
-        name = meta["config"]["strategy"]
+        if not folder.is_dir():
+            raise SweepError(f"--strategies {folder}: no such sweep folder")
+        name = sweep_strategy(folder)
         cells = {}
-        for row in read_csv(folder / "summary.csv"):
+        for row in summary_rows(folder, ("population", "median_s", "successes", "runs")):
             n = int(row["population"])
             populations.add(n)
             cells[n] = (num(row["median_s"]), int(row["successes"]), int(row["runs"]))
@@ -78,36 +140,113 @@ def strategy_rows(folders) -> tuple[list[int], dict]:
     return sorted(populations), table
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("sweep", help="folder of the paper's full sweep")
-    p.add_argument("--strategies", nargs="*", default=[],
+def build_parser():
+    p = config_module.ArgumentParser(prog="reproduction_report.py",
+                                     description=__doc__.splitlines()[0])
+    p.add_argument("sweep", metavar="DIR", help="folder of the paper's full sweep")
+    p.add_argument("--strategies", nargs="*", default=[], metavar="DIR",
                    help="folders of sweeps with the other strategies")
-    p.add_argument("--out", default=str(ROOT / "docs" / "reproduction"))
-    p.add_argument("--notes", help="a Markdown file appended under 'Notes'")
-    args = p.parse_args(argv)
-    sweep, out = Path(args.sweep), Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    for name in ("summary.csv", "boxplot.png", "fit.json"):
-        shutil.copyfile(sweep / name, out / name)
+    p.add_argument("--out", metavar="DIR",
+                   help=f"output folder (default {DEFAULT_OUT}/ in the current folder)")
+    p.add_argument("--docs", action="store_true",
+                   help=f"write the repository's report, {DOCS_OUT.relative_to(ROOT)}/")
+    p.add_argument("--notes", metavar="FILE.md", help="a Markdown file appended under 'Notes'")
+    return p
 
-    meta = json.loads((sweep / "meta.json").read_text())
-    fit = json.loads((sweep / "fit.json").read_text())["series"][0]
-    results = read_csv(sweep / "results.csv")
-    summary = read_csv(sweep / "summary.csv")
+
+def main(argv=None) -> int:
+    """The command line; returns the exit code (2 with one ``error:`` line on bad input)."""
+    args = build_parser().parse_args(argv)
+    try:
+        sweep_lib.check_path_options([("DIR", args.sweep), ("--out", args.out),
+                                      ("--notes", args.notes)]
+                                     + [("--strategies", d) for d in args.strategies])
+        if args.docs and args.out:
+            raise ConfigError(f"--docs: writes {DOCS_OUT.relative_to(ROOT)}/; give --out "
+                              f"without it")
+        out = DOCS_OUT if args.docs else Path(args.out or DEFAULT_OUT)
+        if out.exists() and not out.is_dir():
+            raise ConfigError(f"--out {out}: exists and is not a folder")
+        text = report(Path(args.sweep), args.strategies, args.notes)
+        write(Path(args.sweep), out, text)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+    print(f"wrote {out / 'REPORT.md'}")
+    return 0
+
+
+def write(sweep: Path, out: Path, text: str) -> None:
+    """Copy the sweep's summary, plot and fit into ``out`` and write REPORT.md there,
+    each through a temporary file."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot create folder: {exc.strerror or exc}") \
+            from None
+    for name in COPIED:
+        config_module.atomic_write(out / name,
+                                   lambda tmp, src=sweep / name: shutil.copyfile(src, tmp),
+                                   "copy", SweepError)
+    config_module.atomic_write(out / "REPORT.md",
+                               lambda tmp: Path(tmp).write_text(text, encoding="utf-8"),
+                               "report", SweepError)
+
+
+def report(sweep: Path, strategies, notes) -> str:
+    """REPORT.md's text from the sweep folder (and the strategy folders, the notes)."""
+    meta, _, results = sweep_analysis.load(sweep)
+    if not results:
+        raise SweepError(f"{sweep / 'results.csv'}: no finished runs")
+    for name in COPIED:
+        if not (sweep / name).is_file():
+            raise SweepError(f"{sweep / name}: missing; draw it with "
+                             f"experiments/plot_sweep.py {sweep}")
+    cfg = meta.get("config", {})
+    lacking = [k for k in CONFIG_KEYS if k not in cfg] + (
+        [] if "master_seed" in meta else ["master_seed"])
+    if lacking:
+        raise SweepError(f"{sweep / 'meta.json'}: missing {', '.join(lacking)}")
+    fit = read_json(sweep / "fit.json")
+    series = fit.get("series") if isinstance(fit, dict) else None
+    fit = series[0] if isinstance(series, list) and series else None
+    try:
+        if not fit["chosen"] or not {"formula", "r2", "n_points"} <= set(fit):
+            raise KeyError("chosen")
+        candidates = sorted(fit["candidates"].items(), key=lambda kv: kv[1]["delta_aic"])
+    except (KeyError, TypeError, AttributeError):
+        raise SweepError(f"{sweep / 'fit.json'}: no fitted law (a sweep of at least two "
+                         f"populations fits one)") from None
+    summary = summary_rows(sweep)
+    notes_text = None
+    if notes:
+        try:
+            notes_text = Path(notes).read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise SweepError(f"--notes {notes}: cannot read: "
+                             f"{getattr(exc, 'strerror', None) or exc}") from None
     runs = len(results)
-    successes = sum(r["success"] in ("1", "True", "true") for r in results)
+    successes = sum(bool(r["success"]) for r in results)
     violations = sum(int(r["violations"]) for r in results)
-    min_sep = min(num(r["min_separation_m"]) for r in results)
-    min_clear = min(num(r["min_clearance_m"]) for r in results)
+    min_sep = min(r["min_separation_m"] for r in results)
+    min_clear = min(r["min_clearance_m"] for r in results)
     max_frag = max(int(r["max_fragments"]) for r in results)
     outliers = sum(int(row["outliers"]) for row in summary)
-    cfg = meta["config"]
-    sessions = meta.get("sessions", [])
+    sessions = [s for s in meta.get("sessions", []) if isinstance(s, dict)]
     wall = wall_time(meta)
-    commit = sessions[-1].get("git_commit", "?") if sessions else "?"
-    command = " ".join(sessions[0]["command"]) if sessions else "?"
+    commit = (sessions[-1].get("git_commit") or "?") if sessions else "?"
+    command = " ".join(sessions[0].get("command") or ["?"]) if sessions else "?"
     executor = sessions[-1].get("executor", "?") if sessions else "?"
+    versions = meta.get("versions") if isinstance(meta.get("versions"), dict) else {}
+    medians = {int(row["population"]): num(row["median_s"]) for row in summary}
+    absent = sorted({int(r["population"]) for r in results} - set(medians))
+    if absent:
+        raise SweepError(f"{sweep / 'summary.csv'}: no row for population "
+                         f"{', '.join(map(str, absent))}; redraw it with "
+                         f"experiments/plot_sweep.py {sweep}")
 
     lines = []
     add = lines.append
@@ -128,12 +267,11 @@ def main(argv=None) -> int:
     add("|---|---|")
     add(f"| 100 % success over 1100 runs | {successes} of {runs} runs reached the target "
         f"({100.0 * successes / runs:.1f} %) |")
-    medians = {int(row["population"]): num(row["median_s"]) for row in summary}
-    ratios = [num(r["time_to_target_s"]) / medians[int(r["population"])] for r in results]
+    ratios = [r["time_to_target_s"] / medians[int(r["population"])] for r in results]
     worst = max(range(len(results)), key=lambda i: ratios[i])
     add(f"| some runs are long outliers | {outliers} outliers beyond the Tukey whiskers in "
         f"all; the longest relative to its population's median took "
-        f"{num(results[worst]['time_to_target_s']):.1f} s at {results[worst]['population']} "
+        f"{results[worst]['time_to_target_s']:.1f} s at {results[worst]['population']} "
         f"robots, {100 * (ratios[worst] - 1):.0f} % above the median (see the box plot) |")
     add(f"| time depends on population and \"can be represented by a mathematical function\" "
         f"| {fit['chosen']} law chosen by AIC: `{fit['formula']}` s, R^2 = {fit['r2']:.3f} "
@@ -144,14 +282,14 @@ def main(argv=None) -> int:
     add(f"| the swarm moves as one flock | largest number of fragments of the 3.5 m sensing "
         f"graph in any sampled second of any run: {max_frag} |")
     add(f"| (not in the paper) wall time | {wall / 60:.1f} min on {os.cpu_count()} cores "
-        f"({cpu_model()}), Python {meta['versions'].get('python')}, numpy "
-        f"{meta['versions'].get('numpy')} |")
+        f"({cpu_model()}), Python {versions.get('python')}, numpy "
+        f"{versions.get('numpy')} |")
     add("")
     add("Other candidate laws (smaller delta AIC is better):")
     add("")
     add("| law | formula | R^2 | delta AIC |")
     add("|---|---|---|---|")
-    for name, c in sorted(fit["candidates"].items(), key=lambda kv: kv[1]["delta_aic"]):
+    for name, c in candidates:
         add(f"| {name} | `{c['formula']}` | {c['r2']:.3f} | {c['delta_aic']:.1f} |")
     add("")
     add("## Time to target per population (s)")
@@ -166,8 +304,8 @@ def main(argv=None) -> int:
     add("![Box plot of the time to the target against population, with the fitted law]"
         "(boxplot.png)")
     add("")
-    if args.strategies:
-        populations, table = strategy_rows([sweep] + list(args.strategies))
+    if strategies:
+        populations, table = strategy_rows([sweep] + list(strategies))
         runs_each = {name: max(r for _, _, r in cells.values()) for name, cells in table.items()}
         add("## Median time to target by strategy (s)")
         add("")
@@ -191,14 +329,12 @@ def main(argv=None) -> int:
                 cells.append(text)
             add(f"| {n} | " + " | ".join(cells) + " |")
         add("")
-    if args.notes:
+    if notes_text is not None:
         add("## Notes")
         add("")
-        add(Path(args.notes).read_text().strip())
+        add(notes_text.strip())
         add("")
-    (out / "REPORT.md").write_text("\n".join(lines))
-    print(f"wrote {out / 'REPORT.md'}")
-    return 0
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ if str(ROOT) not in sys.path:
 
 from config import atomic_write, check_png  # noqa: E402
 from experiments.sweep_lib import (  # noqa: E402
-    ResultsFolder, SweepError, _atomic_write_text, _sort_key, read_results,
+    ResultsFolder, SweepError, _atomic_write_text, _sort_key, check_path_options, read_results,
 )
 
 WHISKER = 1.5
@@ -86,7 +86,9 @@ class Cell:
 
 
 def load(folder) -> tuple[dict, list[str], list[dict]]:
-    """(meta, vary names, typed rows) of a sweep folder."""
+    """(meta, vary names, typed rows) of a sweep folder; SweepError naming the file
+    if one is missing or malformed."""
+    check_path_options([("DIR", folder)])
     folder = Path(folder)
     meta_path = folder / ResultsFolder.META
     results_path = folder / ResultsFolder.RESULTS
@@ -95,11 +97,22 @@ def load(folder) -> tuple[dict, list[str], list[dict]]:
     if not meta_path.exists() or not results_path.exists():
         raise SweepError(f"{folder}: not a sweep folder (needs meta.json and results.csv)")
     try:
-        meta = json.loads(meta_path.read_text())
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
     except ValueError as exc:
         raise SweepError(f"{meta_path}: not valid JSON ({exc})") from None
-    vary_names = list(meta.get("settings", {}).get("vary", []))
-    _, rows = read_results(results_path)
+    except OSError as exc:
+        raise SweepError(f"{meta_path}: cannot read: {exc.strerror or exc}") from None
+    settings = meta.get("settings", {}) if isinstance(meta, dict) else None
+    vary_names = settings.get("vary", []) if isinstance(settings, dict) else None
+    if (not isinstance(vary_names, list) or not all(isinstance(v, str) for v in vary_names)
+            or not isinstance(meta.get("config", {}), dict)):
+        raise SweepError(f"{meta_path}: not a sweep's meta.json (expected an object with "
+                         f"settings.vary, a list of names, and config, an object)")
+    header, rows = read_results(results_path)
+    missing = [name for name in vary_names if name not in header]
+    if missing and rows:
+        raise SweepError(f"{results_path}: missing column {', '.join(missing)} (varied in "
+                         f"{meta_path.name})")
     return meta, vary_names, rows
 
 
@@ -401,6 +414,8 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
     meta = meta or {}
     cfg = meta.get("config", {})
     cap = cfg.get("max_time")
+    if isinstance(cap, bool) or not isinstance(cap, (int, float)):
+        cap = None      # a hand-edited meta.json: leave the cap out of the labels
     x_name, series_names = layout(rows, vary_names)
     x_texts = sorted({str(r[x_name]) for r in rows}, key=lambda t: _sort_key((t,)))
     numeric = _is_numeric(x_texts)
@@ -566,11 +581,18 @@ def analyse(folder, png=None, title=None) -> dict:
             lines.append(f"{prefix}: none ({entry.get('reason', '')})")
     return {
         "runs": len(rows), "successes": sum(1 for r in rows if r["success"]),
-        "max_time": meta.get("config", {}).get("max_time", math.nan),
+        "max_time": _number(meta.get("config", {}).get("max_time")),
         "fit_lines": lines,
         "files": [str(folder / n) for n in ("results.csv", "summary.csv", "fit.json",
                                              "meta.json")] + [str(png)],
     }
+
+
+def _number(value) -> float:
+    """``value`` if it is a number, else NaN."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return math.nan
+    return float(value)
 
 
 def _json_safe(value):

@@ -22,7 +22,18 @@ The results folder
 fsynced) as it arrives; ``meta.json`` holds the settings fingerprint, the full
 config and the history of sessions. Rerunning the same command skips finished
 runs; a folder made with different settings is refused. When every planned
-run is done, ``results.csv`` is rewritten (atomically) in key order.
+run is done, ``results.csv`` is rewritten (atomically) in key order. While a
+sweep writes, it holds an ``flock`` on ``.sweep.lock`` in the folder (removed
+when it ends), so a second sweep into the same folder is refused. A file that
+cannot be written (a full disk) ends the sweep with an :class:`OutputError`
+naming it; the rows already in ``results.csv`` stay whole and the same command
+resumes.
+
+Memory
+------
+:meth:`Plan.check_memory` refuses, before anything starts, a sweep whose
+bookkeeping (about :data:`BOOKKEEPING_BYTES_PER_RUN` per planned run) or whose
+tasks (``resources.run_bytes`` per worker) cannot fit the machine.
 
 Executors: in-process (``workers == 1``), a process pool (``spawn`` start,
 one BLAS thread per worker, restarted if a worker dies), or a Dask
@@ -33,6 +44,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import ctypes
 import io
 import itertools
 import json
@@ -57,6 +69,7 @@ if str(ROOT) not in sys.path:  # the simulator's modules live at the repository 
 import config as config_module  # noqa: E402
 import flocking_sim  # noqa: E402
 import metrics  # noqa: E402
+import resources  # noqa: E402
 from config import Config, ConfigError  # noqa: E402
 
 FORMAT = "flocking-sweep-1"
@@ -65,6 +78,10 @@ PAPER_RUNS = 100
 DEFAULT_GROUP_SIZE = 0      # runs per task (0 = auto_group_size); batched, written per group
 METRICS_EVERY = 100         # record flocking metrics every 100 steps (1 s at dt 0.01): one
                             # sample costs ~0.2 ms, more than a batched step of a small flock
+BOOKKEEPING_BYTES_PER_RUN = 2048    # [bytes] per planned run in the sweep's own process: its
+                                    # key, the done set, its task entry and seed, and its typed
+                                    # row when the folder is analysed (~1 KiB), with a margin
+WORKERS_PER_CORE = 4        # --workers above this many per CPU core is refused
 
 
 def auto_group_size(population: int) -> int:
@@ -117,6 +134,39 @@ ONE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
 
 class SweepError(ConfigError):
     """A sweep cannot start or go on as asked; the message says why (CLI: exit 2)."""
+
+
+class OutputError(SweepError):
+    """A file of the results folder could not be written (a full disk, a read-only
+    folder); the message names the file and the OS error."""
+
+
+class TaskFailed(Exception):
+    """A task raised: a bug in a run, not bad input. ``task`` is the :class:`Task`,
+    ``__cause__`` the exception it raised."""
+
+    def __init__(self, task: "Task", exc: BaseException):
+        runs = task.runs
+        span = f"run {runs[0]}" if len(runs) == 1 else f"runs {runs[0]}-{runs[-1]}"
+        super().__init__(f"population {task.population}, {span}: "
+                         f"{type(exc).__name__}: {exc}")
+        self.task = task
+
+
+def cpu_cores() -> int:
+    """CPU cores this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def check_path_options(options) -> None:
+    """Raise SweepError for an empty path among ``options``, (name, value) pairs
+    (None: not given). An empty path is refused, not read as the current folder."""
+    for name, value in options:
+        if value is not None and not str(value).strip():
+            raise SweepError(f"{name}: the path is empty")
 
 
 # --------------------------------------------------------------------------------------
@@ -309,6 +359,55 @@ class Plan:
         blob = json.dumps(self.settings(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(blob.encode()).hexdigest()
 
+    def task_runs(self, population: int) -> int:
+        """Most runs in one task of ``population`` (what a worker steps as one batch)."""
+        return min(self.runs, self.group_size or auto_group_size(population))
+
+    def check_memory(self, workers: int = 1, available: int | None = None) -> None:
+        """Refuse, before anything starts, a sweep that cannot fit in memory.
+
+        Parameters
+        ----------
+        workers : int, tasks stepped at once on this machine (0: on other machines,
+            a remote Dask cluster, so only the bookkeeping is checked)
+        available : bytes, default ``resources.available_memory()``
+
+        This process holds ``BOOKKEEPING_BYTES_PER_RUN`` per planned run; each
+        worker steps one task, ``resources.run_bytes(population, sparse, runs in
+        the task)``. Raises SweepError naming the option and what would fit (a ConfigError).
+        """
+        have = resources.available_memory() if available is None else available
+        cells = math.prod(len(values) for _, values in self.vary) * len(self.populations)
+        planned = cells * self.runs
+        book = resources.BASE_BYTES + BOOKKEEPING_BYTES_PER_RUN * planned
+        runs_fit = max(0, (have - resources.BASE_BYTES) // (BOOKKEEPING_BYTES_PER_RUN * cells))
+        resources.check_fits(book, f"--runs {self.runs} ({planned} runs in all)",
+                             f"about {runs_fit} runs per population fit", have)
+        if workers < 1:
+            return
+        for group in self.groups():
+            cfg = self.group_config(group)
+            for n in self.populations:
+                cell = cfg.replace(robots=n)
+                sparse = flocking_sim.uses_sparse(cell)
+                batch = (self.task_runs(n) if self.group_size != 1 and batch_engine(cell)
+                         else 1)
+                task = resources.run_bytes(n, sparse, batch)
+                if book + workers * task <= have:
+                    continue
+                if workers > 1 and book + task <= have:
+                    hint = f"at most {(have - book) // task} --workers fit"
+                else:
+                    fits = n
+                    while fits > 1 and book + workers * resources.run_bytes(
+                            fits, sparse, batch) > have:
+                        fits //= 2
+                    hint = f"about {fits} robots fit"
+                per = f"{batch} runs per task" + (f" x {workers} workers" if workers > 1
+                                                  else "")
+                resources.check_fits(book + workers * task, f"--populations {n} ({per})",
+                                     hint, have)
+
     def preflight(self) -> None:
         """Build every cell's world and place its first run's robots: fail fast, exit 2."""
         for group in self.groups():
@@ -477,8 +576,31 @@ def _inject_fault(task: Task) -> None:
     raise RuntimeError(f"injected fault in the task of population {population}, run {run}")
 
 
+_PARENT_PID = None      # the sweep's process, in a pool worker (set by exit_with_parent)
+PR_SET_PDEATHSIG = 1    # prctl option: the signal this process gets when its parent dies
+
+
+def exit_with_parent(parent_pid: int) -> None:
+    """Make this worker process end when the sweep's process ``parent_pid`` dies.
+
+    On Linux the kernel sends SIGKILL at the parent's death (``prctl
+    PR_SET_PDEATHSIG``); elsewhere :func:`run_task` checks the parent between
+    tasks. A worker holds nothing to clean up: its results go to the parent.
+    """
+    global _PARENT_PID
+    _PARENT_PID = parent_pid
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL),
+                                                    0, 0, 0)
+    if os.getppid() != parent_pid:      # the parent died before the signal was set
+        os._exit(1)
+
+
 def run_task(task: Task) -> list[dict]:
     """Execute one task in any process: its rows, with the group's vary columns."""
+    if _PARENT_PID is not None and os.getppid() != _PARENT_PID:
+        os._exit(1)                     # orphaned: nobody will read the rows
     _inject_fault(task)
     _limit_blas_threads()
     rows = run_group(task.cfg, task.population, task.runs, task.seeds)
@@ -513,29 +635,44 @@ def parse_cell(name: str, text: str):
 def read_results(path, expect_columns=None) -> tuple[list[str], list[dict]]:
     """Read results.csv: (header, rows with typed values). Raises SweepError if malformed."""
     path = Path(path)
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        try:
-            header = next(reader)
-        except StopIteration:
-            return list(expect_columns or ()), []
-        missing = [c for c in KEY_COLUMNS + RESULT_COLUMNS if c not in header]
-        if missing:
-            raise SweepError(f"{path}: not a sweep results file (missing column "
-                             f"{', '.join(missing)})")
-        if expect_columns is not None and tuple(header) != tuple(expect_columns):
-            raise SweepError(f"{path}: columns differ from this sweep's ({', '.join(header)})")
-        rows = []
-        for line_no, record in enumerate(reader, start=2):
-            if not record:
-                continue
-            if len(record) != len(header):
-                raise SweepError(f"{path}:{line_no}: expected {len(header)} values, got "
-                                 f"{len(record)}")
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            return _read_results(path, csv.reader(fh), expect_columns)
+    except UnicodeDecodeError:
+        raise SweepError(f"{path}: not a text file") from None
+    except csv.Error as exc:
+        raise SweepError(f"{path}: not a CSV file ({exc})") from None
+    except OSError as exc:
+        raise SweepError(f"{path}: cannot read: {exc.strerror or exc}") from None
+
+
+def _read_results(path, reader, expect_columns) -> tuple[list[str], list[dict]]:
+    try:
+        header = next(reader)
+    except StopIteration:
+        return list(expect_columns or ()), []
+    missing = [c for c in KEY_COLUMNS + RESULT_COLUMNS if c not in header]
+    if missing:
+        raise SweepError(f"{path}: not a sweep results file (missing column "
+                         f"{', '.join(missing)})")
+    if expect_columns is not None and tuple(header) != tuple(expect_columns):
+        raise SweepError(f"{path}: columns differ from this sweep's ({', '.join(header)})")
+    rows = []
+    for line_no, record in enumerate(reader, start=2):
+        if not record:
+            continue
+        if len(record) != len(header):
+            raise SweepError(f"{path}:{line_no}: expected {len(header)} values, got "
+                             f"{len(record)}")
+        row = {}
+        for name, text in zip(header, record):
             try:
-                rows.append({name: parse_cell(name, text) for name, text in zip(header, record)})
-            except ValueError as exc:
-                raise SweepError(f"{path}:{line_no}: {exc}") from None
+                row[name] = parse_cell(name, text)
+            except ValueError:
+                raise SweepError(f"{path}:{line_no}: {name}: not a number: {text!r}") from None
+        if not math.isfinite(row["time_to_target_s"]):  # a sweep always writes a time
+            raise SweepError(f"{path}:{line_no}: time_to_target_s: not a finite number")
+        rows.append(row)
     return header, rows
 
 
@@ -589,15 +726,20 @@ def package_versions(extra=()) -> dict:
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename: ``path`` is
+    either its old or its new content. Raises OutputError naming ``path``."""
+    path = Path(path)
     tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
     try:
-        with open(tmp, "w", newline="") as fh:
+        with open(tmp, "w", newline="", encoding="utf-8") as fh:
             fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
     finally:
-        if tmp.exists():
+        with contextlib.suppress(OSError):
             tmp.unlink()
 
 
@@ -628,7 +770,10 @@ class ResultsFolder:
     """The output folder of one sweep: results.csv, meta.json, a lock.
 
     Use as ``folder.open(...)``, then ``folder.append(rows)`` per finished task,
-    then ``folder.close(status)``.
+    then ``folder.close(status)``. A session's status in meta.json is
+    ``running``, then ``complete``, ``partial``, ``interrupted`` or ``failed``; a
+    session found ``running`` by the next open (it was killed, or could not
+    record its end) becomes ``unfinished``.
     """
 
     RESULTS = "results.csv"
@@ -642,7 +787,7 @@ class ResultsFolder:
         self.meta_path = self.path / self.META
         self.meta: dict = {}
         self.done: set = set()
-        self._fh = None
+        self._fd = None     # results.csv, opened for appending
         self._lock = None
         self._session: dict = {}
 
@@ -663,18 +808,25 @@ class ResultsFolder:
         except OSError as exc:
             raise SweepError(f"--out {self.path}: cannot create folder: "
                              f"{exc.strerror or exc}") from None
-        self._acquire_lock()
         try:
-            self._check_meta()
-            self.done = self._recover_results()
-            self._start_session(command, executor, extra_versions)
-            new_file = not self.results_path.exists() or self.results_path.stat().st_size == 0
-            self._fh = open(self.results_path, "a", newline="")
-            if new_file:
-                self._write_line(self.plan.columns)
-        except BaseException:
-            self._release_lock()
-            raise
+            self._acquire_lock()
+            try:
+                self._check_meta()
+                self.done = self._recover_results()
+                self._start_session(command, executor, extra_versions)
+                new_file = (not self.results_path.exists()
+                            or self.results_path.stat().st_size == 0)
+                self._fd = os.open(self.results_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT,
+                                   0o644)
+                if new_file:
+                    self._write_line(self.plan.columns)
+            except BaseException:
+                self._close_results()
+                self._release_lock()
+                raise
+        except OSError as exc:
+            raise OutputError(f"{exc.filename or self.path}: cannot write: "
+                              f"{exc.strerror or exc}") from None
         return set(self.done)
 
     def _acquire_lock(self) -> None:
@@ -682,31 +834,54 @@ class ResultsFolder:
             import fcntl
         except ImportError:  # pragma: no cover - no advisory locks on this platform
             return
-        fh = open(self.path / self.LOCK, "a+")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        path = self.path / self.LOCK
+        while True:
+            fh = open(path, "a+")
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                fh.close()
+                raise SweepError(f"--out {self.path}: another sweep is writing to this "
+                                 f"folder right now") from None
+            # A sweep that ended between our open and flock has removed the file we
+            # locked; only the lock on the file under the name counts.
+            try:
+                if os.path.samestat(os.fstat(fh.fileno()), os.stat(path)):
+                    break
+            except FileNotFoundError:
+                pass
             fh.close()
-            raise SweepError(f"--out {self.path}: another sweep is writing to this folder "
-                             f"right now") from None
-        fh.seek(0)
-        fh.truncate()
-        fh.write(f"{os.getpid()}\n")
-        fh.flush()
+        with contextlib.suppress(OSError):      # the pid is for people, not for the lock
+            fh.seek(0)
+            fh.truncate()
+            fh.write(f"{os.getpid()}\n")
+            fh.flush()
         self._lock = fh
 
     def _release_lock(self) -> None:
         if self._lock is not None:
+            # Removed while still locked, so no other sweep can hold a lock on it.
+            with contextlib.suppress(OSError):
+                os.unlink(self.path / self.LOCK)
             self._lock.close()  # closing the file releases the flock
             self._lock = None
+
+    def _close_results(self) -> None:
+        if self._fd is not None:
+            with contextlib.suppress(OSError):  # every line was fsynced as written
+                os.close(self._fd)
+            self._fd = None
 
     def _check_meta(self) -> None:
         fingerprint = self.plan.fingerprint()
         if self.meta_path.exists():
             try:
-                meta = json.loads(self.meta_path.read_text())
+                meta = json.loads(self.meta_path.read_text(encoding="utf-8"))
             except (OSError, ValueError) as exc:
                 raise SweepError(f"{self.meta_path}: unreadable ({exc}); not resuming") from None
+            if not isinstance(meta, dict):
+                raise SweepError(f"{self.meta_path}: not a {FORMAT} folder (not a JSON "
+                                 f"object)")
             if meta.get("format") != FORMAT:
                 raise SweepError(f"{self.meta_path}: not a {FORMAT} folder "
                                  f"(format {meta.get('format')!r})")
@@ -756,6 +931,11 @@ class ResultsFolder:
         }
         meta["git"] = git_commit()
         meta["versions"] = package_versions(extra_versions)
+        for session in meta["sessions"]:
+            # This process holds the lock, so a session still "running" ended without
+            # recording it (killed, or its last write failed).
+            if session.get("status") == "running":
+                session["status"] = "unfinished"
         self._session = {
             "started": _now(), "finished": None, "status": "running",
             "command": list(command) if command is not None else None,
@@ -776,11 +956,22 @@ class ResultsFolder:
 
     # -- writing ---------------------------------------------------------------------
     def _write_line(self, cells) -> None:
+        """Append one CSV line and fsync it. If the write fails (a full disk), the
+        part of the line that reached the file is cut off again, so the file keeps
+        whole lines only, and OutputError names the file."""
         buf = io.StringIO()
         csv.writer(buf, lineterminator="\n").writerow(cells)
-        self._fh.write(buf.getvalue())  # one write per line: a crash tears at most one
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+        data = memoryview(buf.getvalue().encode("utf-8"))
+        start = os.fstat(self._fd).st_size
+        try:
+            while data:     # one write per line (a crash tears at most one) unless short
+                data = data[os.write(self._fd, data):]
+            os.fsync(self._fd)
+        except OSError as exc:
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._fd, start)
+            raise OutputError(f"{self.results_path}: cannot write: "
+                              f"{exc.strerror or exc}") from None
 
     def append(self, rows) -> int:
         """Append finished rows (skipping keys already present); returns how many."""
@@ -804,20 +995,40 @@ class ResultsFolder:
         return set(self.plan.keys()) <= self.done
 
     def close(self, status: str) -> None:
-        """Close results.csv, sort it if the plan is complete, record the session's end."""
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = None
+        """Close results.csv, sort it if the plan is complete, record the session's
+        end in meta.json, remove the lock.
+
+        Raises OutputError if results.csv cannot be sorted or meta.json written
+        (a full disk). results.csv then still holds every finished row, unsorted,
+        and meta.json records the session as ``failed`` or, if it could not be
+        written either, still ``running`` (the next open makes it ``unfinished``):
+        the same command resumes.
+        """
+        self._close_results()
+        errors = []
         try:
             if status == "complete":
-                self._rewrite_sorted()
+                try:
+                    self._rewrite_sorted()
+                except OutputError as exc:
+                    errors.append(exc)
+                    status = "failed"
             self._session["finished"] = _now()
             self._session["status"] = status
+            if errors:
+                self._session["error"] = str(errors[0])
             self.meta["status"] = status
             self.meta["finished"] = self._session["finished"]
-            self._write_meta()
+            try:
+                self._write_meta()
+            except OutputError as exc:
+                errors.append(exc)
         finally:
             self._release_lock()
+        if len(errors) == 2:
+            raise OutputError(f"{errors[0]} (and {self.meta_path.name} not updated)")
+        if errors:
+            raise errors[0]
 
     def _rewrite_sorted(self) -> None:
         header, rows = read_results(self.results_path, expect_columns=self.plan.columns)
@@ -853,10 +1064,16 @@ def one_blas_thread_env():
 def serial_results(tasks):
     """Run the tasks in this process, in order."""
     for task in tasks:
-        yield task, run_task(task)
+        try:
+            rows = run_task(task)
+        except Exception as exc:
+            raise TaskFailed(task, exc) from exc
+        yield task, rows
 
 
-def _init_pool_worker() -> None:
+def _init_pool_worker(parent_pid: int | None = None) -> None:
+    """Set up a pool worker; it ends with ``parent_pid`` (default: its parent now)."""
+    exit_with_parent(os.getppid() if parent_pid is None else parent_pid)
     # Ctrl-C reaches the whole process group; only the parent handles it.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _limit_blas_threads()
@@ -893,18 +1110,21 @@ def pool_results(tasks, workers: int, retries: int = 2):
         while pending:
             executor = ProcessPoolExecutor(max_workers=min(workers, len(pending)),
                                            mp_context=context,
-                                           initializer=_init_pool_worker)
+                                           initializer=_init_pool_worker,
+                                           initargs=(os.getpid(),))
             kill = True
             try:
                 futures = {executor.submit(run_task, t): t for t in pending.values()}
                 broken = None
                 for fut in as_completed(futures):
+                    task = futures[fut]
                     try:
                         rows = fut.result()
                     except BrokenProcessPool as exc:
                         broken = exc
                         break
-                    task = futures[fut]
+                    except Exception as exc:
+                        raise TaskFailed(task, exc) from exc
                     del pending[id(task)]
                     yield task, rows
                 if broken is not None:
@@ -992,7 +1212,11 @@ class DaskCluster:
                 futures[self.client.submit(run_task, task, key=key, retries=retries,
                                            pure=False)] = task
             for fut in as_completed(futures):
-                yield futures[fut], fut.result()
+                try:
+                    rows = fut.result()
+                except Exception as exc:
+                    raise TaskFailed(futures[fut], exc) from exc
+                yield futures[fut], rows
         finally:
             with contextlib.suppress(Exception):
                 self.client.cancel(list(futures))
@@ -1050,11 +1274,24 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
     -------
     Outcome; a Ctrl-C (KeyboardInterrupt) ends with status ``"interrupted"``
     after keeping every finished run.
+
+    Raises
+    ------
+    SweepError (a ConfigError) for a sweep that cannot start as asked; OutputError
+    when a file of the folder cannot be written, the message naming it and saying
+    that the finished runs are kept; TaskFailed when a task raised.
     """
+    check_path_options([("--out", out)])
     if workers < 1:
         raise SweepError(f"--workers: must be >= 1, got {workers}")
+    local = not dask or dask == "local"
+    cores = cpu_cores()
+    if local and workers > WORKERS_PER_CORE * cores:
+        raise SweepError(f"--workers {workers}: more than {WORKERS_PER_CORE} per CPU core "
+                         f"({cores} here); use at most {WORKERS_PER_CORE * cores}")
     if retries < 0:
         raise SweepError(f"--retries: must be >= 0, got {retries}")
+    plan.check_memory(workers if local else 0)
     if dask:
         require_dask()
     plan.preflight()
@@ -1078,7 +1315,7 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
     done_before = sum(key in folder.done for key in planned)
     tasks = plan.tasks(folder.done)
     t0 = time.perf_counter()
-    status = "failed"
+    status, failure = "failed", None
     bar = _progress(len(planned), done_before, quiet)
     successes = 0
     try:
@@ -1104,10 +1341,19 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
         status = "complete" if folder.complete() else "partial"
     except KeyboardInterrupt:
         status = "interrupted"
-    finally:
-        bar.close()
+    except BaseException as exc:
+        failure = exc
+    bar.close()
+    if cluster is not None:
+        cluster.close()
+    try:
         folder.close(status)
-        if cluster is not None:
-            cluster.close()
-    return Outcome(status, len(planned), done_before, folder.runs_finished, time.perf_counter() - t0,
-                   executor, len(folder.done))
+    except OutputError as exc:
+        failure = failure or exc    # the first failure is the one to report
+    if isinstance(failure, OutputError):
+        raise OutputError(f"{failure}; the {len(folder.done)} finished runs are kept in "
+                          f"{folder.results_path}, rerun the same command to resume") from None
+    if failure is not None:
+        raise failure
+    return Outcome(status, len(planned), done_before, folder.runs_finished,
+                   time.perf_counter() - t0, executor, len(folder.done))
