@@ -18,6 +18,7 @@ Run ``python flocking_sim.py --help`` for the command line.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -34,7 +35,7 @@ from scipy.spatial import cKDTree
 from behaviors import (Surroundings, flocking_velocity, neighbourhood, norms, pdist,
                        sparse_neighbourhood, surroundings)
 from config import Config, ConfigError, atomic_write, check_writable, sigterm_as_interrupt
-from navigation import make_strategy, print_strategy_help
+from navigation import make_strategy, print_strategy_help, strategy_names
 from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clearance
 
 TRAJECTORY_FORMAT = "flocking-sim-trajectory-1"
@@ -394,13 +395,18 @@ def step(state: State, cfg: Config, world: World, rng: np.random.Generator) -> S
 # --------------------------------------------------------------------------------------
 # Moving obstacles
 # --------------------------------------------------------------------------------------
+# A moving obstacle keeps this fraction of a robot radius between its boundary and
+# every robot's edge: it stops short of a robot instead of pushing it to contact.
+MOVING_OBSTACLE_MARGIN = 0.5
+
+
 def obstacle_fits(polygon: np.ndarray, index: int, polygons, pos: np.ndarray, cfg: Config,
                   target: np.ndarray) -> bool:
     """Whether obstacle ``index`` may stand at ``polygon`` (k, 2) given robots at ``pos``.
 
     It must lie inside the arena, stay disjoint from every other obstacle, leave
-    every robot at least a radius from its boundary (and none inside it), and
-    leave room for a robot at the target.
+    a gap of at least ``MOVING_OBSTACLE_MARGIN`` x radius between its boundary and
+    every robot's edge (and the same room round a robot standing at the target).
     """
     xmin, xmax, ymin, ymax = cfg.arena
     if (polygon[:, 0].min() < xmin or polygon[:, 0].max() > xmax
@@ -408,7 +414,7 @@ def obstacle_fits(polygon: np.ndarray, index: int, polygons, pos: np.ndarray, cf
         return False
     single = ObstacleSet.from_vertices([polygon])
     probe = np.vstack([pos, target[None, :]])
-    if single.clearance(probe).min() < cfg.radius * (1 + 1e-9):
+    if single.clearance(probe).min() < cfg.radius * (1 + MOVING_OBSTACLE_MARGIN):
         return False
     return not any(polygons_touch(polygon, other)
                    for j, other in enumerate(polygons) if j != index)
@@ -673,6 +679,12 @@ def run(cfg: Config, seed: int | None = None, record: bool = True, record_every:
 # --------------------------------------------------------------------------------------
 TRAJECTORY_KEYS = ("t", "positions", "velocities", "radius", "bounds", "obstacle_vertices",
                    "obstacle_sizes", "target", "seed", "success", "time_to_target")
+# Keys a trajectory may hold besides those; a replay reads them when present.
+TRAJECTORY_OPTIONAL_KEYS = ("route", "strategy", "sensing_range", "target_tolerance", "format",
+                            "obstacle_vertices_t")
+TRAJECTORY_MAX_COORD = 1e6      # [m] largest |coordinate| of an arena a replay draws
+TRAJECTORY_MAX_TIME = 1e9       # [s] latest recorded time
+TRAJECTORY_MAX_TEXT = 64        # [characters] of the strategy name
 
 
 def save_trajectory(path: str, trajectory: dict) -> None:
@@ -682,28 +694,34 @@ def save_trajectory(path: str, trajectory: dict) -> None:
     atomic_write(str(path), lambda tmp: np.savez_compressed(tmp, **trajectory), "trajectory")
 
 
-def load_trajectory(path: str) -> dict:
+def load_trajectory(path: str, available: int | None = None) -> dict:
     """Load and check a trajectory file written by :func:`save_trajectory`.
 
-    Plain arrays only (``allow_pickle=False``); a file that is not a zip archive,
-    misses a key, or holds arrays of the wrong kind, shape or values is a
-    ConfigError naming what is wrong.
+    Nothing in the file is trusted. Before any array is unpacked, the zip
+    directory's sizes must fit in memory (``available`` bytes, default what
+    ``resources.available_memory`` finds) and each ``.npy`` header's shape and
+    dtype must match its member's size; arrays are plain numbers
+    (``allow_pickle=False``). Then every key a replay reads is checked (dtype,
+    shape, finite values, sizes that agree between keys, coordinates within the
+    arena, a radius that fits in it, strictly increasing times). Anything wrong is
+    a ConfigError naming the file and the key.
+
+    Returns the arrays by key (keys of ``TRAJECTORY_KEYS`` and those of
+    ``TRAJECTORY_OPTIONAL_KEYS`` the file holds; other members are never read).
     """
     import zipfile
 
     if not os.path.exists(path):
         raise ConfigError(f"{path}: trajectory file not found")
+    if not os.path.isfile(path):
+        raise ConfigError(f"{path}: not a trajectory .npz file (not a regular file)")
     if not zipfile.is_zipfile(path):
         raise ConfigError(f"{path}: not a trajectory .npz file (not a zip archive)")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            traj = {k: data[k] for k in data.files}
-    except ValueError as exc:
-        if "pickle" in str(exc):
-            raise ConfigError(f"{path}: not a trajectory .npz file (it holds Python objects, "
-                              f"which are never loaded)") from None
-        raise ConfigError(f"{path}: not a readable trajectory .npz file ({exc})") from None
-    except Exception as exc:  # zipfile.BadZipFile, OSError, EOFError, zlib errors
+        traj = _read_npz(path, available)
+    except ConfigError:
+        raise
+    except Exception as exc:  # zipfile.BadZipFile, OSError, EOFError, zlib and header errors
         raise ConfigError(f"{path}: not a readable trajectory .npz file ({exc})") from None
     missing = [k for k in TRAJECTORY_KEYS if k not in traj]
     if missing:
@@ -712,74 +730,202 @@ def load_trajectory(path: str) -> dict:
     return traj
 
 
+def _read_npz(path: str, available: int | None) -> dict:
+    """The trajectory members of the .npz at ``path``, sizes checked before unpacking."""
+    import zipfile
+
+    import resources
+
+    wanted = set(TRAJECTORY_KEYS) | set(TRAJECTORY_OPTIONAL_KEYS)
+    with zipfile.ZipFile(path) as zf:
+        members = {}
+        for info in zf.infolist():
+            key = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+            if key in wanted:
+                if key in members:
+                    raise ConfigError(f"{path}: {key}: the archive holds it twice")
+                members[key] = info
+        if members:
+            total = sum(info.file_size for info in members.values())
+            largest = max(members, key=lambda k: members[k].file_size)
+            resources.check_fits(resources.replay_bytes(total), path,
+                                 f"its arrays unpack to {resources.gib(total)} ({largest} "
+                                 f"{resources.gib(members[largest].file_size)})", available)
+        for key, info in members.items():       # headers only: a few bytes each
+            with zf.open(info) as fh:
+                _check_npy_header(path, key, fh, info.file_size)
+        traj = {}
+        for key, info in members.items():
+            try:
+                with zf.open(info) as fh:
+                    traj[key] = np.lib.format.read_array(fh, allow_pickle=False)
+            except Exception as exc:  # a bad CRC, a short member, a malformed header
+                raise ConfigError(f"{path}: {key}: not a readable array ({exc})") from None
+    return traj
+
+
+def _check_npy_header(path: str, key: str, fh, file_size: int) -> None:
+    """Raise ConfigError unless the .npy header at the start of ``fh`` describes plain
+    numbers whose size (shape x itemsize) is what the member holds (``file_size``
+    bytes, header included)."""
+    fmt = np.lib.format
+    try:
+        version = fmt.read_magic(fh)
+        if version == (1, 0):
+            shape, _, dtype = fmt.read_array_header_1_0(fh)
+        elif version == (2, 0):
+            shape, _, dtype = fmt.read_array_header_2_0(fh)
+        else:
+            raise ValueError(f"unsupported .npy format version {version}")
+    except Exception as exc:  # a malformed header
+        raise ConfigError(f"{path}: {key}: not a readable array ({exc})") from None
+    if dtype.hasobject:
+        raise ConfigError(f"{path}: {key}: holds Python objects, which are never loaded "
+                          f"(not a trajectory .npz file)")
+    data = file_size - fh.tell()
+    need = math.prod(shape) * dtype.itemsize
+    if any(s < 0 for s in shape) or need != data:
+        raise ConfigError(f"{path}: {key}: damaged: its header says shape {shape} of {dtype} "
+                          f"({need} bytes), the archive holds {data} bytes")
+
+
 def _check_trajectory(path: str, traj: dict) -> None:
-    def numeric(key, ndim=None, last=None):
+    """Raise ConfigError naming ``path`` and the key unless ``traj`` is safe to replay."""
+    def fail(key, what):
+        raise ConfigError(f"{path}: {key}: {what}")
+
+    def array(key, shape, kinds="iuf", nan=False):
+        """``traj[key]`` checked: dtype kind in ``kinds``, ``shape`` (None: any size),
+        finite (NaN allowed if ``nan``)."""
         a = traj[key]
-        if not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
-            raise ConfigError(f"{path}: {key}: expected numbers, got {a.dtype}")
-        if ndim is not None and a.ndim != ndim:
-            raise ConfigError(f"{path}: {key}: expected {ndim} dimensions, got shape {a.shape}")
-        if last is not None and a.shape[-1] != last:
-            raise ConfigError(f"{path}: {key}: expected shape (..., {last}), got {a.shape}")
+        names = {"iuf": "real numbers", "iu": "integers", "b": "a boolean", "U": "text"}
+        if a.dtype.kind not in kinds:
+            fail(key, f"expected {names[kinds]}, got dtype {a.dtype}")
+        if a.ndim != len(shape) or any(w is not None and s != w for s, w in zip(a.shape, shape)):
+            want = "(" + ", ".join("any" if w is None else str(w) for w in shape) + \
+                   ("," if len(shape) == 1 else "") + ")"
+            fail(key, f"expected shape {want}, got {a.shape}")
+        if a.dtype.kind == "f":
+            bad = np.isinf(a) if nan else ~np.isfinite(a)
+            if bad.any():
+                fail(key, "holds NaN or infinite values" if not nan else "holds infinite values")
         return a
 
-    t = numeric("t", 1)
-    pos = numeric("positions", 3, 2)
-    vel = numeric("velocities", 3, 2)
-    if len(t) == 0 or len(pos) != len(t) or vel.shape != pos.shape:
-        raise ConfigError(f"{path}: positions (T, n, 2) and velocities must match t (T,); got "
-                          f"{pos.shape}, {vel.shape}, {t.shape}")
-    for key, a in (("t", t), ("positions", pos), ("velocities", vel)):
-        if not np.all(np.isfinite(a)):
-            raise ConfigError(f"{path}: {key}: holds NaN or infinite values")
-    radius = numeric("radius", 0)
-    if not (np.isfinite(radius) and radius > 0):
-        raise ConfigError(f"{path}: radius: expected a positive number, got {radius}")
-    bounds = numeric("bounds", 1)
-    if bounds.shape != (4,) or not np.all(np.isfinite(bounds)) or not (
+    def scalar(key, kinds="iuf", nan=False):
+        return array(key, (), kinds, nan)[()]
+
+    def inside(key, points):
+        """Points (..., 2) within the arena grown by one robot radius."""
+        if points.size and not (np.all(points[..., 0] >= xmin - radius)
+                                and np.all(points[..., 0] <= xmax + radius)
+                                and np.all(points[..., 1] >= ymin - radius)
+                                and np.all(points[..., 1] <= ymax + radius)):
+            fail(key, f"holds points outside the arena {tuple(bounds.tolist())}")
+
+    bounds = array("bounds", (4,)).astype(float)
+    if np.abs(bounds).max() > TRAJECTORY_MAX_COORD or not (
             bounds[0] < bounds[1] and bounds[2] < bounds[3]):
-        raise ConfigError(f"{path}: bounds: expected xmin < xmax, ymin < ymax, got {bounds}")
-    vertices = numeric("obstacle_vertices", 2, 2)
-    sizes = numeric("obstacle_sizes", 1)
-    if not np.issubdtype(sizes.dtype, np.integer) or np.any(sizes < 3) or \
-            int(sizes.sum()) != len(vertices):
-        raise ConfigError(f"{path}: obstacle_sizes: {sizes.tolist()} do not split the "
-                          f"{len(vertices)} obstacle vertices into polygons of >= 3")
-    if not np.all(np.isfinite(vertices)):
-        raise ConfigError(f"{path}: obstacle_vertices: holds NaN or infinite values")
-    target = numeric("target", 1)
-    if target.shape != (2,) or not np.all(np.isfinite(target)):
-        raise ConfigError(f"{path}: target: expected two finite numbers, got {target}")
+        fail("bounds", f"expected xmin < xmax, ymin < ymax within +-{TRAJECTORY_MAX_COORD:g} m, "
+                       f"got {bounds.tolist()}")
+    xmin, xmax, ymin, ymax = bounds
+    width, height = xmax - xmin, ymax - ymin
+    radius = float(scalar("radius"))
+    if not 0 < radius <= min(width, height) / 2:
+        fail("radius", f"expected a radius > 0 that fits in the {width:g} x {height:g} m arena, "
+                       f"got {radius:g}")
+    t = array("t", (None,)).astype(float)
+    if len(t) == 0:
+        fail("t", "holds no recorded times")
+    if not (t[0] >= 0 and t[-1] <= TRAJECTORY_MAX_TIME and np.all(np.diff(t) > 0)):
+        fail("t", f"expected strictly increasing times from 0 to {TRAJECTORY_MAX_TIME:g} s")
+    positions = array("positions", (len(t), None, 2))
+    if positions.shape[1] == 0:
+        fail("positions", "holds no robots")
+    inside("positions", positions)
+    array("velocities", positions.shape)
+    vertices = array("obstacle_vertices", (None, 2))
+    inside("obstacle_vertices", vertices)
+    sizes = array("obstacle_sizes", (None,), "iu")
+    if 3 * len(sizes) > len(vertices) or np.any(sizes < 3) or np.any(sizes > len(vertices)) \
+            or int(sizes.sum()) != len(vertices):
+        fail("obstacle_sizes", f"{sizes.tolist()[:10]} do not split the {len(vertices)} "
+                               f"obstacle vertices into polygons of >= 3")
     if "obstacle_vertices_t" in traj:
-        vt = numeric("obstacle_vertices_t", 3, 2)
-        if vt.shape != (len(t), len(vertices), 2) or not np.all(np.isfinite(vt)):
-            raise ConfigError(f"{path}: obstacle_vertices_t: expected finite (T, V, 2) = "
-                              f"({len(t)}, {len(vertices)}, 2), got {vt.shape}")
+        inside("obstacle_vertices_t", array("obstacle_vertices_t", (len(t), len(vertices), 2)))
+    inside("target", array("target", (2,)))
+    if "route" in traj:
+        inside("route", array("route", (None, 2)))
+    if "target_tolerance" in traj:
+        tolerance = float(scalar("target_tolerance"))
+        if not 0 < tolerance <= max(width, height):
+            fail("target_tolerance", f"expected a distance > 0 within the arena's size, got "
+                                     f"{tolerance:g}")
+    if "sensing_range" in traj and not scalar("sensing_range") >= 0:
+        fail("sensing_range", "expected a distance >= 0")
+    for key in ("strategy", "format"):
+        if key in traj:
+            text = str(scalar(key, "U"))
+            if len(text) > TRAJECTORY_MAX_TEXT or not text.isprintable():
+                fail(key, f"expected a name of at most {TRAJECTORY_MAX_TEXT} printable "
+                          f"characters")
+    if "format" in traj and str(traj["format"]) != TRAJECTORY_FORMAT:
+        fail("format", f"expected {TRAJECTORY_FORMAT}, got {str(traj['format'])!r}")
+    if not scalar("seed", "iu") >= 0:
+        fail("seed", "expected an integer >= 0")
+    scalar("success", "b")
+    arrival = float(scalar("time_to_target", nan=True))
+    if not (math.isnan(arrival) or 0 <= arrival <= TRAJECTORY_MAX_TIME):
+        fail("time_to_target", f"expected NaN (not reached) or a time from 0 to "
+                               f"{TRAJECTORY_MAX_TIME:g} s, got {arrival:g}")
 
 
 # --------------------------------------------------------------------------------------
 # Command line
 # --------------------------------------------------------------------------------------
+EXAMPLES = """\
+examples (python flocking_sim.py is the same command):
+  flocking-sim                                    # the default scenario -> flocking.mp4
+  flocking-sim --robots 50 --strategy astar --output swarm.gif
+  flocking-sim --no-video --json --save-trajectory run.npz
+  flocking-sim --replay run.npz --no-video --snapshot t40.png --snapshot-at 40
+  flocking-sim --scenario experiments/scenarios/maze.toml --set dt=0.02
+"""
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = config_module.ArgumentParser(prog="flocking-sim",
-                description="Simulate a flocking swarm of TurtleBot3 robots (config.py "
-                            "holds the scenario; options override it).")
-    p.add_argument("--robots", type=int, help="number of robots (config ROBOTS)")
-    p.add_argument("--seed", type=int, help="master random seed (config SEED)")
-    p.add_argument("--scenario", metavar="FILE", help="TOML scenario file overriding config.py")
+    """The command line's options; defaults in the help are config.py's."""
+    c = config_module
+    strategies = ", ".join(strategy_names())
+    p = config_module.ArgumentParser(
+        prog="flocking-sim", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Simulate a flocking swarm of TurtleBot3 robots and film it.\n"
+                    "config.py holds the scenario; the options override it.",
+        epilog=EXAMPLES)
+    p.add_argument("--robots", type=int, metavar="N",
+                   help=f"number of robots (default: ROBOTS = {c.ROBOTS})")
+    p.add_argument("--seed", type=int,
+                   help=f"seed of the run's random generator (default: SEED = {c.SEED})")
+    p.add_argument("--scenario", metavar="FILE",
+                   help="TOML scenario file overriding config.py (default: none)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
-                   help="override one config constant (repeatable), e.g. --set dt=0.02")
-    p.add_argument("--strategy", help="navigation strategy; 'help' lists them")
-    p.add_argument("--max-time", type=float, metavar="SECONDS", help="simulated-time cap")
+                   help="override one config constant, VALUE read as TOML (repeatable), "
+                        "e.g. --set dt=0.02")
+    p.add_argument("--strategy", metavar="NAME",
+                   help=f"navigation strategy: {strategies}; 'help' describes them "
+                        f"(default: STRATEGY = {c.STRATEGY})")
+    p.add_argument("--max-time", type=float, metavar="SECONDS",
+                   help=f"simulated-time cap (default: MAX_TIME = {c.MAX_TIME:g} s)")
     p.add_argument("--scaled", action="store_true",
                    help="grow the default arena, obstacles and route with --robots so the "
                         "swarm starts at 1 robot per square metre (big swarms)")
-    p.add_argument("--no-video", action="store_true", help="simulate only, write no video")
+    p.add_argument("--no-video", action="store_true",
+                   help="simulate only, write no video (default: write one)")
     p.add_argument("--output", metavar="PATH",
-                   help="video file, .mp4 or .gif (default flocking.mp4)")
+                   help="video file, .mp4 or .gif (default: flocking.mp4; replay.mp4 with "
+                        "--replay)")
     p.add_argument("--speed", type=float, metavar="X",
-                   help="simulated seconds per video second (default 6)")
-    p.add_argument("--fps", type=int, default=25, help="video frames per second (default 25)")
+                   help="simulated seconds per video second (default: 6)")
+    p.add_argument("--fps", type=int, help="video frames per second (default: 25)")
     p.add_argument("--replay", metavar="PATH.npz",
                    help="render a saved trajectory instead of simulating")
     p.add_argument("--snapshot", metavar="PATH.png", help="save one frame as a PNG")
@@ -789,7 +935,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save-metrics", metavar="PATH.csv",
                    help="write flocking metrics over time (order, cohesion, fragments, ...)")
     p.add_argument("--record-every", type=int, metavar="K",
-                   help="keep every K-th step in the trajectory (default 1)")
+                   help=f"keep every K-th step in the trajectory (default: RECORD_EVERY = "
+                        f"{c.RECORD_EVERY})")
     p.add_argument("--json", action="store_true", help="print one JSON summary line on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar or human output")
     return p
@@ -812,6 +959,42 @@ _SIMULATION_OPTIONS = (("--robots", "robots"), ("--seed", "seed"), ("--scenario"
                        ("--save-metrics", "save_metrics"), ("--json", "json"))
 
 
+def check_options(args) -> None:
+    """Refuse options that contradict each other or shape an output that is not made.
+
+    The one place for these rules: ``--replay`` simulates nothing, so options of a
+    simulation do not apply; ``--no-video`` makes no video, so ``--output``,
+    ``--speed`` and ``--fps`` do not apply; ``--snapshot-at`` needs ``--snapshot``;
+    ``--record-every`` needs a recorded trajectory (``--save-trajectory``, or a
+    ``--snapshot`` with ``--no-video``); a command must show or write something.
+    """
+    if args.replay:
+        for flag, name in _SIMULATION_OPTIONS:
+            if getattr(args, name) not in (None, False, []):
+                raise ConfigError(f"--replay: {flag} does not apply (a replay renders the saved "
+                                  f"trajectory; it simulates nothing)")
+    if args.no_video:
+        for flag, value in (("--output", args.output), ("--speed", args.speed),
+                            ("--fps", args.fps)):
+            if value is not None:
+                shown = f"{value:g}" if isinstance(value, float) else value
+                raise ConfigError(f"{flag} {shown}: describes a video, and --no-video writes "
+                                  f"none; drop one of the two")
+    if args.snapshot_at is not None and not args.snapshot:
+        raise ConfigError("--snapshot-at: needs --snapshot PATH.png")
+    if args.replay and args.no_video and not args.snapshot:
+        raise ConfigError("--replay: nothing to do with --no-video and no --snapshot")
+    recorded = args.save_trajectory is not None or (args.no_video and args.snapshot is not None)
+    if args.record_every is not None and not args.replay and not recorded:
+        raise ConfigError(f"--record-every {args.record_every}: thins a recorded trajectory "
+                          f"(record_every), and none is kept without --save-trajectory (or "
+                          f"--snapshot with --no-video)")
+    if args.no_video and args.quiet and not (args.json or args.snapshot or args.save_trajectory
+                                             or args.save_metrics):
+        raise ConfigError("--quiet with --no-video: nothing to show or write; add --json, "
+                          "--snapshot, --save-trajectory or --save-metrics")
+
+
 def _check_scaled(args) -> None:
     if args.scenario is not None:
         raise ConfigError(f"--scaled: grows config.py's default layout with --robots; it "
@@ -827,7 +1010,6 @@ def _check_scaled(args) -> None:
 def config_from_args(args) -> Config:
     overrides = {}
     if args.scaled:
-        _check_scaled(args)
         robots = args.robots if args.robots is not None else config_module.ROBOTS
         overrides.update(config_module.scaled_overrides(robots))
     if args.robots is not None:
@@ -848,17 +1030,50 @@ def _video_options(args) -> dict:
             "snapshot": args.snapshot, "snapshot_at": args.snapshot_at}
 
 
+def summary_text(s: dict) -> str:
+    """The one-line human summary of a run (``s``: the ``--json`` summary dict)."""
+    status = (f"reached the target at {s['time_to_target_s']:.2f} s" if s["success"]
+              else f"did not reach the target within {s['sim_time_s']:g} s")
+    robots = f"{s['robots']} robot" + ("s" if s["robots"] != 1 else "")
+    separation = (f"min separation {s['min_separation_m']:.3f} m, "
+                  if math.isfinite(s["min_separation_m"]) else "")
+    return (f"{robots}, strategy {s['strategy']}, seed {s['seed']}: {status}; {s['steps']} "
+            f"steps in {s['wall_s']:.1f} s wall; {separation}min clearance "
+            f"{s['min_clearance_m']:.3f} m, violations {s['violations']}")
+
+
 def _print_summary(summary: dict, args) -> None:
-    if args.json:
-        print(json.dumps({k: _json_value(v) for k, v in summary.items()}))
-    elif not args.quiet:
-        s = summary
-        status = (f"reached the target at {s['time_to_target_s']:.2f} s" if s["success"]
-                  else f"did not reach the target within {s['sim_time_s']:g} s")
-        print(f"{s['robots']} robots, strategy {s['strategy']}, seed {s['seed']}: {status}; "
-              f"{s['steps']} steps in {s['wall_s']:.1f} s wall; min separation "
-              f"{s['min_separation_m']:.3f} m, min clearance {s['min_clearance_m']:.3f} m, "
-              f"violations {s['violations']}")
+    with _writing_stdout():
+        if args.json:
+            print(json.dumps({k: _json_value(v) for k, v in summary.items()}, allow_nan=False))
+        elif not args.quiet:
+            print(summary_text(summary))
+
+
+@contextlib.contextmanager
+def _writing_stdout():
+    """A block that prints on stdout, flushed at its end. A failed write (a full disk)
+    is a ConfigError naming stdout; a closed pipe raises BrokenPipeError (see main)."""
+    try:
+        yield
+        sys.stdout.flush()
+    except BrokenPipeError:
+        raise
+    except OSError as exc:
+        _discard_stdout()
+        raise ConfigError(f"stdout: cannot write: {exc.strerror or exc}") from None
+
+
+def _discard_stdout() -> None:
+    """Point stdout at the null device, so what is still buffered (and the flush at
+    exit) goes nowhere instead of failing again (the Python docs' note on SIGPIPE)."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, ValueError, OSError):   # not a real file (a test's capture)
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fd)
+    os.close(devnull)
 
 
 _PATH_OPTIONS = (("--output", "output"), ("--replay", "replay"), ("--snapshot", "snapshot"),
@@ -873,30 +1088,32 @@ def _check_video_options(args) -> None:
     if args.snapshot_at is not None and not (math.isfinite(args.snapshot_at)
                                              and args.snapshot_at >= 0):
         raise ConfigError(f"--snapshot-at: must be a finite time >= 0 s, got {args.snapshot_at}")
-    if args.snapshot_at is not None and not args.snapshot:
-        raise ConfigError("--snapshot-at: needs --snapshot PATH.png")
     if args.snapshot or not args.no_video:
         import render
 
         # --speed and --fps shape the video and the snapshot's time: check them before
         # simulating, not after.
         render.check_rates(None if args.no_video else (args.output or "flocking.mp4"),
-                            args.speed, args.fps)
+                           args.speed, args.fps)
+
+
+def _check_run_fits(cfg: Config, record: bool, metrics: bool) -> None:
+    """Refuse a run whose working set (and recorded trajectory) cannot fit in memory."""
+    import resources
+
+    steps = int(round(cfg.max_time / cfg.dt))
+    recorded = steps // cfg.record_every + 2 if record else 0
+    resources.check_run_fits(cfg, uses_sparse(cfg), recorded_steps=recorded, metrics=metrics)
 
 
 def _main(args) -> int:
     _check_video_options(args)
+    check_options(args)
     if args.replay:
         import render
 
-        for flag, name in _SIMULATION_OPTIONS:
-            if getattr(args, name) not in (None, False, []):
-                raise ConfigError(f"--replay: {flag} does not apply (a replay renders the saved "
-                                  f"trajectory; it simulates nothing)")
         traj = load_trajectory(args.replay)
         output = None if args.no_video else (args.output or "replay.mp4")
-        if output is None and not args.snapshot:
-            raise ConfigError("--replay: nothing to do with --no-video and no --snapshot")
         if output is not None:
             render.check_output(output)
         if args.snapshot:
@@ -905,6 +1122,8 @@ def _main(args) -> int:
         _print_wrote(args, output, args.snapshot)
         return 0
 
+    if args.scaled:
+        _check_scaled(args)
     cfg = config_from_args(args)
     if args.save_trajectory:
         if not args.save_trajectory.endswith(".npz"):
@@ -930,6 +1149,7 @@ def _main(args) -> int:
         if args.snapshot:
             render.check_snapshot(args.snapshot)
     record = bool(args.save_trajectory) or (args.snapshot is not None and output is None)
+    _check_run_fits(cfg, record, recorder is not None)
     runner = Runner(cfg, record=record, on_step=recorder)
     if output is not None:
         render.render_run(runner, output, **_video_options(args))
@@ -959,21 +1179,40 @@ def _print_wrote(args, *paths) -> None:
 
 
 def main(argv=None) -> int:
-    """The command line; returns the exit code (2 with one ``error:`` line on bad input)."""
-    args = build_parser().parse_args(argv)
-    if args.strategy == "help":
-        print_strategy_help()
-        return 0
+    """The command line; returns the exit code.
+
+    Bad input: 2, with one ``error:`` line on stderr; so is a stdout that cannot be
+    written (a full disk). Ctrl-C or SIGTERM: 130. A closed pipe on stdout
+    (``| head -c1``) ends quietly with 141, as a Unix tool killed by SIGPIPE does.
+    """
     try:
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit as exc:       # --help was printed, or an option error
+            with _writing_stdout():
+                pass
+            return 0 if exc.code is None else exc.code if isinstance(exc.code, int) else 2
+        if args.strategy == "help":
+            with _writing_stdout():
+                print_strategy_help()
+            return 0
         with sigterm_as_interrupt(), warnings.catch_warnings():
             warnings.showwarning = config_module.show_warning
             return _main(args)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except MemoryError:
+        print("error: out of memory: this run needs more memory than the machine has; "
+              "use fewer robots, a shorter --max-time or a larger --record-every",
+              file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        _discard_stdout()
+        return 141
 
 
 def main_entry() -> None:

@@ -1,15 +1,19 @@
-"""What a run or a sweep needs of the machine, estimated before it starts.
+"""What a run, a sweep or a replay needs of the machine, estimated before it starts.
 
 A run that cannot fit should be refused in one line at the start, not die with a
 ``MemoryError`` minutes later. The estimates are upper bounds of the working set
 (the step's temporaries and the recorded trajectory), calibrated by
-``benchmarks/bench_memory.py``:
+``benchmarks/bench_memory.py`` and ``/usr/bin/time -f %M`` of short runs:
 
 - dense neighbourhoods hold a few (n, n) float64 matrices per run (distances,
   offsets (n, n, 2), masks): about 6 n^2 doubles;
-- sparse neighbourhoods (k-d tree pairs) hold about 2 KiB per robot per step;
+- sparse neighbourhoods (k-d tree pairs) hold 2.7-2.9 KiB per robot per step
+  (50,000 to 200,000 robots of a ``--scaled`` run), counted as 4 KiB;
 - a recorded trajectory holds positions and velocities, 32 bytes per robot per
-  recorded step.
+  recorded step, twice at the end of a run (the per-step arrays and the stacked
+  arrays of the result);
+- flocking metrics (``--save-metrics``) compute ``pdist`` of all robots at each
+  recorded step: about 32 bytes per pair of robots (8,000 robots: 1 GiB).
 """
 
 from __future__ import annotations
@@ -19,8 +23,9 @@ import os
 from config import Config, ConfigError
 
 DENSE_DOUBLES_PER_PAIR = 6          # (n, n) float64 arrays alive at once in a dense step
-SPARSE_BYTES_PER_ROBOT = 2048       # k-d tree pairs, offsets and masks per robot
-RECORD_BYTES_PER_ROBOT_STEP = 32    # positions and velocities, float64 (x, y) each
+SPARSE_BYTES_PER_ROBOT = 4096       # k-d tree pairs, offsets and masks per robot
+RECORD_BYTES_PER_ROBOT_STEP = 64    # positions and velocities, float64 (x, y) each, twice
+METRICS_BYTES_PER_PAIR = 32         # pdist and its temporaries, per pair of robots
 BASE_BYTES = 64 * 2**20             # interpreter, numpy, scipy, matplotlib
 
 
@@ -40,16 +45,26 @@ def available_memory() -> int:
         return 2**62
 
 
-def run_bytes(n_robots: int, sparse: bool, batch: int = 1, recorded_steps: int = 0) -> int:
+def run_bytes(n_robots: int, sparse: bool, batch: int = 1, recorded_steps: int = 0,
+              metrics: bool = False) -> int:
     """Estimated peak bytes of ``batch`` runs of ``n_robots`` stepped together,
-    recording ``recorded_steps`` states each."""
+    recording ``recorded_steps`` states each (and flocking metrics if ``metrics``)."""
     n = int(n_robots)
     per_run = SPARSE_BYTES_PER_ROBOT * n if sparse else DENSE_DOUBLES_PER_PAIR * 8 * n * n
     per_run += RECORD_BYTES_PER_ROBOT_STEP * n * max(0, int(recorded_steps))
+    if metrics:
+        per_run += METRICS_BYTES_PER_PAIR * n * (n - 1) // 2
     return BASE_BYTES + int(batch) * per_run
 
 
-def _gib(b: float) -> str:
+def replay_bytes(array_bytes: int) -> int:
+    """Estimated peak bytes of replaying a trajectory whose arrays unpack to
+    ``array_bytes``: the arrays, once, and the interpreter with its libraries."""
+    return BASE_BYTES + int(array_bytes)
+
+
+def gib(b: float) -> str:
+    """Bytes as GiB for messages: ``'1.5 GiB'``."""
     return f"{b / 2**30:.1f} GiB"
 
 
@@ -58,20 +73,27 @@ def check_fits(need: int, what: str, hint: str = "", available: int | None = Non
     have = available_memory() if available is None else available
     if need > have:
         extra = f"; {hint}" if hint else ""
-        raise ConfigError(f"{what}: needs about {_gib(need)} of memory, "
-                          f"this machine has {_gib(have)} available{extra}")
+        raise ConfigError(f"{what}: needs about {gib(need)} of memory, "
+                          f"this machine has {gib(have)} available{extra}")
 
 
 def check_run_fits(cfg: Config, sparse: bool, batch: int = 1, recorded_steps: int = 0,
-                   available: int | None = None) -> None:
-    """Refuse a run (or a batch of runs) of ``cfg`` that cannot fit in memory."""
-    need = run_bytes(cfg.robots, sparse, batch, recorded_steps)
+                   available: int | None = None, metrics: bool = False) -> None:
+    """Refuse a run (or a batch of runs) of ``cfg`` that cannot fit in memory; the
+    message says how many robots would fit."""
+    def need(n):
+        return run_bytes(n, sparse, batch, recorded_steps, metrics)
+
     have = available_memory() if available is None else available
-    if need <= have:
+    if need(cfg.robots) <= have:
         return
-    # The largest population that would fit, for the message.
-    n = int(cfg.robots)
-    while n > 1 and run_bytes(n, sparse, batch, recorded_steps) > have:
-        n //= 2
+    # The largest population that fits (need grows with n), to two significant digits.
+    low, high = 0, int(cfg.robots)
+    while high - low > 1:
+        mid = (low + high) // 2
+        low, high = (mid, high) if need(mid) <= have else (low, mid)
+    step = 10 ** max(0, len(str(low)) - 2)
+    fits = low // step * step
     what = f"robots={cfg.robots}" + (f" x {batch} runs" if batch > 1 else "")
-    check_fits(need, what, f"about {n} robots fit", have)
+    check_fits(need(cfg.robots), what, f"about {fits} robots fit" if fits else
+               "not even one robot fits", have)
