@@ -454,6 +454,11 @@ def _nearest_index(obs: ObstacleSet, pts) -> int:
 # --------------------------------------------------------------------------------------
 # Drawing
 # --------------------------------------------------------------------------------------
+def counted(n: int, one: str, many: str) -> str:
+    """``n`` and the noun in the right number: "1 robot", "3 robots", "0 robots"."""
+    return f"{n} {one if n == 1 else many}"
+
+
 def make_patches(polygons, color="blue", **kwargs):
     """One ``matplotlib.patches.Polygon`` per obstacle, blue as in the paper."""
     from matplotlib.patches import Polygon
@@ -756,7 +761,7 @@ class ObstacleEditor:
                       self.canvas.mpl_connect("key_press_event", self.on_key)]
         try:
             validate_obstacles(self.polygons, self.arena, start_region, target, self.radius)
-            self._say(f"{len(self.specs)} obstacles; polygon mode")
+            self._say(f"{counted(len(self.specs), 'obstacle', 'obstacles')}; polygon mode")
         except ObstacleError as exc:
             self._say(f"warning: the file's obstacles are not valid: {exc}")
 
@@ -803,13 +808,13 @@ class ObstacleEditor:
             else:
                 self._accept(spec)
         else:
-            self._say(f"{len(self.vertices)} vertices")
+            self._say(counted(len(self.vertices), "vertex", "vertices"))
         self._redraw_pending()
 
     def remove_vertex(self) -> None:
         if self.vertices:
             self.vertices.pop()
-            self._say(f"{len(self.vertices)} vertices")
+            self._say(counted(len(self.vertices), "vertex", "vertices"))
         else:
             self._say("no vertex to remove")
         self._redraw_pending()
@@ -844,14 +849,14 @@ class ObstacleEditor:
         return True
 
     def quit(self) -> None:
-        import matplotlib.pyplot as plt
+        from render import pyplot
 
         if not self.saved:
             self._say("quit without saving the latest obstacles")
         for cid in self._cids:
             self.canvas.mpl_disconnect(cid)
         self.closed = True
-        plt.close(self.ax.figure)
+        pyplot().close(self.ax.figure)
 
     # ----- helpers ---------------------------------------------------------------------
     def _snapped(self, v: float) -> float:
@@ -897,10 +902,9 @@ class ObstacleEditor:
         self.canvas.draw_idle()
 
 
-def _interactive_backend() -> bool:
-    import matplotlib
-
-    backend = matplotlib.get_backend().lower()
+def _interactive_backend(backend: str) -> bool:
+    """Whether matplotlib's ``backend`` opens windows (``module://`` ones may)."""
+    backend = backend.lower()
     try:
         from matplotlib.backends import BackendFilter, backend_registry
 
@@ -913,31 +917,43 @@ def _interactive_backend() -> bool:
 
 
 def draw_main(path: str, snap: float = 0.01) -> int:
-    """``python obstacles.py --draw FILE``: edit a scenario's obstacles with the mouse."""
+    """``python obstacles.py --draw FILE``: edit a scenario's obstacles with the mouse.
+
+    Everything that can be wrong (the file, its folder, the display) is checked
+    before anything is printed, so bad input gives one ``error:`` line.
+    """
     import os
     import sys
 
     import config
+    from render import pyplot
 
+    if not path.strip():
+        raise ObstacleError("--draw: the path is empty")
     raw_obstacles = []
     if os.path.exists(path):
         cfg = config.load_config(path)
         data = config.read_scenario(path)
         raw_obstacles = data.get("obstacles", [])
-        if "obstacles" not in data:
-            print(f"{path} has no obstacles: the drawing replaces config.py's default ones",
-                  file=sys.stderr)
+        note = (None if "obstacles" in data else
+                f"{path} has no obstacles: the drawing replaces config.py's default ones")
     else:
         cfg = config.load_config()
-        print(f"{path} does not exist yet: 'w' creates it", file=sys.stderr)
+        note = f"{path} does not exist yet: 'w' creates it"
     if not isinstance(raw_obstacles, list):
         raise ObstacleError(f"{path}: obstacles: expected a list, got {raw_obstacles!r}")
-    import matplotlib.pyplot as plt
-
-    if not _interactive_backend():
+    config.check_writable(path, "scenario file", ObstacleError)
+    plt = pyplot()
+    backend = plt.get_backend()
+    if not _interactive_backend(backend):
+        asked = os.environ.get("MPLBACKEND")
+        why = (f" (MPLBACKEND={asked!r} cannot open a window here)"
+               if asked and asked.lower() != backend.lower() else "")
         raise ObstacleError(f"--draw needs an interactive display, but matplotlib uses the "
-                            f"{plt.get_backend()!r} backend; run it on a desktop (or set "
+                            f"{backend!r} backend{why}; run it on a desktop (or set "
                             f"MPLBACKEND=TkAgg or QtAgg)")
+    if note:
+        print(note, file=sys.stderr)
     fig, ax = plt.subplots(figsize=(7, 7))
     manager = getattr(fig.canvas, "manager", None)
     if manager is not None and getattr(manager, "key_press_handler_id", None) is not None:
@@ -972,6 +988,9 @@ def _main(argv=None) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:   # Ctrl-C in the terminal while the window is open
+        print("error: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

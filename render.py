@@ -33,17 +33,44 @@ import sys
 from dataclasses import dataclass
 
 import numpy as np
-import matplotlib as mpl
-from matplotlib import animation
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.collections import EllipseCollection
-from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
-from matplotlib.patches import Circle, Patch, Rectangle
-from matplotlib.ticker import MaxNLocator
 
-from config import ConfigError, atomic_write, check_writable
-from obstacles import make_patches, split_vertices
+
+def _import_matplotlib():
+    """Import matplotlib whatever ``MPLBACKEND`` says, and return it.
+
+    matplotlib's own import raises ValueError (a traceback) when ``MPLBACKEND`` names
+    no backend. This module draws on Agg canvases of its own and never uses that
+    backend, so it imports matplotlib with the variable hidden and then applies it
+    as matplotlib would (``rcParams["backend"]``) when it is valid; an invalid one is
+    left to :func:`check_backend` to report in one line.
+    """
+    if "matplotlib" in sys.modules:
+        return sys.modules["matplotlib"]
+    name = os.environ.pop("MPLBACKEND", None)
+    try:
+        import matplotlib
+    finally:
+        if name is not None:
+            os.environ["MPLBACKEND"] = name
+    if name:
+        try:
+            matplotlib.rcParams["backend"] = name
+        except ValueError:
+            pass
+    return matplotlib
+
+
+mpl = _import_matplotlib()
+from matplotlib import animation  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
+from matplotlib.collections import EllipseCollection  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Circle, Patch, Rectangle  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
+
+from config import ConfigError, atomic_write, check_writable  # noqa: E402
+from obstacles import counted, make_patches, split_vertices  # noqa: E402
 
 VIDEO_FORMATS = (".mp4", ".gif")
 SNAPSHOT_FORMATS = (".png",)
@@ -62,9 +89,74 @@ LANDMARK_COLOUR = "darkorange"
 TARGET_COLOUR = "green"
 ROUTE_STRATEGIES = ("reactive", "waypoints")  # strategies that follow cfg.route
 
+# Drawing order, bottom to top: the target and the labels stay visible over a crowd.
+Z_OBSTACLES, Z_ROUTE, Z_ROBOTS, Z_TARGET, Z_LABELS = 2, 3, 4, 5, 6
+
+# Markers and thin lines (landmarks, target, route) keep their size in metres beyond a
+# 10 m arena, as the true-size robots and obstacles do, so a big arena reads like the
+# default one; never below MIN_MARKER_SCALE of their size, so they stay visible.
+MARKER_ARENA = 10.0          # [m] arena side up to which markers have their nominal size
+MIN_MARKER_SCALE = 0.3
+
 
 class VideoError(ConfigError):
     """A video or snapshot cannot be written as asked; the message says why and what to do."""
+
+
+# --------------------------------------------------------------------------------------
+# The matplotlib backend, for every command line that draws
+# --------------------------------------------------------------------------------------
+def check_backend() -> None:
+    """Raise :class:`ConfigError` naming ``MPLBACKEND`` unless matplotlib accepts it.
+
+    matplotlib accepts its built-in backend names in any case and ``module://...``;
+    whether the backend can be loaded is :func:`pyplot`'s question.
+    """
+    name = os.environ.get("MPLBACKEND")
+    if not name:
+        return
+    from matplotlib import rcsetup
+
+    try:
+        rcsetup.validate_backend(name)
+    except ValueError:
+        raise ConfigError(f"MPLBACKEND: {name!r} is not a matplotlib backend; unset it, or "
+                          f"set it to Agg (pictures only) or TkAgg, QtAgg (a window)"
+                          ) from None
+
+
+def pyplot(backend: str | None = None):
+    """``matplotlib.pyplot`` with its backend loaded; a bad backend is a ConfigError.
+
+    Every command line that draws calls this before making figures, so a bad
+    ``MPLBACKEND`` ends in one ``error:`` line instead of a traceback.
+
+    Parameters
+    ----------
+    backend : str, optional, a backend to use instead of ``MPLBACKEND``'s or
+        matplotlib's choice ("Agg" for pictures written to files)
+
+    Raises :class:`ConfigError` when ``MPLBACKEND`` names no backend, or when the
+    backend to use cannot be loaded (a ``module://`` that does not import, a GUI
+    toolkit that is not installed).
+    """
+    check_backend()
+    if backend is not None:
+        mpl.use(backend)
+    import matplotlib.backends
+    import matplotlib.pyplot as plt
+
+    name = plt.get_backend()
+    if getattr(matplotlib.backends, "backend", None) == name:
+        return plt   # loaded; switching again would close open figures (matplotlib < 3.8)
+    try:
+        plt.switch_backend(name)
+    except ImportError as exc:
+        where = "MPLBACKEND" if os.environ.get("MPLBACKEND") else "matplotlib backend"
+        raise ConfigError(f"{where}: {name!r} cannot be loaded ({exc}); unset MPLBACKEND, "
+                          f"or set it to Agg (pictures only) or TkAgg, QtAgg (a window)"
+                          ) from None
+    return plt
 
 
 # --------------------------------------------------------------------------------------
@@ -79,8 +171,10 @@ def check_output(path: str) -> None:
 
     The format follows the extension: ``.mp4`` (H.264 through ffmpeg) or ``.gif``
     (Pillow). Checks the extension, the directory and, for MP4, that an ffmpeg with
-    an H.264 encoder exists. Cheap; call it before simulating.
+    an H.264 encoder exists, and that ``MPLBACKEND`` is valid (:func:`check_backend`).
+    Cheap; call it before simulating.
     """
+    check_backend()
     ext = os.path.splitext(str(path))[1].lower()
     if ext not in VIDEO_FORMATS:
         shown = f"'{ext}'" if ext else "(no extension)"
@@ -92,7 +186,9 @@ def check_output(path: str) -> None:
 
 
 def check_snapshot(path: str) -> None:
-    """Raise :class:`VideoError` unless a snapshot image can be written to ``path``."""
+    """Raise :class:`VideoError` unless a snapshot image can be written to ``path``
+    (and ``MPLBACKEND`` is valid)."""
+    check_backend()
     ext = os.path.splitext(str(path))[1].lower()
     if ext not in SNAPSHOT_FORMATS:
         shown = f"'{ext}'" if ext else "(no extension)"
@@ -224,6 +320,24 @@ class Background:
                    str(traj.get("strategy", "unknown")))
 
 
+def marker_scale(arena) -> float:
+    """Factor on marker sizes and line widths for ``arena`` (xmin, xmax, ymin, ymax), m.
+
+    1 up to a ``MARKER_ARENA`` side, ``MARKER_ARENA / side`` beyond, at least
+    ``MIN_MARKER_SCALE``.
+    """
+    xmin, xmax, ymin, ymax = arena
+    side = max(xmax - xmin, ymax - ymin)
+    return float(np.clip(MARKER_ARENA / side, MIN_MARKER_SCALE, 1.0))
+
+
+def _points_per_metre(ax) -> float:
+    """Points per metre of data on ``ax`` (equal aspect), for sizes tied to data."""
+    ax.apply_aspect()
+    (x0, _), (x1, _) = ax.transData.transform([(0.0, 0.0), (1.0, 0.0)])
+    return float(x1 - x0) * 72.0 / ax.figure.dpi
+
+
 def status_text(t: float, arrival: float, finished: bool) -> str:
     """Task status for the label: reached (with the arrival time), not reached, en route."""
     if math.isfinite(arrival) and t >= arrival - 1e-9:
@@ -257,6 +371,7 @@ class Scene:
         self.title = title
         self.robots = None
         self.obstacle_patches = []
+        self.target_artists = []
         self.legend_handles = []
 
     def init(self) -> list:
@@ -276,32 +391,40 @@ class Scene:
         ax.set_xlabel("x [m]", fontsize=self.fontsize - 1, labelpad=2)
         ax.set_ylabel("y [m]", fontsize=self.fontsize - 1, labelpad=2)
         ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, fill=False,
-                               edgecolor=BOUNDARY_COLOUR, linewidth=2.0, zorder=5))
+                               edgecolor=BOUNDARY_COLOUR, linewidth=2.0, zorder=Z_ROUTE))
         self.obstacle_patches = make_patches(bg.polygons)
         for patch in self.obstacle_patches:
-            patch.set_zorder(2)
+            patch.set_zorder(Z_OBSTACLES)
             ax.add_patch(patch)
+        scale = marker_scale(bg.arena)
         handles = [Line2D([], [], linestyle="none", marker="o", markersize=7,
                           markerfacecolor=ROBOT_COLOUR, markeredgecolor=ROBOT_EDGE,
                           label=f"robot (r = {bg.radius:g} m, to scale)"),
                    Patch(facecolor="blue", alpha=0.85, label="obstacle")]
         if bg.strategy in ROUTE_STRATEGIES and len(bg.route):
             path = np.vstack([bg.route, bg.target])
-            ax.plot(path[:, 0], path[:, 1], linestyle="--", linewidth=1.2,
-                    color=ROUTE_COLOUR, zorder=3)
+            ax.plot(path[:, 0], path[:, 1], linestyle="--", linewidth=1.2 * scale,
+                    color=ROUTE_COLOUR, zorder=Z_ROUTE)
             ax.plot(bg.route[:, 0], bg.route[:, 1], linestyle="none", marker="D",
-                    markersize=7, markerfacecolor=LANDMARK_COLOUR, markeredgecolor="black",
-                    markeredgewidth=0.6, zorder=3)
+                    markersize=7 * scale, markerfacecolor=LANDMARK_COLOUR,
+                    markeredgecolor="black", markeredgewidth=0.6 * scale, zorder=Z_ROUTE)
             kind = "landmark" if bg.strategy == "reactive" else "waypoint"
             handles.append(Line2D([], [], linestyle="--", color=ROUTE_COLOUR, marker="D",
                                   markerfacecolor=LANDMARK_COLOUR, markeredgecolor="black",
                                   markeredgewidth=0.6, label=f"route, {kind}s"))
-        if math.isfinite(bg.target_tolerance):
-            ax.add_patch(Circle(bg.target, bg.target_tolerance, fill=False, linestyle=":",
-                                linewidth=1.4, edgecolor=TARGET_COLOUR, zorder=3))
-        ax.plot(*bg.target, linestyle="none", marker="*", markersize=14,
-                markerfacecolor=TARGET_COLOUR, markeredgecolor="black",
-                markeredgewidth=0.6, zorder=3)
+        # The target over the robots; the circle is its true tolerance, over a star
+        # small enough to leave the circle visible.
+        ring = bg.target_tolerance * _points_per_metre(ax)   # [pt] circle radius; NaN: none
+        star_size = min(14 * scale, 1.2 * ring) if math.isfinite(ring) else 14 * scale
+        (star,) = ax.plot(*bg.target, linestyle="none", marker="*", markersize=star_size,
+                          markerfacecolor=TARGET_COLOUR, markeredgecolor="black",
+                          markeredgewidth=0.6 * scale, zorder=Z_TARGET)
+        self.target_artists = [star]
+        if math.isfinite(ring):
+            # A dotted ring a few points across would show only a few dots.
+            self.target_artists.append(ax.add_patch(Circle(
+                bg.target, bg.target_tolerance, fill=False, linestyle=":" if ring > 6 else "-",
+                linewidth=1.4 * max(scale, 0.6), edgecolor=TARGET_COLOUR, zorder=Z_TARGET)))
         handles.append(Line2D([], [], linestyle="none", marker="*", markersize=12,
                               markerfacecolor=TARGET_COLOUR, markeredgecolor="black",
                               markeredgewidth=0.6, label="target"))
@@ -316,26 +439,25 @@ class Scene:
             widths=np.full(bg.n_robots, diameter), heights=np.full(bg.n_robots, diameter),
             angles=np.zeros(bg.n_robots), units="xy", offsets=np.zeros((bg.n_robots, 2)),
             offset_transform=ax.transData, facecolors=ROBOT_COLOUR, edgecolors=ROBOT_EDGE,
-            linewidths=0.5, zorder=4)
+            linewidths=0.5, zorder=Z_ROBOTS)
         ax.add_collection(self.robots)
         # Labels above the plot: time and task status on the left, who and how on
         # the right; two short lines each so nothing overlaps even in small panels.
         size = self.fontsize
         upper, lower = 1.062, 1.014
-        who = f"{bg.n_robots} robots"
-        ax.text(1.0, upper, who, transform=ax.transAxes, ha="right", va="bottom",
-                fontsize=size)
-        ax.text(1.0, lower, f"strategy: {bg.strategy}", transform=ax.transAxes,
-                ha="right", va="bottom", fontsize=size)
-        self.time_label = ax.text(0.0, upper, "", transform=ax.transAxes, ha="left",
-                                  va="bottom", fontsize=size + 1, fontweight="bold")
-        self.status_label = ax.text(0.0, lower, "", transform=ax.transAxes, ha="left",
-                                    va="bottom", fontsize=size)
+        label = {"transform": ax.transAxes, "va": "bottom", "zorder": Z_LABELS}
+        ax.text(1.0, upper, counted(bg.n_robots, "robot", "robots"), ha="right",
+                fontsize=size, **label)
+        ax.text(1.0, lower, f"strategy: {bg.strategy}", ha="right", fontsize=size, **label)
+        self.time_label = ax.text(0.0, upper, "", ha="left", fontsize=size + 1,
+                                  fontweight="bold", **label)
+        self.status_label = ax.text(0.0, lower, "", ha="left", fontsize=size, **label)
         return [self.robots, self.time_label, self.status_label, *self.obstacle_patches]
 
     def moving_artists(self) -> list:
-        """Artists that change between frames; everything else is background."""
-        moving = [self.robots, self.time_label, self.status_label]
+        """Artists drawn every frame: those that change and the target above the robots;
+        everything else is background."""
+        moving = [self.robots, self.time_label, self.status_label, *self.target_artists]
         if self.moving_obstacles:
             moving.extend(self.obstacle_patches)
         return moving
@@ -542,8 +664,9 @@ class _Snapshot:
 class _Progress:
     """A tqdm bar of frames on stderr (silent when quiet) showing simulated time.
 
-    A live run's frame count is unknown until the task is done, so its bar counts
-    frames and shows the simulated time against the time cap instead of a percentage.
+    ``total`` is the frame count, or for a live run the most frames it can take (to
+    the time cap ``cap``, s); a run that reaches its target sooner ends the bar full
+    (:meth:`finish`).
     """
 
     def __init__(self, total: int | None, label: str, quiet: bool, on_frame=None,
@@ -566,6 +689,11 @@ class _Progress:
             self.bar.update(1)
         if self.on_frame is not None:
             self.on_frame(t)
+
+    def finish(self) -> None:
+        """The last frame is done: the bar ends full, even short of its total."""
+        self.bar.total = self.bar.n
+        self.bar.refresh()
 
     def close(self) -> None:
         self.bar.close()
@@ -621,6 +749,12 @@ class LiveFrames(_Frames):
         self.snapshot.offer(state.t, runner.done)
         self.progress.frame(state.t)
         return artists
+
+
+def live_frame_cap(max_steps: int, k: int) -> int:
+    """Most frames a live run takes: the initial state, then one per ``k`` steps (the
+    last possibly shorter) up to ``max_steps``."""
+    return 1 + -(-max_steps // k)
 
 
 def frame_indices(t: np.ndarray, frame_dt: float) -> np.ndarray:
@@ -760,12 +894,14 @@ def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snap
     scene = Scene(fig.axes[0], Background.from_runner(runner),
                   moving_obstacles=bool(getattr(runner.cfg, "moving_obstacles", ())))
     renderer = FrameRenderer(fig)
-    progress = _Progress(None, os.path.basename(output) if output else "simulating", quiet,
+    progress = _Progress(live_frame_cap(runner.max_steps, k),
+                         os.path.basename(output) if output else "simulating", quiet,
                          on_frame, cap=runner.max_steps * dt)
     frames = LiveFrames(runner, scene, renderer, k,
                         _Snapshot(snapshot, snapshot_at, k * dt, renderer), progress)
     try:
         _film(fig, frames, frames.frames, output, fps, renderer)
+        progress.finish()
     finally:
         progress.close()
     return progress.count
@@ -804,6 +940,7 @@ def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=Fals
                           _Snapshot(snapshot, snapshot_at, frame_dt, renderer), progress)
     try:
         _film(fig, frames, len(index), output, fps, renderer)
+        progress.finish()
     finally:
         progress.close()
     return progress.count
