@@ -234,15 +234,17 @@ def find_ffmpeg() -> str:
 
 
 MAX_FRAMES = 1_000_000   # more frames than this is surely a mistaken --speed
+MAX_STEPS_PER_FRAME = 10**15   # beyond any run's step count: one frame for the whole run
 
 
 def steps_per_frame(speed: float, dt: float, fps: int) -> int:
     """Simulation steps between two frames so the video plays at about ``speed``.
 
     ``speed`` is simulated seconds per video second; one frame spans
-    ``speed / fps`` simulated seconds, that is ``speed / (fps * dt)`` steps, at least 1.
+    ``speed / fps`` simulated seconds, that is ``speed / (fps * dt)`` steps, at least 1
+    and at most ``MAX_STEPS_PER_FRAME`` (a huge ``speed`` would overflow).
     """
-    return max(1, int(round(speed / (fps * dt))))
+    return max(1, int(round(min(speed / (fps * dt), MAX_STEPS_PER_FRAME))))
 
 
 def check_rates(output, speed, fps) -> tuple[float, int]:
@@ -764,10 +766,11 @@ def frame_indices(t: np.ndarray, frame_dt: float) -> np.ndarray:
     repeats samples, so the video still plays at the requested speed.
     """
     t = np.asarray(t, dtype=float)
-    count = math.floor((t[-1] - t[0]) / frame_dt + 1e-9) + 1
-    if count > MAX_FRAMES:
-        raise VideoError(f"--speed: {t[-1] - t[0]:g} simulated seconds at {frame_dt:g} s per "
-                         f"frame is {count:.3g} frames, more than {MAX_FRAMES:,}; raise --speed")
+    span = float(t[-1] - t[0])
+    if span >= MAX_FRAMES * frame_dt:   # by multiplying: a tiny frame_dt overflows a quotient
+        raise VideoError(f"--speed: {span:g} simulated seconds at {frame_dt:g} s per frame "
+                         f"is more than {MAX_FRAMES:,} frames; raise --speed")
+    count = math.floor(span / frame_dt + 1e-9) + 1
     times = t[0] + frame_dt * np.arange(count)
     if len(t) == 1:
         return np.zeros(1, dtype=np.int64)

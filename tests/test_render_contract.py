@@ -139,6 +139,24 @@ def test_a_run_that_ends_early_ends_its_bar_full(capsys):
 
 
 # --------------------------------------------------------------------------------------
+# Extreme --speed values: an error or a short video, never an overflow
+# --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("frame_dt", [4e-322, 0.0])   # speed 1e-320 or 5e-324 over 25 fps
+def test_a_tiny_frame_time_is_refused_not_overflowed(frame_dt):
+    with pytest.raises(render.VideoError, match="--speed: .* more than 1,000,000 frames"):
+        render.frame_indices(np.array([0.0, 0.05]), frame_dt)
+
+
+def test_a_huge_speed_films_the_initial_and_the_last_state(tmp_path):
+    assert render.steps_per_frame(1e308, 0.01, 25) == render.MAX_STEPS_PER_FRAME
+    runner = fs.Runner(config.load_config(overrides={"robots": 2, "max_time": 0.05}),
+                       record=False)
+    assert render.render_run(runner, str(tmp_path / "v.gif"), speed=1e308, quiet=True,
+                             size=(64, 64)) == 2
+    assert runner.done
+
+
+# --------------------------------------------------------------------------------------
 # Counts in the right number
 # --------------------------------------------------------------------------------------
 @pytest.mark.parametrize("n, label", [(1, "1 robot"), (3, "3 robots")])
