@@ -697,17 +697,17 @@ def save_trajectory(path: str, trajectory: dict) -> None:
 def load_trajectory(path: str, available: int | None = None) -> dict:
     """Load and check a trajectory file written by :func:`save_trajectory`.
 
-    Nothing in the file is trusted. Before any array is unpacked, the zip
-    directory's sizes must fit in memory (``available`` bytes, default what
-    ``resources.available_memory`` finds) and each ``.npy`` header's shape and
-    dtype must match its member's size; arrays are plain numbers
-    (``allow_pickle=False``). Then every key a replay reads is checked (dtype,
-    shape, finite values, sizes that agree between keys, coordinates within the
-    arena, a radius that fits in it, strictly increasing times). Anything wrong is
-    a ConfigError naming the file and the key.
+    Nothing in the file is trusted. Before any array is unpacked, the sizes in the
+    zip directory must fit in memory (``available`` bytes, default what
+    ``resources.available_memory`` finds), each ``.npy`` header must describe
+    plain numbers (``allow_pickle=False``) of exactly its member's size, and the
+    headers' dtypes and shapes must be those of a trajectory, agreeing between
+    keys. After unpacking, the values: finite, coordinates within the arena, a
+    radius that fits in it, strictly increasing times. Anything wrong is a
+    ConfigError naming the file and the key.
 
-    Returns the arrays by key (keys of ``TRAJECTORY_KEYS`` and those of
-    ``TRAJECTORY_OPTIONAL_KEYS`` the file holds; other members are never read).
+    Returns the arrays by key: ``TRAJECTORY_KEYS`` and those of
+    ``TRAJECTORY_OPTIONAL_KEYS`` the file holds (other members are never read).
     """
     import zipfile
 
@@ -718,162 +718,189 @@ def load_trajectory(path: str, available: int | None = None) -> dict:
     if not zipfile.is_zipfile(path):
         raise ConfigError(f"{path}: not a trajectory .npz file (not a zip archive)")
     try:
-        traj = _read_npz(path, available)
+        with zipfile.ZipFile(path) as zf:
+            members = _trajectory_members(path, zf, available)
+            headers = {key: _npy_header(path, key, zf, info) for key, info in members.items()}
+            missing = [k for k in TRAJECTORY_KEYS if k not in headers]
+            if missing:
+                raise ConfigError(f"{path}: not a flocking-sim trajectory (missing "
+                                  f"{', '.join(missing)})")
+            _check_layout(path, headers)
+            traj = {}
+            for key, info in members.items():
+                try:
+                    with zf.open(info) as fh:
+                        traj[key] = np.lib.format.read_array(fh, allow_pickle=False)
+                except Exception as exc:  # a bad CRC, a short member
+                    raise ConfigError(f"{path}: {key}: not a readable array ({exc})") from None
     except ConfigError:
         raise
-    except Exception as exc:  # zipfile.BadZipFile, OSError, EOFError, zlib and header errors
+    except Exception as exc:  # zipfile.BadZipFile, OSError, unsupported compression
         raise ConfigError(f"{path}: not a readable trajectory .npz file ({exc})") from None
-    missing = [k for k in TRAJECTORY_KEYS if k not in traj]
-    if missing:
-        raise ConfigError(f"{path}: not a flocking-sim trajectory (missing {', '.join(missing)})")
-    _check_trajectory(path, traj)
+    _check_values(path, traj)
     return traj
 
 
-def _read_npz(path: str, available: int | None) -> dict:
-    """The trajectory members of the .npz at ``path``, sizes checked before unpacking."""
-    import zipfile
-
+def _trajectory_members(path: str, zf, available: int | None) -> dict:
+    """The zip members (``ZipInfo``) of the trajectory keys, by key, after checking
+    in the zip directory that what they unpack to fits in memory."""
     import resources
 
     wanted = set(TRAJECTORY_KEYS) | set(TRAJECTORY_OPTIONAL_KEYS)
-    with zipfile.ZipFile(path) as zf:
-        members = {}
-        for info in zf.infolist():
-            key = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
-            if key in wanted:
-                if key in members:
-                    raise ConfigError(f"{path}: {key}: the archive holds it twice")
-                members[key] = info
-        if members:
-            total = sum(info.file_size for info in members.values())
-            largest = max(members, key=lambda k: members[k].file_size)
-            resources.check_fits(resources.replay_bytes(total), path,
-                                 f"its arrays unpack to {resources.gib(total)} ({largest} "
-                                 f"{resources.gib(members[largest].file_size)})", available)
-        for key, info in members.items():       # headers only: a few bytes each
-            with zf.open(info) as fh:
-                _check_npy_header(path, key, fh, info.file_size)
-        traj = {}
-        for key, info in members.items():
-            try:
-                with zf.open(info) as fh:
-                    traj[key] = np.lib.format.read_array(fh, allow_pickle=False)
-            except Exception as exc:  # a bad CRC, a short member, a malformed header
-                raise ConfigError(f"{path}: {key}: not a readable array ({exc})") from None
-    return traj
+    members = {}
+    for info in zf.infolist():
+        key = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+        if key in wanted:
+            if key in members:
+                raise ConfigError(f"{path}: {key}: the archive holds it twice")
+            members[key] = info
+    if members:
+        total = sum(info.file_size for info in members.values())
+        largest = max(members, key=lambda k: members[k].file_size)
+        resources.check_fits(resources.replay_bytes(total), path,
+                             f"its arrays unpack to {resources.gib(total)} ({largest} "
+                             f"{resources.gib(members[largest].file_size)})", available)
+    return members
 
 
-def _check_npy_header(path: str, key: str, fh, file_size: int) -> None:
-    """Raise ConfigError unless the .npy header at the start of ``fh`` describes plain
-    numbers whose size (shape x itemsize) is what the member holds (``file_size``
-    bytes, header included)."""
+@dataclass(frozen=True)
+class _NpyHeader:
+    """What a ``.npy`` header says of its array, which is not read yet."""
+
+    shape: tuple
+    dtype: np.dtype
+
+    @property
+    def ndim(self) -> int:
+        return len(self.shape)
+
+
+def _npy_header(path: str, key: str, zf, info) -> _NpyHeader:
+    """The header of member ``info``: plain numbers whose size (shape x itemsize) is
+    what the member holds, or a ConfigError. Unpacks only the header's few bytes."""
     fmt = np.lib.format
-    try:
-        version = fmt.read_magic(fh)
-        if version == (1, 0):
-            shape, _, dtype = fmt.read_array_header_1_0(fh)
-        elif version == (2, 0):
-            shape, _, dtype = fmt.read_array_header_2_0(fh)
-        else:
-            raise ValueError(f"unsupported .npy format version {version}")
-    except Exception as exc:  # a malformed header
-        raise ConfigError(f"{path}: {key}: not a readable array ({exc})") from None
+    with zf.open(info) as fh:
+        try:
+            version = fmt.read_magic(fh)
+            if version == (1, 0):
+                shape, _, dtype = fmt.read_array_header_1_0(fh)
+            elif version == (2, 0):
+                shape, _, dtype = fmt.read_array_header_2_0(fh)
+            else:
+                raise ValueError(f"unsupported .npy format version {version}")
+        except Exception as exc:  # a malformed header
+            raise ConfigError(f"{path}: {key}: not a readable array ({exc})") from None
+        data = info.file_size - fh.tell()
     if dtype.hasobject:
         raise ConfigError(f"{path}: {key}: holds Python objects, which are never loaded "
                           f"(not a trajectory .npz file)")
-    data = file_size - fh.tell()
     need = math.prod(shape) * dtype.itemsize
     if any(s < 0 for s in shape) or need != data:
         raise ConfigError(f"{path}: {key}: damaged: its header says shape {shape} of {dtype} "
                           f"({need} bytes), the archive holds {data} bytes")
+    return _NpyHeader(tuple(shape), dtype)
 
 
-def _check_trajectory(path: str, traj: dict) -> None:
-    """Raise ConfigError naming ``path`` and the key unless ``traj`` is safe to replay."""
+# dtype kinds of each key and its shape ("T": recorded steps, "n": robots, "V":
+# obstacle vertices, None: any length); "iuf" is real numbers.
+_TRAJECTORY_LAYOUT = {
+    "bounds": ("iuf", (4,)), "radius": ("iuf", ()), "t": ("iuf", ("T",)),
+    "positions": ("iuf", ("T", "n", 2)), "velocities": ("iuf", ("T", "n", 2)),
+    "obstacle_vertices": ("iuf", ("V", 2)), "obstacle_sizes": ("iu", (None,)),
+    "obstacle_vertices_t": ("iuf", ("T", "V", 2)), "target": ("iuf", (2,)),
+    "route": ("iuf", (None, 2)), "target_tolerance": ("iuf", ()),
+    "sensing_range": ("iuf", ()), "strategy": ("U", ()), "format": ("U", ()),
+    "seed": ("iu", ()), "success": ("b", ()), "time_to_target": ("iuf", ()),
+}
+_KIND_NAMES = {"iuf": "real numbers", "iu": "integers", "b": "a boolean", "U": "text"}
+
+
+def _check_layout(path: str, arrays: dict) -> None:
+    """Raise ConfigError naming ``path`` and the key unless the dtypes and shapes of
+    ``arrays`` (arrays, or ``_NpyHeader`` of arrays not read yet) are a trajectory's."""
+    sizes = {}      # T, n, V as the first key with each gives them
+    for key, (kinds, shape) in _TRAJECTORY_LAYOUT.items():
+        if key not in arrays:
+            continue
+        a = arrays[key]
+        if a.dtype.kind not in kinds:
+            raise ConfigError(f"{path}: {key}: expected {_KIND_NAMES[kinds]}, got dtype "
+                              f"{a.dtype}")
+        if a.ndim != len(shape) or any(s != sizes.get(w, s) if isinstance(w, str) else
+                                       w is not None and s != w
+                                       for s, w in zip(a.shape, shape)):
+            text = ", ".join(f"{w}={sizes[w]}" if w in sizes else "any" if w is None
+                             else str(w) for w in shape)
+            raise ConfigError(f"{path}: {key}: expected shape ({text}{',' * (len(shape) == 1)})"
+                              f", got {a.shape}")
+        for s, w in zip(a.shape, shape):
+            if isinstance(w, str):
+                sizes.setdefault(w, s)
+        if key in ("t", "positions") and 0 in a.shape[:2]:
+            raise ConfigError(f"{path}: {key}: holds no recorded " +
+                              ("times" if key == "t" else "robots"))
+        if kinds == "U" and a.dtype.itemsize > 4 * TRAJECTORY_MAX_TEXT:
+            raise ConfigError(f"{path}: {key}: expected at most {TRAJECTORY_MAX_TEXT} "
+                              f"characters, got dtype {a.dtype}")
+    if 3 * arrays["obstacle_sizes"].shape[0] > sizes["V"]:
+        raise ConfigError(f"{path}: obstacle_sizes: {arrays['obstacle_sizes'].shape[0]} "
+                          f"polygons cannot have 3 or more of the {sizes['V']} vertices each")
+
+
+def _check_values(path: str, traj: dict) -> None:
+    """Raise ConfigError naming ``path`` and the key unless the values of ``traj``
+    (with a trajectory's layout, :func:`_check_layout`) are safe to replay."""
     def fail(key, what):
         raise ConfigError(f"{path}: {key}: {what}")
 
-    def array(key, shape, kinds="iuf", nan=False):
-        """``traj[key]`` checked: dtype kind in ``kinds``, ``shape`` (None: any size),
-        finite (NaN allowed if ``nan``)."""
-        a = traj[key]
-        names = {"iuf": "real numbers", "iu": "integers", "b": "a boolean", "U": "text"}
-        if a.dtype.kind not in kinds:
-            fail(key, f"expected {names[kinds]}, got dtype {a.dtype}")
-        if a.ndim != len(shape) or any(w is not None and s != w for s, w in zip(a.shape, shape)):
-            want = "(" + ", ".join("any" if w is None else str(w) for w in shape) + \
-                   ("," if len(shape) == 1 else "") + ")"
-            fail(key, f"expected shape {want}, got {a.shape}")
+    for key, a in traj.items():
         if a.dtype.kind == "f":
-            bad = np.isinf(a) if nan else ~np.isfinite(a)
+            bad = np.isinf(a) if key == "time_to_target" else ~np.isfinite(a)
             if bad.any():
-                fail(key, "holds NaN or infinite values" if not nan else "holds infinite values")
-        return a
+                fail(key, "holds NaN or infinite values")
 
-    def scalar(key, kinds="iuf", nan=False):
-        return array(key, (), kinds, nan)[()]
-
-    def inside(key, points):
+    def inside(key):
         """Points (..., 2) within the arena grown by one robot radius."""
-        if points.size and not (np.all(points[..., 0] >= xmin - radius)
-                                and np.all(points[..., 0] <= xmax + radius)
-                                and np.all(points[..., 1] >= ymin - radius)
-                                and np.all(points[..., 1] <= ymax + radius)):
+        p = traj[key]
+        if p.size and not (p[..., 0].min() >= xmin - radius and p[..., 0].max() <= xmax + radius
+                           and p[..., 1].min() >= ymin - radius
+                           and p[..., 1].max() <= ymax + radius):
             fail(key, f"holds points outside the arena {tuple(bounds.tolist())}")
 
-    bounds = array("bounds", (4,)).astype(float)
+    bounds = traj["bounds"].astype(float)
     if np.abs(bounds).max() > TRAJECTORY_MAX_COORD or not (
             bounds[0] < bounds[1] and bounds[2] < bounds[3]):
         fail("bounds", f"expected xmin < xmax, ymin < ymax within +-{TRAJECTORY_MAX_COORD:g} m, "
                        f"got {bounds.tolist()}")
     xmin, xmax, ymin, ymax = bounds
     width, height = xmax - xmin, ymax - ymin
-    radius = float(scalar("radius"))
+    radius = float(traj["radius"])
     if not 0 < radius <= min(width, height) / 2:
         fail("radius", f"expected a radius > 0 that fits in the {width:g} x {height:g} m arena, "
                        f"got {radius:g}")
-    t = array("t", (None,)).astype(float)
-    if len(t) == 0:
-        fail("t", "holds no recorded times")
+    t = traj["t"].astype(float)
     if not (t[0] >= 0 and t[-1] <= TRAJECTORY_MAX_TIME and np.all(np.diff(t) > 0)):
         fail("t", f"expected strictly increasing times from 0 to {TRAJECTORY_MAX_TIME:g} s")
-    positions = array("positions", (len(t), None, 2))
-    if positions.shape[1] == 0:
-        fail("positions", "holds no robots")
-    inside("positions", positions)
-    array("velocities", positions.shape)
-    vertices = array("obstacle_vertices", (None, 2))
-    inside("obstacle_vertices", vertices)
-    sizes = array("obstacle_sizes", (None,), "iu")
-    if 3 * len(sizes) > len(vertices) or np.any(sizes < 3) or np.any(sizes > len(vertices)) \
-            or int(sizes.sum()) != len(vertices):
-        fail("obstacle_sizes", f"{sizes.tolist()[:10]} do not split the {len(vertices)} "
-                               f"obstacle vertices into polygons of >= 3")
-    if "obstacle_vertices_t" in traj:
-        inside("obstacle_vertices_t", array("obstacle_vertices_t", (len(t), len(vertices), 2)))
-    inside("target", array("target", (2,)))
-    if "route" in traj:
-        inside("route", array("route", (None, 2)))
-    if "target_tolerance" in traj:
-        tolerance = float(scalar("target_tolerance"))
-        if not 0 < tolerance <= max(width, height):
-            fail("target_tolerance", f"expected a distance > 0 within the arena's size, got "
-                                     f"{tolerance:g}")
-    if "sensing_range" in traj and not scalar("sensing_range") >= 0:
-        fail("sensing_range", "expected a distance >= 0")
-    for key in ("strategy", "format"):
+    for key in ("positions", "obstacle_vertices", "obstacle_vertices_t", "target", "route"):
         if key in traj:
-            text = str(scalar(key, "U"))
-            if len(text) > TRAJECTORY_MAX_TEXT or not text.isprintable():
-                fail(key, f"expected a name of at most {TRAJECTORY_MAX_TEXT} printable "
-                          f"characters")
+            inside(key)
+    sizes, vertices = traj["obstacle_sizes"], len(traj["obstacle_vertices"])
+    if np.any(sizes < 3) or np.any(sizes > vertices) or int(sizes.sum()) != vertices:
+        fail("obstacle_sizes", f"{sizes.tolist()[:10]} do not split the {vertices} obstacle "
+                               f"vertices into polygons of >= 3")
+    if "target_tolerance" in traj and not 0 < float(traj["target_tolerance"]) <= max(width,
+                                                                                     height):
+        fail("target_tolerance", f"expected a distance > 0 within the arena's size, got "
+                                 f"{float(traj['target_tolerance']):g}")
+    if "sensing_range" in traj and not float(traj["sensing_range"]) >= 0:
+        fail("sensing_range", "expected a distance >= 0")
+    if "strategy" in traj and not str(traj["strategy"]).isprintable():
+        fail("strategy", "expected a name of printable characters")
     if "format" in traj and str(traj["format"]) != TRAJECTORY_FORMAT:
-        fail("format", f"expected {TRAJECTORY_FORMAT}, got {str(traj['format'])!r}")
-    if not scalar("seed", "iu") >= 0:
+        fail("format", f"expected {TRAJECTORY_FORMAT}, got {str(traj['format'])[:80]!r}")
+    if not int(traj["seed"]) >= 0:
         fail("seed", "expected an integer >= 0")
-    scalar("success", "b")
-    arrival = float(scalar("time_to_target", nan=True))
+    arrival = float(traj["time_to_target"])
     if not (math.isnan(arrival) or 0 <= arrival <= TRAJECTORY_MAX_TIME):
         fail("time_to_target", f"expected NaN (not reached) or a time from 0 to "
                                f"{TRAJECTORY_MAX_TIME:g} s, got {arrival:g}")
