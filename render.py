@@ -417,12 +417,13 @@ class Scene:
         # The target over the robots; the circle is its true tolerance, over a star
         # small enough to leave the circle visible.
         ring = bg.target_tolerance * _points_per_metre(ax)   # [pt] circle radius; NaN: none
-        star_size = min(14 * scale, 1.2 * ring) if math.isfinite(ring) else 14 * scale
+        has_ring = math.isfinite(ring) and ring > 0
+        star_size = min(14 * scale, 1.2 * ring) if has_ring else 14 * scale
         (star,) = ax.plot(*bg.target, linestyle="none", marker="*", markersize=star_size,
                           markerfacecolor=TARGET_COLOUR, markeredgecolor="black",
                           markeredgewidth=0.6 * scale, zorder=Z_TARGET)
         self.target_artists = [star]
-        if math.isfinite(ring):
+        if has_ring:
             # A dotted ring a few points across would show only a few dots.
             self.target_artists.append(ax.add_patch(Circle(
                 bg.target, bg.target_tolerance, fill=False, linestyle=":" if ring > 6 else "-",

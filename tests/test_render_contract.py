@@ -73,6 +73,13 @@ def test_scaled_arena_markers_do_not_dwarf_robots_or_hide_the_target_circle():
     assert star.get_markersize() >= 2          # still there to see [pt]
 
 
+def test_a_zero_tolerance_keeps_the_star():
+    bg = background(config.load_config())
+    fig, scene = drawn_scene(render.Background(**{**vars(bg), "target_tolerance": 0.0}))
+    assert landmarks_and_star(scene)[1].get_markersize() == 14
+    assert len(scene.target_artists) == 1                # no circle of radius 0
+
+
 def test_marker_scale_is_one_up_to_ten_metres_then_falls_to_its_floor():
     assert render.marker_scale((0, 10, 0, 10)) == 1.0
     assert render.marker_scale((0, 5, 0, 2)) == 1.0
