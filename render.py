@@ -7,7 +7,9 @@ true radius in metres, drawn as one collection updated in place. Drawing only
 reads states or a recorded trajectory; it never changes the simulation.
 
 Everything is headless: figures get an Agg canvas of their own, so no display and
-no pyplot state are involved. Frames stream to the writer one at a time, so a
+no pyplot state are involved, and a bad ``MPLBACKEND`` does not stop the import.
+:func:`pyplot` is for the command lines that do use pyplot: it turns a bad backend
+into one ``error:`` line. Frames stream to the writer one at a time, so a
 10,000-frame video never holds more than one frame in memory.
 
     render.check_output("flocking.mp4")            # before simulating
