@@ -1124,13 +1124,17 @@ def _check_video_options(args) -> None:
                            args.speed, args.fps)
 
 
-def _check_run_fits(cfg: Config, record: bool, metrics: bool) -> None:
-    """Refuse a run whose working set (and recorded trajectory) cannot fit in memory."""
+def _check_run_fits(cfg: Config, record: bool, metrics: bool,
+                    available: int | None = None) -> None:
+    """Refuse a run of ``cfg`` that cannot fit in memory (``available`` bytes, default
+    what the machine has): its neighbourhoods, the trajectory if ``record`` (up to
+    ``max_time / dt / record_every`` states) and the flocking metrics if ``metrics``."""
     import resources
 
     steps = int(round(cfg.max_time / cfg.dt))
     recorded = steps // cfg.record_every + 2 if record else 0
-    resources.check_run_fits(cfg, uses_sparse(cfg), recorded_steps=recorded, metrics=metrics)
+    resources.check_run_fits(cfg, uses_sparse(cfg), recorded_steps=recorded,
+                             available=available, metrics=metrics)
 
 
 def _main(args) -> int:
@@ -1230,7 +1234,7 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except MemoryError:
-        print("error: out of memory: this run needs more memory than the machine has; "
+        print("error: out of memory: the run needs more memory than this process can get; "
               "use fewer robots, a shorter --max-time or a larger --record-every",
               file=sys.stderr)
         return 2
