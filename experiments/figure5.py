@@ -173,8 +173,8 @@ def _main(args) -> int:
     render.check_snapshot(out)
     if default_out:
         render.check_snapshot(default_out)
-    base = config_module.load_config()
-    seed = base.seed if args.seed is None else args.seed
+    base = config_module.load_config(overrides={} if args.seed is None else {"seed": args.seed})
+    seed = base.seed
     preflight(base, args.populations, seed)
     panels, runs = [], {}
     for n in args.populations:

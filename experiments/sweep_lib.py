@@ -403,8 +403,8 @@ class Plan:
                             fits, sparse, batch) > have:
                         fits //= 2
                     hint = f"about {fits} robots fit"
-                per = f"{batch} runs per task" + (f" x {workers} workers" if workers > 1
-                                                  else "")
+                per = (f"{batch} run{'s' if batch > 1 else ''} per task"
+                       + (f" x {workers} workers" if workers > 1 else ""))
                 resources.check_fits(book + workers * task, f"--populations {n} ({per})",
                                      hint, have)
 
@@ -1282,6 +1282,8 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
     that the finished runs are kept; TaskFailed when a task raised.
     """
     check_path_options([("--out", out)])
+    if dask is not None and not dask.strip():
+        raise SweepError("--dask: the address is empty (a scheduler address or 'local')")
     if workers < 1:
         raise SweepError(f"--workers: must be >= 1, got {workers}")
     local = not dask or dask == "local"
@@ -1311,14 +1313,14 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
         if cluster is not None:
             cluster.close()
         raise
-    planned = plan.keys()
-    done_before = sum(key in folder.done for key in planned)
-    tasks = plan.tasks(folder.done)
     t0 = time.perf_counter()
     status, failure = "failed", None
-    bar = _progress(len(planned), done_before, quiet)
-    successes = 0
-    try:
+    planned, done_before, bar, successes = [], 0, None, 0
+    try:        # from here on, every way out closes the folder
+        planned = plan.keys()
+        done_before = sum(key in folder.done for key in planned)
+        tasks = plan.tasks(folder.done)
+        bar = _progress(len(planned), done_before, quiet)
         if not tasks:
             results = iter(())
         elif cluster is not None:
@@ -1343,7 +1345,8 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
         status = "interrupted"
     except BaseException as exc:
         failure = exc
-    bar.close()
+    if bar is not None:
+        bar.close()
     if cluster is not None:
         cluster.close()
     try:
