@@ -1347,12 +1347,13 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
         failure = exc
     if bar is not None:
         bar.close()
-    if cluster is not None:
-        cluster.close()
     try:
         folder.close(status)
     except OutputError as exc:
         failure = failure or exc    # the first failure is the one to report
+    finally:
+        if cluster is not None:
+            cluster.close()
     if isinstance(failure, OutputError):
         raise OutputError(f"{failure}; the {len(folder.done)} finished runs are kept in "
                           f"{folder.results_path}, rerun the same command to resume") from None
