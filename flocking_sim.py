@@ -993,13 +993,17 @@ def check_options(args) -> None:
     simulation do not apply; ``--no-video`` makes no video, so ``--output``,
     ``--speed`` and ``--fps`` do not apply; ``--snapshot-at`` needs ``--snapshot``;
     ``--record-every`` needs a recorded trajectory (``--save-trajectory``, or a
-    ``--snapshot`` with ``--no-video``); a command must show or write something.
+    ``--snapshot`` with ``--no-video``); ``--scaled`` sets the layout itself, so
+    ``--scenario`` and a ``--set`` of what it grows do not apply; a command must
+    show or write something.
     """
     if args.replay:
         for flag, name in _SIMULATION_OPTIONS:
             if getattr(args, name) not in (None, False, []):
                 raise ConfigError(f"--replay: {flag} does not apply (a replay renders the saved "
                                   f"trajectory; it simulates nothing)")
+    if args.scaled:
+        _check_scaled(args)
     if args.no_video:
         for flag, value in (("--output", args.output), ("--speed", args.speed),
                             ("--fps", args.fps)):
@@ -1153,8 +1157,6 @@ def _main(args) -> int:
         _print_wrote(args, output, args.snapshot)
         return 0
 
-    if args.scaled:
-        _check_scaled(args)
     cfg = config_from_args(args)
     if args.save_trajectory:
         if not args.save_trajectory.endswith(".npz"):
@@ -1222,7 +1224,7 @@ def main(argv=None) -> int:
         except SystemExit as exc:       # --help was printed, or an option error
             with _writing_stdout():
                 pass
-            return 0 if exc.code is None else exc.code if isinstance(exc.code, int) else 2
+            return int(exc.code or 0)
         if args.strategy == "help":
             with _writing_stdout():
                 print_strategy_help()
