@@ -30,12 +30,13 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
+
+import render  # noqa: E402  (first: it imports matplotlib whatever MPLBACKEND says)
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 import config as config_module  # noqa: E402
 import flocking_sim as fs  # noqa: E402
-import render  # noqa: E402
 import resources  # noqa: E402
 from config import ConfigError  # noqa: E402
 from experiments import sweep_lib  # noqa: E402

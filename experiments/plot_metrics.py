@@ -41,10 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def plot_metrics(series: dict, path, radius: float, title: str | None = None) -> None:
     """Draw the metrics time series (dict of column -> array) to ``path``."""
-    import matplotlib
+    import render
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = render.pyplot("Agg")
     from matplotlib.ticker import MaxNLocator
 
     t = series["t_s"]

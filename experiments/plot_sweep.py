@@ -32,12 +32,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    import matplotlib
-
-    matplotlib.use("Agg")
+    import render
     from experiments import sweep_analysis, sweep_lib
 
     try:
+        render.pyplot("Agg")
         sweep_lib.check_path_options([("DIR", args.folder), ("--out", args.out)])
         report = sweep_analysis.analyse(args.folder, png=args.out, title=args.title)
     except ConfigError as exc:

@@ -161,6 +161,10 @@ def main(argv=None) -> int:
         with config_module.sigterm_as_interrupt(), warnings.catch_warnings():
             warnings.showwarning = config_module.show_warning
             plan = plan_from_args(args)
+            if not args.no_plots:       # a bad MPLBACKEND is refused now, not after the sweep
+                import render
+
+                render.check_backend()
             command = ([os.path.basename(sys.argv[0])]
                        + list(sys.argv[1:] if argv is None else argv))
             outcome = sweep_lib.execute(plan, args.out, workers=workers, dask=args.dask,

@@ -402,11 +402,11 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
     never mistaken for a long run. The fitted law of each series is a dashed
     line with its formula in the legend, which sits below the axes.
     """
-    import matplotlib
+    import render
 
-    if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps", "cairo"):
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = render.pyplot()
+    if plt.get_backend().lower() not in ("agg", "pdf", "svg", "ps", "cairo"):
+        plt = render.pyplot("Agg")
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
     from matplotlib.ticker import MaxNLocator

@@ -9,8 +9,8 @@ in a subprocess with that folder as its working directory and must end with
 * exactly one line on stderr, starting ``error: ``, containing the expected
   substrings (and none of the forbidden ones),
 * no traceback anywhere,
-* no file created, removed or changed in the working folder (apart from hidden
-  bookkeeping files such as a sweep's ``.sweep.lock``).
+* no file created, removed or changed in the working folder (hidden files are
+  listed but their content is not compared).
 
 Commands that would start a simulation if the input were accepted use
 ``--no-video`` or a tiny ``--max-time``, so a wrongly accepted input costs little.
@@ -42,8 +42,12 @@ SIM = "flocking_sim.py"
 SWEEP = "experiments/population_sweep.py"
 PLOT_METRICS = "experiments/plot_metrics.py"
 PLOT_SWEEP = "experiments/plot_sweep.py"
+FIGURE5 = "experiments/figure5.py"
+REPORT = "experiments/reproduction_report.py"
 OBSTACLES_PY = "obstacles.py"
 METRICS_CSV = "t_s,order\n0.0,1.0\n"
+FULL_METRICS_CSV = ("t_s,order,cohesion_radius_m,fragments,min_separation_m,min_clearance_m\n"
+                    "0.0,1.0,1.0,1,0.5,0.5\n")
 DOC = os.path.join(ROOT, "docs", "errors.md")
 TIMEOUT = 120  # [s] a wrongly accepted input must still end
 
@@ -155,6 +159,15 @@ def sweep_folder() -> Made:
     return Made(make, f"made by `python {SWEEP} --out sweep {shlex.join(SWEEP_BASE)}`")
 
 
+def sweep_folder_then(name: str, content: str, desc: str) -> Made:
+    """A real sweep folder (see sweep_folder) with one of its files replaced."""
+    def make(path):
+        sweep_folder().make(path)
+        with open(os.path.join(path, name), "w") as fh:
+            fh.write(content)
+    return Made(make, desc)
+
+
 def sweep_folder_with(name: str, content: str, desc: str) -> Made:
     def make(path):
         os.mkdir(path)
@@ -175,10 +188,12 @@ class Case:
     files: dict = field(default_factory=dict)
     expect: tuple = ()
     forbid: tuple = ()
+    env: dict = field(default_factory=dict)     # environment variables set for this case
 
     @property
     def command(self) -> str:
-        return "python " + shlex.join(self.argv)
+        prefix = "".join(f"{k}={shlex.quote(v)} " for k, v in self.env.items())
+        return prefix + "python " + shlex.join(self.argv)
 
 
 def sim(*args) -> list:
@@ -575,6 +590,79 @@ OTHER_CASES = [
          {"sweep": sweep_folder()}, expect=("x.txt", ".png")),
     Case("plot-sweep-dir-missing", [PLOT_SWEEP, "sweep", "--out", "/nonexistent/x.png"],
          {"sweep": sweep_folder()}, expect=("/nonexistent/x.png", "does not exist")),
+    # Drawing: the obstacle editor, matplotlib backends, frame counts.
+    Case("editor-no-display", [OBSTACLES_PY, "--draw", "new.toml"],
+         expect=("--draw", "interactive display")),
+    Case("editor-no-display-no-obstacles", [OBSTACLES_PY, "--draw", "s.toml"],
+         scenario("robots = 5\n"), expect=("--draw", "interactive display")),
+    Case("editor-empty-path", [OBSTACLES_PY, "--draw", ""], expect=("--draw", "empty")),
+    Case("editor-dir-missing", [OBSTACLES_PY, "--draw", "/nonexistent/s.toml"],
+         expect=("/nonexistent/s.toml", "does not exist")),
+    Case("replay-speed-underflow",
+         sim("--replay", "r.npz", "--output", "v.gif", "--speed", "1e-320"),
+         {"r.npz": trajectory("a real 3-robot trajectory")}, expect=("--speed", "frames")),
+    Case("mplbackend-unknown", sim(*QUICK, "--snapshot", "x.png"), env={"MPLBACKEND": "nosuch"},
+         expect=("MPLBACKEND", "'nosuch'")),
+    Case("mplbackend-unknown-editor", [OBSTACLES_PY, "--draw", "s.toml"],
+         scenario("robots = 5\n"), env={"MPLBACKEND": "nosuch"},
+         expect=("MPLBACKEND", "'nosuch'")),
+    Case("mplbackend-unloadable-editor", [OBSTACLES_PY, "--draw", "s.toml"],
+         scenario("robots = 5\n"), env={"MPLBACKEND": "module://no_such_backend"},
+         expect=("MPLBACKEND", "cannot be loaded")),
+    Case("mplbackend-unknown-plot-metrics", [PLOT_METRICS, "m.csv"],
+         {"m.csv": text(FULL_METRICS_CSV)}, env={"MPLBACKEND": "nosuch"},
+         expect=("MPLBACKEND", "'nosuch'")),
+    Case("mplbackend-unknown-plot-sweep", [PLOT_SWEEP, "sweep"], {"sweep": sweep_folder()},
+         env={"MPLBACKEND": "nosuch"}, expect=("MPLBACKEND", "'nosuch'")),
+    Case("mplbackend-unknown-sweep",
+         sweep("--out", "new", *[a for a in SWEEP_BASE if a != "--no-plots"]),
+         env={"MPLBACKEND": "nosuch"}, expect=("MPLBACKEND", "'nosuch'")),
+    Case("mplbackend-unknown-figure5", [FIGURE5], env={"MPLBACKEND": "nosuch"},
+         expect=("MPLBACKEND", "'nosuch'")),
+    # Experiment scripts: paths, sizes, broken folders, docs/ only on request.
+    Case("sweep-out-empty", sweep("--out", "", *SWEEP_BASE), expect=("--out", "empty")),
+    Case("sweep-scenario-empty", sweep("--out", "new", *SWEEP_BASE, "--scenario", ""),
+         expect=("--scenario", "empty")),
+    Case("sweep-dask-empty", sweep("--out", "new", *SWEEP_BASE, "--dask", ""),
+         expect=("--dask", "empty")),
+    Case("sweep-runs-cannot-fit", sweep("--out", "new", *SWEEP_BASE, "--runs", "1000000000"),
+         expect=("--runs 1000000000", "memory", "runs per population fit")),
+    Case("sweep-population-cannot-fit",
+         sweep("--out", "new", *SWEEP_BASE, "--populations", "100000000"),
+         expect=("--populations 100000000", "memory", "robots fit")),
+    Case("sweep-too-many-workers", sweep("--out", "new", *SWEEP_BASE, "--workers", "1000"),
+         expect=("--workers 1000", "per CPU core", "at most")),
+    Case("plot-metrics-missing-columns", [PLOT_METRICS, "m.csv"], {"m.csv": text(METRICS_CSV)},
+         expect=("m.csv", "missing column", "cohesion_radius_m")),
+    Case("plot-metrics-path-empty", [PLOT_METRICS, ""], expect=("PATH.csv", "empty")),
+    Case("plot-metrics-out-empty", [PLOT_METRICS, "m.csv", "--out", ""],
+         {"m.csv": text(METRICS_CSV)}, expect=("--out", "empty")),
+    Case("plot-sweep-path-empty", [PLOT_SWEEP, ""], expect=("DIR", "empty")),
+    Case("plot-sweep-out-empty", [PLOT_SWEEP, "sweep", "--out", ""], {"sweep": sweep_folder()},
+         expect=("--out", "empty")),
+    Case("plot-sweep-missing-columns", [PLOT_SWEEP, "sweep"],
+         {"sweep": sweep_folder_then("results.csv", "population,run,seed\n3,0,1\n",
+                                     "a sweep folder whose results.csv is "
+                                     "`population,run,seed` / `3,0,1`")},
+         expect=("results.csv", "missing column", "time_to_target_s")),
+    Case("plot-sweep-meta-not-object", [PLOT_SWEEP, "sweep"],
+         {"sweep": sweep_folder_then("meta.json", "[1, 2]\n",
+                                     "a sweep folder whose meta.json is `[1, 2]`")},
+         expect=("meta.json", "not a sweep's meta.json")),
+    Case("figure5-out-empty", [FIGURE5, "--out", ""], expect=("--out", "empty")),
+    Case("figure5-docs-with-out", [FIGURE5, "--docs", "--out", "f.png"],
+         expect=("--docs", "--out")),
+    Case("figure5-population-zero", [FIGURE5, "--populations", "0"],
+         expect=("--populations 0", "> 0")),
+    Case("figure5-population-cannot-fit", [FIGURE5, "--populations", "100000000"],
+         expect=("--populations 100000000", "memory", "robots fit")),
+    Case("figure5-seed-negative", [FIGURE5, "--seed", "-1"], expect=("seed", ">= 0")),
+    Case("report-path-empty", [REPORT, ""], expect=("DIR", "empty")),
+    Case("report-no-folder", [REPORT, "nosuch"], expect=("nosuch", "no such sweep folder")),
+    Case("report-docs-with-out", [REPORT, "sweep", "--docs", "--out", "r"],
+         {"sweep": sweep_folder()}, expect=("--docs", "--out")),
+    Case("report-without-plots", [REPORT, "sweep"], {"sweep": sweep_folder()},
+         expect=("sweep/summary.csv", "missing", "plot_sweep.py")),
 ]
 
 
@@ -738,11 +826,12 @@ def prepare(case: Case, workdir: str) -> None:
 
 def execute(case: Case, workdir: str) -> subprocess.CompletedProcess:
     script, *args = case.argv
-    runner = _runner()
+    runner = None if case.env else _runner()      # the warm runner's environment is fixed
     if runner is not None:
         return runner.run(os.path.join(ROOT, script), args, workdir)
     return subprocess.run([sys.executable, os.path.join(ROOT, script), *args], cwd=workdir,
-                          capture_output=True, text=True, timeout=TIMEOUT, env=_env())
+                          capture_output=True, text=True, timeout=TIMEOUT,
+                          env={**_env(), **case.env})
 
 
 def problems(case: Case, proc: subprocess.CompletedProcess, before: dict, after: dict) -> list:
