@@ -137,6 +137,31 @@ def object_npz() -> Made:
     return Made(make, "an .npz holding a pickled object array")
 
 
+def npz_bomb(desc: str, directory_lies: bool) -> Made:
+    """A real trajectory whose positions .npy header claims 1 TiB (the shape agrees with
+    t) but holds 16 bytes; if ``directory_lies`` the zip directory claims 1 TiB too."""
+    def make(path):
+        import zipfile
+
+        import numpy as np
+
+        arrays = _good_trajectory()
+        T = len(arrays["t"])
+        n = 2**40 // (T * 16)
+        with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+            for key, value in arrays.items():
+                if key != "positions":
+                    with zf.open(f"{key}.npy", "w") as fh:
+                        np.lib.format.write_array(fh, np.asanyarray(value), allow_pickle=False)
+            with zf.open("positions.npy", "w", force_zip64=True) as fh:
+                np.lib.format.write_array_header_1_0(
+                    fh, {"descr": "<f8", "fortran_order": False, "shape": (T, n, 2)})
+                fh.write(bytes(16))
+            if directory_lies:
+                zf.getinfo("positions.npy").file_size = 2**40
+    return Made(make, desc)
+
+
 def _set(key, value):
     def change(arrays):
         import numpy as np
@@ -271,7 +296,8 @@ OTHER_CASES = [
          expect=("max_time", "> 0")),
     Case("max-time-option-text", sim("--no-video", "--robots", "3", "--max-time", "soon"),
          expect=("--max-time", "'soon'")),
-    Case("record-every-zero", sim(*QUICK, "--record-every", "0"), expect=("record_every", "0")),
+    Case("record-every-zero", sim(*QUICK, "--save-trajectory", "r.npz", "--record-every", "0"),
+         expect=("record_every", "0")),
     Case("fps-zero", sim("--max-time", "0.05", "--robots", "3", "--output", "v.gif",
                          "--fps", "0"), expect=("--fps", "0")),
     Case("fps-negative", sim("--max-time", "0.05", "--robots", "3", "--output", "v.gif",
@@ -590,6 +616,63 @@ OTHER_CASES = [
          {"sweep": sweep_folder()}, expect=("x.txt", ".png")),
     Case("plot-sweep-dir-missing", [PLOT_SWEEP, "sweep", "--out", "/nonexistent/x.png"],
          {"sweep": sweep_folder()}, expect=("/nonexistent/x.png", "does not exist")),
+    # Options that contradict each other, or shape an output that is not made.
+    Case("no-video-with-output", sim(*QUICK, "--output", "v.gif"),
+         expect=("--output v.gif", "--no-video")),
+    Case("no-video-with-speed", sim(*QUICK, "--speed", "12"), expect=("--speed 12", "--no-video")),
+    Case("no-video-with-fps", sim(*QUICK, "--snapshot", "s.png", "--fps", "30"),
+         expect=("--fps 30", "--no-video")),
+    Case("no-video-quiet-nothing-to-do", sim(*QUICK, "--quiet"),
+         expect=("--quiet", "nothing to show or write")),
+    Case("record-every-without-trajectory", sim(*QUICK, "--record-every", "5"),
+         expect=("--record-every 5", "--save-trajectory")),
+    Case("replay-no-video-with-output",
+         sim("--replay", "r.npz", "--no-video", "--snapshot", "s.png", "--output", "v.gif"),
+         {"r.npz": trajectory("a real trajectory")}, expect=("--output v.gif", "--no-video")),
+    # Sizes that cannot fit.
+    Case("scaled-too-big-for-memory", sim("--no-video", "--robots", "1000000000", "--scaled"),
+         expect=("robots=1000000000", "memory", "robots fit")),
+    Case("metrics-too-big-for-memory", sim("--no-video", "--robots", "3000000", "--scaled",
+                                           "--save-metrics", "m.csv"),
+         expect=("robots=3000000", "memory", "robots fit")),
+    # Hostile trajectory files.
+    Case("replay-huge-radius", sim("--replay", "r.npz", "--no-video", "--snapshot", "s.png"),
+         {"r.npz": trajectory("a trajectory whose radius is 1e300", _set("radius", 1e300))},
+         expect=("r.npz", "radius")),
+    Case("replay-text-radius", sim("--replay", "r.npz", "--no-video", "--snapshot", "s.png"),
+         {"r.npz": trajectory("a trajectory whose radius is the text `abc`",
+                              _set("radius", "abc"))},
+         expect=("r.npz", "radius", "real numbers")),
+    Case("replay-flat-route", sim("--replay", "r.npz", "--no-video", "--snapshot", "s.png"),
+         {"r.npz": trajectory("a trajectory whose route has shape (3,)",
+                              _set("route", [1.0, 2.0, 3.0]))},
+         expect=("r.npz", "route", "(3,)")),
+    Case("replay-reversed-times", sim("--replay", "r.npz", "--no-video", "--snapshot", "s.png"),
+         {"r.npz": trajectory("a trajectory whose `t` runs backwards",
+                              _set("t", lambda a: a["t"][::-1].copy()))},
+         expect=("r.npz", "t:", "increasing")),
+    Case("replay-complex-positions",
+         sim("--replay", "r.npz", "--no-video", "--snapshot", "s.png"),
+         {"r.npz": trajectory("a trajectory whose positions are complex",
+                              _set("positions", lambda a: a["positions"] + 1j))},
+         expect=("r.npz", "positions", "complex")),
+    Case("replay-positions-outside-arena",
+         sim("--replay", "r.npz", "--no-video", "--snapshot", "s.png"),
+         {"r.npz": trajectory("a trajectory whose robots are 1e6 m outside the arena",
+                              _set("positions", lambda a: a["positions"] + 1e6))},
+         expect=("r.npz", "positions", "outside the arena")),
+    Case("replay-huge-bounds", sim("--replay", "r.npz", "--no-video", "--snapshot", "s.png"),
+         {"r.npz": trajectory("a trajectory whose bounds are [0, 1e308, 0, 1e308]",
+                              _set("bounds", [0.0, 1e308, 0.0, 1e308]))},
+         expect=("r.npz", "bounds")),
+    Case("replay-zip-bomb", sim("--replay", "r.npz", "--no-video", "--snapshot", "s.png"),
+         {"r.npz": npz_bomb("a trajectory whose zip directory says positions unpack to 1 TiB",
+                            directory_lies=True)},
+         expect=("r.npz", "memory", "positions")),
+    Case("replay-lying-header", sim("--replay", "r.npz", "--no-video", "--snapshot", "s.png"),
+         {"r.npz": npz_bomb("a trajectory whose positions header claims 1 TiB of 16 bytes",
+                            directory_lies=False)},
+         expect=("r.npz", "positions", "damaged")),
     # Drawing: the obstacle editor, matplotlib backends, frame counts.
     Case("editor-no-display", [OBSTACLES_PY, "--draw", "new.toml"],
          expect=("--draw", "interactive display")),
