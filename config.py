@@ -15,7 +15,11 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import difflib
 import math
+import os
+import re
+import stat
 import sys
 from dataclasses import dataclass, field
 from typing import Any, Mapping
@@ -204,15 +208,13 @@ class Config:
     neighbourhood: str
     sparse_above: int
     extras: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    # Where each name not left at config.py's value was set (a scenario file, "--set NAME",
+    # "command line"), in the order they were set: errors found later name it.
+    sources: Mapping[str, str] = field(default_factory=dict, compare=False, repr=False)
 
     def to_dict(self) -> dict:
         """Plain JSON-friendly dict of every field (tuples become lists)."""
-        out = {}
-        for f in dataclasses.fields(self):
-            if f.name == "extras":
-                continue
-            out[f.name] = _plain(getattr(self, f.name))
-        return out
+        return {name: _plain(getattr(self, name)) for name in _FIELD_NAMES}
 
     def replace(self, **changes) -> "Config":
         """A new validated config with some fields changed (same rules as overrides)."""
@@ -225,7 +227,7 @@ def _plain(value):
     return value
 
 
-_FIELD_NAMES = [f.name for f in dataclasses.fields(Config) if f.name != "extras"]
+_FIELD_NAMES = [f.name for f in dataclasses.fields(Config) if f.name not in ("extras", "sources")]
 
 # Expected kind of each field, used to check overrides.
 _INT_FIELDS = {"robots", "seed", "record_every", "sparse_above"}
@@ -271,6 +273,10 @@ def scaled_overrides(robots: int, density: float = 1.0) -> dict:
     metre (never smaller than the default 10 m arena), so a big swarm has room
     and meets the same layout. With the default start region (12.8 m^2 of the
     100 m^2 arena), 10,000 robots at 1 per m^2 get a 280 m x 280 m arena.
+    The robots do not grow, so the route is not scaled alone: its landmarks are, and
+    a leg that would cross a (grown) obstacle goes round it (:func:`_scaled_route`),
+    as the default route's legs, short next to the sensing range, let robots slide
+    round the small obstacles they cross.
     Use: ``load_config(overrides=scaled_overrides(10000))``.
     """
     if robots < 1 or not density > 0:
@@ -288,30 +294,33 @@ def scaled_overrides(robots: int, density: float = 1.0) -> dict:
     def sy(y):
         return ymin + (y - ymin) * k
 
-    obstacles = []
-    for ob in _obstacles(OBSTACLES, "OBSTACLES"):
-        obstacles.append([[sx(x), sy(y)] for x, y in ob])
+    obstacles = [[[sx(x), sy(y)] for x, y in ob] for ob in _obstacles(OBSTACLES, "OBSTACLES")]
+    arena = (xmin, xmin + side, ymin, ymin + side)
+    target = (sx(TARGET[0]), sy(TARGET[1]))
     return {
         "robots": robots,
-        "arena": [xmin, xmin + side, ymin, ymin + side],
+        "arena": list(arena),
         "obstacles": obstacles,
         "start_region": [sx(sx0), sx(sx1), sy(sy0), sy(sy1)],
-        # The target is the route's last point: subdivide up to it, then drop it.
-        "route": _subdivide([[sx(x), sy(y)] for x, y in ROUTE]
-                            + [[sx(TARGET[0]), sy(TARGET[1])]], 0.85 * SENSING_RANGE)[:-1],
-        "target": [sx(TARGET[0]), sy(TARGET[1])],
+        "route": _scaled_route([(sx(x), sy(y)) for x, y in ROUTE], target, obstacles, arena,
+                               side / 100.0),
+        "target": list(target),
     }
 
 
-def _subdivide(points, spacing: float) -> list:
-    """Insert points so consecutive route points are at most ``spacing`` apart
-    (landmarks of a scaled arena stay within sensing range of each other)."""
-    out = [list(points[0])]
-    for (x0, y0), (x1, y1) in zip(points[:-1], points[1:]):
-        pieces = max(1, math.ceil(math.hypot(x1 - x0, y1 - y0) / spacing))
-        out += [[x0 + (x1 - x0) * k / pieces, y0 + (y1 - y0) * k / pieces]
-                for k in range(1, pieces + 1)]
-    return out
+def _scaled_route(route, target, obstacles, arena, resolution: float) -> list:
+    """The grown route: every point and leg kept RADIUS + AVOIDANCE_DISTANCE from the
+    obstacles and walls, consecutive points at most 0.85 x SENSING_RANGE apart, so a
+    robot at one landmark senses the next in a clear line (see
+    :func:`navigation.clear_route`; grid cells of ``resolution`` metres)."""
+    import numpy as np
+
+    from navigation import clear_route
+    from obstacles import ObstacleSet
+
+    points = clear_route(np.array(list(route) + [target]), ObstacleSet.from_vertices(obstacles),
+                         arena, RADIUS + AVOIDANCE_DISTANCE, 0.85 * SENSING_RANGE, resolution)
+    return points[:-1].tolist()       # the target is the route's last point: drop it
 
 
 def default_config() -> Config:
@@ -329,8 +338,50 @@ def _at(where) -> str:
     return "" if where is None else f"{where}: "
 
 
+def _shown(text) -> str:
+    """``text`` as an error message may show it: on one line (control characters
+    escaped, as repr does)."""
+    text = str(text)
+    return text if text.isprintable() else repr(text)[1:-1]
+
+
+def suggest(value, choices) -> str:
+    """`` (did you mean 'X'?)`` for the one of ``choices`` nearest to ``value``, or ''.
+
+    Case, surrounding blanks and '-' against '_' are ignored when comparing, so
+    ``potential-field`` suggests ``potential_field``. Every "unknown name" message
+    of the project uses this one helper.
+    """
+    def normal(text):
+        return str(text).strip().lower().replace("-", "_")
+
+    by_normal = {normal(c): c for c in choices}
+    close = difflib.get_close_matches(normal(value), list(by_normal), n=1, cutoff=0.6)
+    return f" (did you mean {by_normal[close[0]]!r}?)" if close else ""
+
+
+def _unknown(what: str, value, choices) -> str:
+    """``unknown <what> 'x' (did you mean 'y'?); choose one of a, b, c``."""
+    return (f"unknown {what} {value!r}{suggest(value, choices)}; choose one of "
+            f"{', '.join(choices)}")
+
+
 def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+# No value a scenario needs comes near this magnitude (metres, seconds, weights), and
+# squares and products of values below it stay far from float overflow, so checks and
+# geometry on accepted values never overflow.
+MAX_MAGNITUDE = 1e9
+
+
+def _finite(v) -> bool:
+    """A number of magnitude at most MAX_MAGNITUDE (ints too big for a float too)."""
+    try:
+        return _is_number(v) and abs(float(v)) <= MAX_MAGNITUDE
+    except OverflowError:
+        return False
 
 
 def _coerce(name: str, value, where: str):
@@ -345,13 +396,10 @@ def _coerce(name: str, value, where: str):
     if name in _FLOAT_FIELDS:
         if not _is_number(value):
             raise ConfigError(f"{label}: expected a number, got {value!r}")
-        try:
-            value = float(value)
-        except OverflowError:
-            raise ConfigError(f"{label}: number too large, got {value!r}") from None
-        if not math.isfinite(value):
-            raise ConfigError(f"{label}: expected a finite number, got {value!r}")
-        return value
+        if not _finite(value):
+            raise ConfigError(f"{label}: expected a finite number of magnitude at most "
+                              f"{MAX_MAGNITUDE:g}, got {value!r}")
+        return float(value)
     if name in _STR_FIELDS:
         if not isinstance(value, str):
             raise ConfigError(f"{label}: expected a string, got {value!r}")
@@ -373,6 +421,7 @@ def _coerce(name: str, value, where: str):
 
 
 MOVING_RULES = ("bounce", "jump")
+_MOVING_KEYS = ("index", "rule", "velocity", "period")
 
 
 def _moving(value, label):
@@ -385,24 +434,25 @@ def _moving(value, label):
         if not isinstance(entry, Mapping):
             raise ConfigError(f"{_at(where)}expected a table like {{index = 0, rule = 'bounce', "
                               f"velocity = [0.05, 0.0]}}, got {entry!r}")
-        unknown = set(entry) - {"index", "rule", "velocity", "period"}
+        unknown = sorted(set(entry) - set(_MOVING_KEYS))
         if unknown:
-            raise ConfigError(f"{_at(where)}unknown key(s) {', '.join(sorted(unknown))}")
+            raise ConfigError(f"{_at(where)}unknown key(s) "
+                              f"{', '.join(repr(k) + suggest(k, _MOVING_KEYS) for k in unknown)}")
         index = entry.get("index")
         if not isinstance(index, int) or isinstance(index, bool) or index < 0:
             raise ConfigError(f"{_at(where)}index: expected an obstacle index >= 0, got {index!r}")
         rule = entry.get("rule")
         if rule not in MOVING_RULES:
             raise ConfigError(f"{_at(where)}rule: expected one of {', '.join(MOVING_RULES)}, "
-                              f"got {rule!r}")
+                              f"got {rule!r}{suggest(rule, MOVING_RULES)}")
         item = {"index": index, "rule": rule}
         if rule == "bounce":
             item["velocity"] = _point(entry.get("velocity"), f"{_at(where)}velocity")
         else:
             period = entry.get("period")
-            if not _is_number(period) or not math.isfinite(period) or period <= 0:
-                raise ConfigError(f"{_at(where)}period: expected a number of seconds > 0, "
-                                  f"got {period!r}")
+            if not _finite(period) or period <= 0:
+                raise ConfigError(f"{_at(where)}period: expected a number of seconds > 0 of "
+                                  f"magnitude at most {MAX_MAGNITUDE:g}, got {period!r}")
             item["period"] = float(period)
         out.append(item)
     return tuple(out)
@@ -411,12 +461,10 @@ def _moving(value, label):
 def _numbers(value, count, label, shape):
     if not isinstance(value, (list, tuple)) or len(value) != count:
         raise ConfigError(f"{label}: expected {shape}, got {value!r}")
-    out = []
-    for v in value:
-        if not _is_number(v) or abs(v) > 1e300 or not math.isfinite(float(v)):
-            raise ConfigError(f"{label}: expected finite numbers {shape}, got {value!r}")
-        out.append(float(v))
-    return tuple(out)
+    if not all(_finite(v) for v in value):
+        raise ConfigError(f"{label}: expected finite numbers {shape} of magnitude at most "
+                          f"{MAX_MAGNITUDE:g}, got {value!r}")
+    return tuple(float(v) for v in value)
 
 
 def _point(value, label):
@@ -446,90 +494,117 @@ def _obstacles(value, label):
     return tuple(out)
 
 
+_OBSTACLE_TABLE_KEYS = ("rect", "polygon")
+
+
 def _obstacle_from_table(ob: Mapping, where: str):
     """Scenario files may write ``{rect = [x, y, w, h]}`` or ``{polygon = [[x, y], ...]}``."""
-    keys = set(ob)
-    if keys == {"rect"}:
-        return ob["rect"]
-    if keys == {"polygon"}:
-        return ob["polygon"]
+    keys = list(ob)
+    if len(keys) == 1 and keys[0] in _OBSTACLE_TABLE_KEYS:
+        return ob[keys[0]]
+    hint = suggest(keys[0], _OBSTACLE_TABLE_KEYS) if len(keys) == 1 else ""
     raise ConfigError(f"{_at(where)}an obstacle table needs exactly one key, 'rect' or "
-                      f"'polygon', got {sorted(keys)}")
+                      f"'polygon', got {sorted(keys)}{hint}")
 
 
-def validate(cfg: Config, where: str = "config") -> None:
-    """Check ranges and choices; raise :class:`ConfigError` naming the first bad key."""
-    for name in _POSITIVE:
-        if getattr(cfg, name) <= 0:
-            raise ConfigError(f"{_at(where)}{name}: must be > 0, got {getattr(cfg, name)!r}")
-    for name in _NON_NEGATIVE:
-        if getattr(cfg, name) < 0:
-            raise ConfigError(f"{_at(where)}{name}: must be >= 0, got {getattr(cfg, name)!r}")
-    if cfg.robot_profile not in PROFILES:
-        raise ConfigError(f"{_at(where)}robot_profile: unknown profile {cfg.robot_profile!r}; "
-                          f"choose one of {', '.join(PROFILES)}")
-    if cfg.speed_mode not in SPEED_MODES:
-        raise ConfigError(f"{_at(where)}speed_mode: unknown mode {cfg.speed_mode!r}; "
-                          f"choose one of {', '.join(SPEED_MODES)}")
-    if cfg.completion not in COMPLETIONS:
-        raise ConfigError(f"{_at(where)}completion: unknown rule {cfg.completion!r}; "
-                          f"choose one of {', '.join(COMPLETIONS)}")
-    if cfg.neighbourhood not in NEIGHBOURHOODS:
-        raise ConfigError(f"{_at(where)}neighbourhood: unknown kind {cfg.neighbourhood!r}; "
-                          f"choose one of {', '.join(NEIGHBOURHOODS)}")
+def _problems(cfg: Config):
+    """Each thing wrong with ``cfg``, in a fixed order: (the names involved, message).
+
+    A generator, so a caller that stops at the first problem runs no later check: the
+    arithmetic of a later check only ever sees values the earlier ones accepted.
+    """
+    for name in _FIELD_NAMES:
+        value = getattr(cfg, name)
+        if name in _POSITIVE and value <= 0:
+            yield (name,), f"{name}: must be > 0, got {value!r}"
+        if name in _NON_NEGATIVE and value < 0:
+            yield (name,), f"{name}: must be >= 0, got {value!r}"
+    choices = (("robot_profile", "profile", tuple(PROFILES)), ("speed_mode", "mode", SPEED_MODES),
+               ("completion", "rule", COMPLETIONS), ("neighbourhood", "kind", NEIGHBOURHOODS))
+    for name, what, allowed in choices:
+        if getattr(cfg, name) not in allowed:
+            yield (name,), f"{name}: {_unknown(what, getattr(cfg, name), allowed)}"
     if cfg.speed_multiplier > 1:
-        raise ConfigError(f"{_at(where)}speed_multiplier: must be in (0, 1], "
-                          f"got {cfg.speed_multiplier}")
+        yield ("speed_multiplier",), (f"speed_multiplier: must be in (0, 1], "
+                                      f"got {cfg.speed_multiplier}")
     if cfg.speed_mode == "random" and cfg.speed_multiplier_min > cfg.speed_multiplier:
-        raise ConfigError(f"{_at(where)}speed_multiplier_min: must be <= speed_multiplier "
-                          f"({cfg.speed_multiplier}), got {cfg.speed_multiplier_min}")
+        yield (("speed_multiplier_min", "speed_multiplier", "speed_mode"),
+               f"speed_multiplier_min: must be <= speed_multiplier ({cfg.speed_multiplier}), "
+               f"got {cfg.speed_multiplier_min}")
     if cfg.completion_fraction > 1:
-        raise ConfigError(f"{_at(where)}completion_fraction: must be in (0, 1], "
-                          f"got {cfg.completion_fraction}")
+        yield ("completion_fraction",), (f"completion_fraction: must be in (0, 1], "
+                                         f"got {cfg.completion_fraction}")
     for name in ("arena", "start_region"):
         xmin, xmax, ymin, ymax = getattr(cfg, name)
         if not (xmin < xmax and ymin < ymax):
-            raise ConfigError(f"{_at(where)}{name}: need xmin < xmax and ymin < ymax, "
-                              f"got {getattr(cfg, name)}")
+            yield (name,), (f"{name}: need xmin < xmax and ymin < ymax, "
+                            f"got {getattr(cfg, name)}")
     indices = [m["index"] for m in cfg.moving_obstacles]
     for i, m in enumerate(cfg.moving_obstacles):
         if m["index"] >= len(cfg.obstacles):
-            raise ConfigError(f"{_at(where)}moving_obstacles[{i}]: index: no obstacle "
-                              f"{m['index']} (there are {len(cfg.obstacles)})")
+            yield (("moving_obstacles", "obstacles"),
+                   f"moving_obstacles[{i}]: index: no obstacle {m['index']} (there are "
+                   f"{len(cfg.obstacles)})")
+        if m["rule"] == "jump" and m["period"] / cfg.dt > MAX_STEPS:
+            yield (("moving_obstacles", "dt"),
+                   f"moving_obstacles[{i}]: period: {m['period']:g} s at dt {cfg.dt:g} s is "
+                   f"{m['period'] / cfg.dt:.3g} steps, more than the {MAX_STEPS:.0e} a run may "
+                   f"take")
     if len(set(indices)) != len(indices):
-        raise ConfigError(f"{_at(where)}moving_obstacles: an obstacle is listed twice")
+        yield ("moving_obstacles",), "moving_obstacles: an obstacle is listed twice"
     if cfg.sensing_range < cfg.avoidance_distance:
-        raise ConfigError(f"{_at(where)}sensing_range: must be at least the avoidance distance "
-                          f"{cfg.avoidance_distance:g} m (a robot only avoids what it senses), "
-                          f"got {cfg.sensing_range:g}")
+        yield (("sensing_range", "avoidance_distance"),
+               f"sensing_range: must be at least the avoidance distance "
+               f"{cfg.avoidance_distance:g} m (a robot only avoids what it senses), "
+               f"got {cfg.sensing_range:g}")
     if cfg.max_time / cfg.dt > MAX_STEPS:
-        raise ConfigError(f"{_at(where)}max_time: {cfg.max_time:g} s at dt {cfg.dt:g} s is "
-                          f"{cfg.max_time / cfg.dt:.3g} steps, more than the {MAX_STEPS:.0e} a "
-                          f"run may take")
+        yield (("max_time", "dt"),
+               f"max_time: {cfg.max_time:g} s at dt {cfg.dt:g} s is "
+               f"{cfg.max_time / cfg.dt:.3g} steps, more than the {MAX_STEPS:.0e} a run may take")
     if cfg.avoidance_distance <= 2 * cfg.radius:
-        raise ConfigError(f"{_at(where)}avoidance_distance: must exceed the robot diameter "
-                          f"{2 * cfg.radius:g} m, got {cfg.avoidance_distance:g}")
+        yield (("avoidance_distance", "radius", "robot_profile"),
+               f"avoidance_distance: must exceed the robot diameter {2 * cfg.radius:g} m, "
+               f"got {cfg.avoidance_distance:g}")
     # A step shorter than the radius means no robot can hop across an obstacle
     # boundary between two safety checks, however thin the obstacle.
     step_length = cfg.max_speed * cfg.dt
+    speed = ("dt", "max_speed", "radius", "robot_profile")
     if step_length >= cfg.radius:
-        raise ConfigError(f"{_at(where)}dt: a step at max speed moves {step_length:.3g} m, not "
-                          f"less than the robot radius {cfg.radius:g} m; use dt < "
-                          f"{cfg.radius / cfg.max_speed:.3g} s")
+        yield speed, (f"dt: a step at max speed moves {step_length:.3g} m, not less than the "
+                      f"robot radius {cfg.radius:g} m; use dt < {cfg.radius / cfg.max_speed:.3g} s")
     # One step at full speed must stay well inside the avoidance margin, or the
     # avoidance behaviours cannot react before the safety check has to stop a robot.
     margin = cfg.avoidance_distance - 2 * cfg.radius
     if step_length > 0.25 * margin:
-        raise ConfigError(f"{_at(where)}dt: a step at max speed moves {step_length:.3g} m, more "
-                          f"than a quarter of the avoidance margin {margin:.3g} m; "
-                          f"use dt <= {0.25 * margin / cfg.max_speed:.3g} s")
+        yield speed + ("avoidance_distance",), (
+            f"dt: a step at max speed moves {step_length:.3g} m, more than a quarter of the "
+            f"avoidance margin {margin:.3g} m; use dt <= {0.25 * margin / cfg.max_speed:.3g} s")
+
+
+def _source(cfg: Config, names, where):
+    """Where the last set of ``names`` was set (cfg.sources), else ``where``."""
+    order = list(cfg.sources)
+    named = [n for n in names if n in cfg.sources]
+    return cfg.sources[max(named, key=order.index)] if named else where
+
+
+def validate(cfg: Config, where: str | None = "config") -> None:
+    """Check ranges, choices and how values fit together; raise :class:`ConfigError` for
+    the first problem, starting with where the value at fault was set.
+
+    That is the source (``cfg.sources``) of whichever name the problem involves was set
+    last, or ``where`` when none was set by an override.
+    """
+    for names, message in _problems(cfg):
+        raise ConfigError(f"{_at(_source(cfg, names, where))}{message}")
 
 
 def _lookup(name: str, where: str) -> str:
     key = name.strip().lower().replace("-", "_")
     if key in _FIELD_NAMES or key in _EXTRA_FIELDS:
         return key
-    raise ConfigError(f"{_at(where)}unknown config name {name!r}")
+    known = _FIELD_NAMES + sorted(_EXTRA_FIELDS)
+    raise ConfigError(f"{_at(where)}unknown config name {name!r}{suggest(name, known)}")
 
 
 def apply_overrides(cfg: Config, overrides: Mapping[str, Any],
@@ -541,6 +616,14 @@ def apply_overrides(cfg: Config, overrides: Mapping[str, Any],
     Setting ``robot_profile`` first sets radius and max speed from the profile; an
     explicit ``radius`` or ``max_speed`` in the same overrides wins.
     """
+    new = _apply(cfg, overrides, where)
+    validate(new, where=where)
+    return new
+
+
+def _apply(cfg: Config, overrides: Mapping[str, Any], where: str | None) -> Config:
+    """``cfg`` with ``overrides`` applied, each value's type checked, not yet validated
+    as a whole; ``where`` becomes the source of every name set (None: no source)."""
     keyed, given = {}, {}
     for name, value in overrides.items():
         key = _lookup(name, where)
@@ -553,37 +636,78 @@ def apply_overrides(cfg: Config, overrides: Mapping[str, Any],
     if "robot_profile" in keyed:
         profile = keyed["robot_profile"]
         if not isinstance(profile, str) or profile not in PROFILES:
-            raise ConfigError(f"{_at(where)}robot_profile: unknown profile {profile!r}; "
-                              f"choose one of {', '.join(PROFILES)}")
+            raise ConfigError(f"{_at(where)}robot_profile: "
+                              f"{_unknown('profile', profile, tuple(PROFILES))}")
         changes.update(PROFILES[profile])
     for key, value in keyed.items():
         if key in _EXTRA_FIELDS and key not in _FIELD_NAMES:
             extras[key] = value
         else:
             changes[key] = _coerce(key, value, where)
-    new = dataclasses.replace(cfg, **changes, extras=extras)
-    validate(new, where=where)
-    return new
+    sources = dict(cfg.sources)
+    for key in list(changes) + [k for k in keyed if k not in changes]:
+        sources.pop(key, None)                 # re-set names move to the end
+        if where is not None:
+            sources[key] = where
+    return dataclasses.replace(cfg, **changes, extras=extras, sources=sources)
+
+
+@contextlib.contextmanager
+def naming_sources(cfg: Config):
+    """Within the block, a :class:`ConfigError` whose message starts with a config name
+    (``obstacles[1]: overlaps ...``) gets where that name was set put in front
+    (``my.toml: obstacles[1]: overlaps ...``), as errors found while loading have.
+
+    For checks that run after loading (building the world, the strategy); nested
+    blocks name the source once. Names left at config.py's value get nothing.
+    """
+    try:
+        yield
+    except ConfigError as exc:
+        message = str(exc)
+        name = re.match(r"[A-Za-z_]*", message).group(0).lower()
+        source = cfg.sources.get(name)
+        if source is not None and not getattr(exc, "source_named", False):
+            exc.args = (f"{source}: {message}",)
+        exc.source_named = True
+        raise
+
+
+MAX_SCENARIO_BYTES = 16 * 2 ** 20    # a scenario is a short text file; anything bigger is not one
 
 
 def read_scenario(path) -> dict:
-    """Parse a TOML scenario file into a dict of overrides (data only, never executed)."""
+    """Parse a TOML scenario file into a dict of overrides (data only, never executed).
+
+    Only a regular file of at most MAX_SCENARIO_BYTES is read (never a device, a pipe
+    or a FIFO, which may never end), and never more than that many bytes.
+    """
+    label = _shown(path)
     try:
+        info = os.stat(path)
+        if not stat.S_ISREG(info.st_mode):
+            raise ConfigError(f"{label}: not a regular file (a scenario is a TOML text file)")
+        if info.st_size > MAX_SCENARIO_BYTES:
+            raise ConfigError(f"{label}: scenario file is {info.st_size} bytes, more than the "
+                              f"{MAX_SCENARIO_BYTES} a scenario may have")
         with open(path, "rb") as fh:
-            raw = fh.read()
+            raw = fh.read(MAX_SCENARIO_BYTES + 1)
     except OSError as exc:
-        raise ConfigError(f"{path}: cannot read scenario file: {exc.strerror}") from None
+        raise ConfigError(f"{label}: cannot read scenario file: {exc.strerror}") from None
+    if len(raw) > MAX_SCENARIO_BYTES:                       # it grew after the stat
+        raise ConfigError(f"{label}: scenario file is more than the {MAX_SCENARIO_BYTES} "
+                          f"bytes a scenario may have")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: scenario file is not UTF-8 text "
+        raise ConfigError(f"{label}: scenario file is not UTF-8 text "
                           f"(byte {exc.start})") from None
     if not text.strip():
-        raise ConfigError(f"{path}: scenario file is empty")
+        raise ConfigError(f"{label}: scenario file is empty")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+        raise ConfigError(f"{label}: not valid TOML: {_shown(exc)}") from None
     # Allow one optional [scenario] table for readability; everything else is flat.
     # (a description may stand above it).
     if ("scenario" in data and isinstance(data["scenario"], Mapping)
@@ -596,7 +720,7 @@ def read_scenario(path) -> dict:
 def show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     """``warnings.showwarning`` for the command lines: one ``warning: ...`` line on
     stderr, not Python's source path and code line."""
-    print(f"warning: {message}", file=sys.stderr)
+    print(f"warning: {_shown(message)}", file=sys.stderr)
 
 
 def set_name(assignment: str) -> str:
@@ -609,14 +733,18 @@ def parse_set(assignment: str) -> tuple[str, Any]:
 
     Python's tuple notation, as config.py and the README write points (``(8, 2)``,
     ``((1, 1, 2, 2),)``), is read as the TOML arrays it stands for (numbers only: a
-    value with quotes or without a comma is left as it is).
+    value with quotes or without a comma is left as it is). A line break is refused:
+    TOML would read ``robots=3\\nseed=77`` as two assignments and keep only the first.
     """
+    if "\n" in assignment or "\r" in assignment:
+        raise ConfigError(f"--set {_shown(assignment)}: a line break in NAME=VALUE; give "
+                          f"each constant its own --set")
     if "=" not in assignment:
-        raise ConfigError(f"--set {assignment}: expected NAME=VALUE")
+        raise ConfigError(f"--set {_shown(assignment)}: expected NAME=VALUE")
     name, text = assignment.split("=", 1)
     name = name.strip()
     if not name:
-        raise ConfigError(f"--set {assignment}: missing NAME before '='")
+        raise ConfigError(f"--set {_shown(assignment)}: missing NAME before '='")
     text = text.strip()
     try:
         value = tomllib.loads(f"v = {text}")["v"]
@@ -719,10 +847,13 @@ def load_config(scenario=None, sets=(), overrides: Mapping[str, Any] | None = No
     """
     cfg = default_config()
     if scenario is not None:
-        cfg = apply_overrides(cfg, read_scenario(scenario), where=str(scenario))
+        cfg = _apply(cfg, read_scenario(scenario), _shown(scenario))
     for assignment in sets:
         name, value = parse_set(assignment)
-        cfg = apply_overrides(cfg, {name: value}, where=f"--set {name}")
+        cfg = _apply(cfg, {name: value}, f"--set {name}")
     if overrides:
-        cfg = apply_overrides(cfg, overrides, where="command line")
+        cfg = _apply(cfg, overrides, "command line")
+    # Checked once, on the final values, so the order of the overrides does not matter;
+    # an error names where the value at fault was set.
+    validate(cfg, where="config.py")
     return cfg

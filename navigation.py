@@ -53,7 +53,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from config import ConfigError
+from config import ConfigError, naming_sources, suggest
 from obstacles import ObstacleSet, point_segment_distance, wall_clearance
 
 
@@ -63,6 +63,11 @@ class NavigationError(ConfigError):
 
 class StallWarning(RuntimeWarning):
     """Robots following the potential field keep stalling: a local minimum they cannot leave."""
+
+
+class RouteWarning(UserWarning):
+    """A leg of the reactive route is longer than the sensing range: a robot at one
+    landmark cannot sense the next."""
 
 
 # --------------------------------------------------------------------------------------
@@ -288,11 +293,14 @@ def occupancy_grid(obstacles: ObstacleSet, arena, resolution: float,
            [0, 0, 0, 0]])
     """
     xmin, xmax, ymin, ymax = arena
-    cols = max(1, int(math.ceil((xmax - xmin) / resolution - 1e-9)))
-    rows = max(1, int(math.ceil((ymax - ymin) / resolution - 1e-9)))
-    if rows * cols > _MAX_CELLS:
-        raise NavigationError(f"grid_resolution: {resolution:g} m makes a {rows} x {cols} grid, "
-                              f"more than {_MAX_CELLS} cells; use a coarser resolution")
+    # Cell counts as floats first: a tiny resolution makes them too big for an int.
+    width, height = (xmax - xmin) / resolution, (ymax - ymin) / resolution
+    if max(width, 1.0) * max(height, 1.0) > _MAX_CELLS:
+        raise NavigationError(f"grid_resolution: {resolution:g} m makes a {height:.3g} x "
+                              f"{width:.3g} grid, more than {_MAX_CELLS} cells; use a coarser "
+                              f"resolution")
+    cols = max(1, int(math.ceil(width - 1e-9)))
+    rows = max(1, int(math.ceil(height - 1e-9)))
     xs = xmin + (np.arange(cols) + 0.5) * resolution
     ys = ymin + (np.arange(rows) + 0.5) * resolution
     gx, gy = np.meshgrid(xs, ys)
@@ -654,7 +662,8 @@ def plan_route(cfg, obstacles: ObstacleSet | None = None, algorithm: str = "asta
     algorithm : "dijkstra" or "astar"
     """
     if algorithm not in HEURISTICS:
-        raise NavigationError(f"strategy: {algorithm!r} is not a planner; choose one of "
+        raise NavigationError(f"strategy: {algorithm!r} is not a planner"
+                              f"{suggest(algorithm, HEURISTICS)}; choose one of "
                               f"{', '.join(HEURISTICS)}")
     if obstacles is None:
         obstacles = ObstacleSet.from_vertices(cfg.obstacles)
@@ -694,6 +703,72 @@ def subdivide(points: np.ndarray, max_gap: float) -> np.ndarray:
         pieces = max(1, int(math.ceil(np.linalg.norm(b - a) / max_gap - 1e-9)))
         out.append(a + np.arange(1, pieces + 1)[:, None] / pieces * (b - a))
     return np.concatenate(out)
+
+
+def clear_route(points, obstacles: ObstacleSet, arena, clearance: float, max_gap: float,
+                resolution: float) -> np.ndarray:
+    """The route through ``points`` with a clear line along every leg, subdivided.
+
+    A straight leg keeps ``clearance`` from every obstacle and wall, or else it is
+    replaced by the shortest path between its ends on a grid of cells of side
+    ``resolution`` that are at least ``clearance + resolution / sqrt(2)`` from every
+    obstacle and wall, pruned by line of sight (so each of its segments keeps
+    ``clearance``); a point other than the last (the target) that lacks ``clearance``
+    first moves to the nearest such cell. Finally consecutive points are brought to at
+    most ``max_gap`` apart (:func:`subdivide`).
+
+    Straight subdivision alone is not enough where a leg crosses an obstacle: a robot
+    at one landmark slides round a small obstacle to the next, but the same leg grown
+    with the arena crosses an obstacle many times the sensing range across, and the
+    points it gains lie inside the obstacle or behind its long edges.
+
+    Parameters
+    ----------
+    points : (m, 2) float, metres; the last one is kept where it is
+    obstacles : ObstacleSet
+    arena : (xmin, xmax, ymin, ymax), metres
+    clearance, max_gap, resolution : float, metres
+
+    Returns
+    -------
+    (k, 2) float, metres, k >= m, starting with (the moved) ``points[0]`` and ending
+    with ``points[-1]``.
+
+    Raises
+    ------
+    NavigationError
+        A point has no free cell within two cells, or a leg has no path on the grid.
+    """
+    points = np.array(points, dtype=float).reshape(-1, 2)
+    grid = occupancy_grid(obstacles, arena, resolution, clearance + resolution / _SQRT2)
+    spacing = resolution / 4.0
+
+    def cell(i):
+        found = _goal_cell(grid, points[i])
+        if found is None:
+            raise NavigationError(f"route[{i}]: {_describe(points[i])} has no cell of the "
+                                  f"{resolution:g} m grid {clearance:g} m clear of "
+                                  f"{_blocker(points[i], obstacles, arena)} within two cells")
+        return found
+
+    clear = clearance_at(points[:-1], obstacles, arena)
+    for i in np.flatnonzero(clear < clearance):
+        points[i] = grid.centres(cell(i))[0]
+    out = [points[:1]]
+    for i in range(len(points) - 1):
+        a, b = points[i], points[i + 1]
+        if segments_clear(a, b[None, :], obstacles, arena, clearance, spacing)[0]:
+            out.append(b[None, :])
+            continue
+        result = grid_search(grid.free, cell(i), cell(i + 1), resolution, "octile")
+        if not result.found:
+            raise NavigationError(f"route[{i + 1}]: {_describe(b)} is unreachable from "
+                                  f"{_describe(a)} keeping {clearance:g} m from the obstacles "
+                                  f"and walls on the {resolution:g} m grid")
+        path = grid.centres(result.cells)
+        path[0], path[-1] = a, b
+        out.append(prune_path(path, obstacles, arena, clearance, spacing)[1:])
+    return subdivide(np.concatenate(out), max_gap)
 
 
 @dataclass(frozen=True)
@@ -1104,6 +1179,33 @@ def _planned_strategy(cfg, obstacles: ObstacleSet, algorithm: str) -> PlannedRou
     return strategy
 
 
+def check_route(cfg, obstacles: ObstacleSet) -> None:
+    """Refuse a route a robot cannot follow; warn where the reactive one is too sparse.
+
+    Raises :class:`NavigationError` naming the first route point closer than the robot
+    radius to an obstacle or wall (inside one included): no robot can stand there, so
+    none reaches it and the run goes on to the time cap. For ``reactive``, a
+    :class:`RouteWarning` names the first leg (the target counts as the route's last
+    point) longer than the sensing range.
+    """
+    points = np.array(list(cfg.route) + [cfg.target], dtype=float).reshape(-1, 2)
+    clear = clearance_at(points[:-1], obstacles, cfg.arena)
+    for i in np.flatnonzero(clear < cfg.radius)[:1]:
+        where = "lies inside" if clear[i] < 0 else f"is {clear[i]:.3g} m from"
+        raise NavigationError(f"route[{i}]: {_describe(points[i])} {where} "
+                              f"{_blocker(points[i], obstacles, cfg.arena)}, closer than the "
+                              f"robot radius {cfg.radius:g} m: no robot can reach it; move the "
+                              f"point")
+    if cfg.strategy == "reactive":
+        gaps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        for i in np.flatnonzero(gaps > cfg.sensing_range)[:1]:
+            end = f"route[{i + 1}]" if i + 1 < len(cfg.route) else "the target"
+            warnings.warn(f"route[{i}] -> {end}: {gaps[i]:.3g} m, longer than the sensing range "
+                          f"{cfg.sensing_range:g} m: a reactive robot at the landmark cannot "
+                          f"sense the next one; add a point between them", RouteWarning,
+                          stacklevel=2)
+
+
 def make_strategy(cfg, world=None):
     """Build the strategy named by ``cfg.strategy`` for this scenario.
 
@@ -1116,23 +1218,27 @@ def make_strategy(cfg, world=None):
     Raises
     ------
     NavigationError
-        Unknown name; for the planners, a target or start region inside the
-        inflated obstacles, or an unreachable target.
+        Unknown name; for the route strategies a route point a robot cannot stand on
+        (:func:`check_route`); for the planners, a target or start region inside the
+        inflated obstacles, or an unreachable target. The message starts with where
+        the value at fault was set (:func:`config.naming_sources`).
     """
-    points = np.array(list(cfg.route) + [cfg.target], dtype=float).reshape(-1, 2)
-    if cfg.strategy == "waypoints":
-        return RouteStrategy("waypoints", points, cfg.waypoint_reach, np.inf)
-    if cfg.strategy == "reactive":
-        return RouteStrategy("reactive", points, cfg.waypoint_reach, cfg.sensing_range)
-    if cfg.strategy not in STRATEGY_HELP:
-        raise NavigationError(f"strategy: unknown strategy {cfg.strategy!r}; choose one of "
-                              f"{', '.join(strategy_names())}")
-    obstacles = getattr(world, "obstacles", None)
-    if obstacles is None:
-        obstacles = ObstacleSet.from_vertices(cfg.obstacles)
-    if cfg.strategy == "potential_field":
-        return PotentialFieldStrategy.from_config(cfg, obstacles)
-    return _planned_strategy(cfg, obstacles, cfg.strategy)
+    with naming_sources(cfg):
+        if cfg.strategy not in STRATEGY_HELP:
+            raise NavigationError(f"strategy: unknown strategy {cfg.strategy!r}"
+                                  f"{suggest(cfg.strategy, strategy_names())}; choose one of "
+                                  f"{', '.join(strategy_names())}")
+        obstacles = getattr(world, "obstacles", None)
+        if obstacles is None:
+            obstacles = ObstacleSet.from_vertices(cfg.obstacles)
+        if cfg.strategy in ("waypoints", "reactive"):
+            check_route(cfg, obstacles)
+            points = np.array(list(cfg.route) + [cfg.target], dtype=float).reshape(-1, 2)
+            rng = np.inf if cfg.strategy == "waypoints" else cfg.sensing_range
+            return RouteStrategy(cfg.strategy, points, cfg.waypoint_reach, rng)
+        if cfg.strategy == "potential_field":
+            return PotentialFieldStrategy.from_config(cfg, obstacles)
+        return _planned_strategy(cfg, obstacles, cfg.strategy)
 
 
 # --------------------------------------------------------------------------------------
@@ -1206,7 +1312,8 @@ def _demo(argv=None) -> int:
     try:
         cfg = config.load_config(args.scenario, args.sets)
         t0 = time.perf_counter()
-        plan = plan_route(cfg, algorithm=args.algorithm)
+        with naming_sources(cfg):
+            plan = plan_route(cfg, algorithm=args.algorithm)
         wall = time.perf_counter() - t0
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
