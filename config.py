@@ -265,28 +265,38 @@ def register_extra(name: str) -> None:
     _EXTRA_FIELDS.add(name.lower())
 
 
-def scaled_overrides(robots: int, density: float = 1.0) -> dict:
+def scaled_overrides(robots: int, density: float | None = None) -> dict:
     """Overrides for the default scenario grown to start ``robots`` at ``density``.
 
-    Everything (arena, obstacles, start region, route, target) scales by one
-    factor, chosen so that the start region holds ``density`` robots per square
-    metre (never smaller than the default 10 m arena), so a big swarm has room
-    and meets the same layout. With the default start region (12.8 m^2 of the
-    100 m^2 arena), 10,000 robots at 1 per m^2 get a 280 m x 280 m arena.
-    The robots do not grow, so the route is not scaled alone: its landmarks are, and
-    a leg that would cross a (grown) obstacle goes round it (:func:`_scaled_route`),
-    as the default route's legs, short next to the sensing range, let robots slide
-    round the small obstacles they cross.
+    The layout (arena, obstacles, start region, route landmarks, target) scales by
+    one factor k, chosen so that the start region holds ``density`` robots per square
+    metre (default: as densely as the default scenario's ROBOTS, 30 in 12.8 m^2, so
+    k = sqrt(robots / ROBOTS)), never below 1 (the default 10 m arena). 10,000 robots
+    get a 183 m x 183 m arena. The robots, their sensing range and speed do not grow,
+    so the task stays the same task only if the rest follows:
+
+    * the route's legs get a clear line (:func:`_scaled_route`): a short leg lets a
+      robot slide round the small obstacle it crosses (the default route's leg across
+      O3), but grown with the arena the obstacle is many sensing ranges across;
+    * the target tolerance and region grow by k, as the flock does (its packed size
+      grows with sqrt(robots)): with 0.5 m, 300 robots packed round the target never
+      put their centroid within it;
+    * the time cap grows by k, as the distances do.
+
+    At 1 robot per m^2 (``density=1``) the start region is many sensing ranges across:
+    robots that sense no landmark and no moving neighbour stay where they started
+    (152 of 300 did), so the default density is the default scenario's.
     Use: ``load_config(overrides=scaled_overrides(10000))``.
     """
-    if robots < 1 or not density > 0:
-        raise ConfigError(f"scaled_overrides: need robots >= 1 and density > 0, "
-                          f"got {robots}, {density}")
     xmin, xmax, ymin, ymax = ARENA
     sx0, sx1, sy0, sy1 = START_REGION
     start_area = (sx1 - sx0) * (sy1 - sy0)
+    if density is None:
+        density = ROBOTS / start_area
+    if robots < 1 or not density > 0:
+        raise ConfigError(f"scaled_overrides: need robots >= 1 and density > 0, "
+                          f"got {robots}, {density}")
     k = max(1.0, math.sqrt(robots / (density * start_area)))
-    side = (xmax - xmin) * k
 
     def sx(x):
         return xmin + (x - xmin) * k
@@ -295,7 +305,7 @@ def scaled_overrides(robots: int, density: float = 1.0) -> dict:
         return ymin + (y - ymin) * k
 
     obstacles = [[[sx(x), sy(y)] for x, y in ob] for ob in _obstacles(OBSTACLES, "OBSTACLES")]
-    arena = (xmin, xmin + side, ymin, ymin + side)
+    arena = (xmin, sx(xmax), ymin, sy(ymax))
     target = (sx(TARGET[0]), sy(TARGET[1]))
     return {
         "robots": robots,
@@ -303,8 +313,11 @@ def scaled_overrides(robots: int, density: float = 1.0) -> dict:
         "obstacles": obstacles,
         "start_region": [sx(sx0), sx(sx1), sy(sy0), sy(sy1)],
         "route": _scaled_route([(sx(x), sy(y)) for x, y in ROUTE], target, obstacles, arena,
-                               side / 100.0),
+                               (sx(xmax) - xmin) / 100.0),
         "target": list(target),
+        "target_tolerance": TARGET_TOLERANCE * k,
+        "target_region_radius": TARGET_REGION_RADIUS * k,
+        "max_time": MAX_TIME * k,
     }
 
 
