@@ -27,13 +27,14 @@ import time
 import warnings
 from dataclasses import dataclass, field
 
+from typing import NamedTuple
+
 import numpy as np
 
 import config as config_module
-from scipy.spatial import cKDTree
-
-from behaviors import (Surroundings, flocking_velocity, neighbourhood, norms, pdist,
-                       sparse_neighbourhood, surroundings)
+from behaviors import Surroundings, norms, surroundings
+from controllers import CONTROLLERS, Sensed, desired_velocity
+from layouts import DenseLayout, SparseLayout, SparsePairs, single_layout, uses_sparse
 from config import Config, ConfigError, atomic_write, check_writable, sigterm_as_interrupt
 from navigation import make_strategy, print_strategy_help, strategy_names
 from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clearance
@@ -84,13 +85,14 @@ class SimulationError(ConfigError):
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class World:
-    """Everything static about a scenario: arena, obstacles, strategy, target."""
+    """Everything static about a scenario: arena, obstacles, strategy, target, controller."""
 
     cfg: Config
     obstacles: ObstacleSet
     strategy: object
     target: np.ndarray          # (2,) metres
     arena: tuple                # (xmin, xmax, ymin, ymax) metres
+    controller: object = None   # registry.Entry of controllers.CONTROLLERS
 
 
 @dataclass(frozen=True)
@@ -105,8 +107,9 @@ class State:
     vel : (n, 2) float, m/s (the velocity of the last move)
     nav : per-robot navigation state of the strategy, (n,) int for route strategies
     speeds : (n,) float, m/s, each robot's cruising speed (multiplier x max speed)
-    pair_dist : (n (n - 1) / 2,) float, metres, condensed ``pdist(pos)``; on the
-        sparse path (big swarms) the ``cKDTree`` of ``pos`` instead
+    pair_dist : the robot pairs the layout measured at ``pos`` (:mod:`layouts`): the
+        condensed ``pdist(pos)`` (n (n - 1) / 2,) metres for a dense run, the k-d
+        tree and close pairs for a big swarm
     env : behaviors.Surroundings of ``pos`` (walls and obstacles as sensed)
     obstacles : obstacles.ObstacleSet where the obstacles are now (``world.obstacles``
         unless some move)
@@ -114,8 +117,10 @@ class State:
     min_separation : float, metres, smallest centre distance now
     min_clearance : float, metres, smallest gap from a robot's edge to a wall or obstacle
 
+    A batch of B runs (:class:`batch.BatchLayout`) has the same fields with a
+    leading axis B, and ``min_separation``, ``min_clearance`` of shape (B,).
     ``pair_dist`` and ``env`` are what the safety check measured at ``pos``; the
-    next step's behaviours reuse them, so each step computes one neighbourhood.
+    next step's behaviours reuse them, so each step measures pairs once.
     """
 
     t: float
@@ -152,7 +157,8 @@ def make_world(cfg: Config) -> World:
                                           None if cfg.moving_obstacles else cfg.arena)
     world = World(cfg, obstacles, None, np.asarray(cfg.target, dtype=float), cfg.arena)
     strategy = make_strategy(cfg, world)
-    return World(cfg, obstacles, strategy, world.target, cfg.arena)
+    controller = CONTROLLERS.entry(getattr(cfg, "controller", "paper"))
+    return World(cfg, obstacles, strategy, world.target, cfg.arena, controller)
 
 
 def _clearances(pos: np.ndarray, world: World, radius: float) -> np.ndarray:
@@ -226,15 +232,12 @@ def _place_on_lattice(cfg: Config, world: World, rng: np.random.Generator) -> np
     return chosen + rng.uniform(-jitter, jitter, size=(n, 2))
 
 
-def uses_sparse(cfg: Config) -> bool:
-    """Whether runs of ``cfg`` use the k-d tree neighbourhood instead of n x n matrices."""
-    if cfg.neighbourhood == "auto":
-        return cfg.robots > cfg.sparse_above
-    return cfg.neighbourhood == "sparse"
+def init_state(cfg: Config, world: World, rng: np.random.Generator, layout=None) -> State:
+    """Initial positions and velocities of one run, random within the configured ranges.
 
-
-def init_state(cfg: Config, world: World, rng: np.random.Generator) -> State:
-    """Initial positions and velocities, random within the configured ranges."""
+    ``layout`` (:mod:`layouts`) measures the robot pairs; default the run's own.
+    """
+    layout = single_layout(cfg) if layout is None else layout
     pos = place_robots(cfg, world, rng)
     n = len(pos)
     if cfg.speed_mode == "random":
@@ -246,18 +249,14 @@ def init_state(cfg: Config, world: World, rng: np.random.Generator) -> State:
     vel = np.column_stack([np.cos(heading), np.sin(heading)]) * (speeds * rng.random(n))[:, None]
     nav = world.strategy.init(pos)
     env = surroundings(pos, world.obstacles, world.arena)
-    if uses_sparse(cfg):
-        pair_dist = cKDTree(pos)
-        sep = float(pair_dist.query(pos, k=2)[0][:, 1].min()) if n > 1 else math.inf
-    else:
-        pair_dist = pdist(pos)
-        sep = float(pair_dist.min()) if n > 1 else math.inf
+    pairs = layout.measure(pos)
+    sep = layout.separation(pairs, pos)
     clear = float(env.clearance(cfg.radius).min())
     obstacle_vel = np.zeros((len(world.obstacles), 2))
     for m in cfg.moving_obstacles:
         if m["rule"] == "bounce":
             obstacle_vel[m["index"]] = m["velocity"]
-    return State(0.0, 0, pos, vel, nav, speeds, pair_dist, env, sep, clear,
+    return State(0.0, 0, pos, vel, nav, speeds, pairs, env, sep, clear,
                  world.obstacles, obstacle_vel)
 
 
@@ -282,7 +281,7 @@ def back_off(scale: np.ndarray | None, bad: np.ndarray) -> np.ndarray | None:
 
 
 def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius: float,
-              obstacles: ObstacleSet | None = None):
+              obstacles: ObstacleSet | None = None, layout=None):
     """Move every robot by ``vel * dt`` unless that breaks the safety invariant.
 
     A robot whose move would bring its centre within 2 x radius of another robot,
@@ -291,71 +290,31 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
     so the loop ends with every robot safe. (Config validation keeps a step
     shorter than the radius, so no robot can hop across a boundary unseen.)
 
+    ``pos``, ``vel`` are (n, 2) for one run or (B, n, 2) for a batch; ``layout``
+    (:mod:`layouts`, default dense) measures the robot pairs.
+
     Returns
     -------
-    new : (n, 2) float, metres
-    pair_dist : condensed pdist of ``new``
+    new : positions like ``pos``, metres
+    pairs : the layout's pairs of ``new`` (the next step's neighbourhood reuses them)
     env : behaviors.Surroundings of ``new``
-    sep : float, metres, the smallest centre distance (inf for one robot)
     """
-    n = len(pos)
+    layout = DenseLayout() if layout is None else layout
     scale = None
     diameter = 2.0 * radius
     move = vel * dt
     obstacles = world.obstacles if obstacles is None else obstacles
     while True:
-        new = pos + move if scale is None else pos + scale[:, None] * move
+        new = pos + move if scale is None else pos + scale[..., None] * move
         env = surroundings(new, obstacles, world.arena)
-        pair_dist = pdist(new)
+        pairs = layout.measure(new)
         bad = env.boundary_dist < radius
-        sep = float(pair_dist.min()) if n > 1 else math.inf
-        if sep >= diameter and not bad.any():
-            return new, pair_dist, env, sep           # the usual case: every move is safe
-        if sep < diameter:
-            close_pairs = pair_dist < diameter
-            i, j = np.triu_indices(n, 1)
-            bad[i[close_pairs]] = True
-            bad[j[close_pairs]] = True
+        layout.mark_overlaps(pairs, new, diameter, bad)
+        if not bad.any():                       # the usual case: every move is safe
+            return new, pairs, env
         scale = back_off(scale, bad)
         if scale is None:
-            return new, pair_dist, env, sep
-
-
-def safe_move_sparse(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius: float,
-                     obstacles: ObstacleSet | None = None):
-    """:func:`safe_move` for big swarms: close pairs from a k-d tree, not pdist.
-
-    Returns new positions, the ``cKDTree`` of them (reused by the next step's
-    neighbourhood), the Surroundings, and the smallest centre distance.
-    """
-    n = len(pos)
-    scale = None
-    diameter = 2.0 * radius
-    move = vel * dt
-    obstacles = world.obstacles if obstacles is None else obstacles
-    # Pairs a little beyond contact, so the smallest separation comes for free.
-    probe = 2.0 * diameter
-    while True:
-        new = pos + move if scale is None else pos + scale[:, None] * move
-        env = surroundings(new, obstacles, world.arena)
-        tree = cKDTree(new)
-        bad = env.boundary_dist < radius
-        pairs = tree.query_pairs(probe, output_type="ndarray")
-        a, b = pairs[:, 0], pairs[:, 1]
-        dx = new[a, 0] - new[b, 0]
-        dy = new[a, 1] - new[b, 1]
-        d = np.sqrt(dx * dx + dy * dy)
-        hit = d < diameter
-        bad[a[hit]] = True
-        bad[b[hit]] = True
-        scale_next = back_off(scale, bad)
-        if scale_next is None:
-            if len(d):
-                sep = float(d.min())
-            else:
-                sep = float(tree.query(new, k=2)[0][:, 1].min()) if n > 1 else math.inf
-            return new, tree, env, sep
-        scale = scale_next
+            return new, pairs, env
 
 
 def sim_time(steps: int, dt: float) -> float:
@@ -364,32 +323,40 @@ def sim_time(steps: int, dt: float) -> float:
     return round(steps * dt, 9)
 
 
-def step(state: State, cfg: Config, world: World, rng: np.random.Generator) -> State:
-    """Advance the swarm by one time step ``cfg.dt``: ``step(state) -> state``."""
+def _layout_of(state: State, cfg: Config):
+    """The single-run layout whose pairs ``state`` holds."""
+    return SparseLayout(2.0 * cfg.radius) if isinstance(state.pair_dist, SparsePairs) \
+        else DenseLayout()
+
+
+def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
+    """Advance the swarm by one time step ``cfg.dt``: ``step(state) -> state``.
+
+    The one step of every run: sense (the layout's neighbourhood, the strategy's
+    attractors), decide (the controller), move safely. ``layout`` (:mod:`layouts`)
+    says how the robots are stored: one run dense or sparse (inferred from
+    ``state`` when not given) or a batch of runs (:class:`batch.BatchLayout`,
+    with one Generator per run in ``rng``).
+    """
+    if layout is None:
+        layout = _layout_of(state, cfg)
     obstacles, obstacle_vel = state.obstacles, state.obstacle_vel
     if cfg.moving_obstacles:
         obstacles, obstacle_vel = move_obstacles(state, cfg, world, rng)
-    attractor, nav = world.strategy.attractors(state.pos, state.nav)
-    sparse = isinstance(state.pair_dist, cKDTree)
-    if sparse:
-        nb = sparse_neighbourhood(state.pos, cfg.sensing_range, cfg.avoidance_distance,
-                                  state.pair_dist)
-    else:
-        nb = neighbourhood(state.pos, cfg.sensing_range, cfg.avoidance_distance,
-                           state.pair_dist)
-    desired = flocking_velocity(state.vel, attractor, state.speeds, nb, state.env, cfg, rng)
-    if sparse:
-        new, pair_dist, env, sep = safe_move_sparse(state.pos, desired, cfg.dt, world,
-                                                    cfg.radius, obstacles)
-    else:
-        new, pair_dist, env, sep = safe_move(state.pos, desired, cfg.dt, world, cfg.radius,
-                                             obstacles)
+    attractor, nav = layout.attractors(world.strategy, state.pos, state.nav)
+    nb = layout.neighbourhood(state.pos, state.pair_dist, cfg)
+    sensed = Sensed(state.pos, state.vel, state.speeds, attractor, nb, state.env)
+    desired = desired_velocity(world.controller, sensed, cfg, rng)
+    new, pairs, env = safe_move(state.pos, desired, cfg.dt, world, cfg.radius, obstacles,
+                                layout)
     vel = (new - state.pos) / cfg.dt
     steps = state.steps + 1
-    clear = float(env.boundary_dist.min()) - cfg.radius
-    return State(sim_time(steps, cfg.dt), steps, new, vel, nav, state.speeds, pair_dist, env,
-                 sep, clear,
-                 obstacles, obstacle_vel)
+    sep = layout.separation(pairs, new)
+    clear = env.boundary_dist.min(axis=-1) - cfg.radius
+    if not layout.batched:
+        clear = float(clear)
+    return State(sim_time(steps, cfg.dt), steps, new, vel, nav, state.speeds, pairs, env,
+                 sep, clear, obstacles, obstacle_vel)
 
 
 # --------------------------------------------------------------------------------------
@@ -529,112 +496,244 @@ class RunResult:
     final_state: State | None = field(default=None, repr=False)
 
 
-class Runner:
-    """A run in progress: step it a few steps at a time, then ask for the result.
+class RunView(NamedTuple):
+    """One run of a batch at one step, as ``on_step`` callbacks of a batch see it."""
 
-    ``run()`` drives a Runner to the end; the video renderer advances one by a
-    few steps per frame, so a rendered run and a plain run are the same run.
+    t: float
+    steps: int
+    pos: np.ndarray
+    vel: np.ndarray
+    min_clearance: float
+
+
+def run_options(cfg: Config, record_every: int | None = None,
+                max_time: float | None = None) -> tuple[int, int]:
+    """The run options checked once for every run: ``(record_every, max_steps)``.
+
+    ``record_every`` defaults to ``cfg.record_every`` and must be >= 1; ``max_time``
+    (seconds) to ``cfg.max_time`` and must be > 0.
+    """
+    record_every = cfg.record_every if record_every is None else int(record_every)
+    if record_every < 1:
+        raise ConfigError(f"record_every: must be >= 1, got {record_every}")
+    max_time = cfg.max_time if max_time is None else float(max_time)
+    if not max_time > 0:
+        raise ConfigError(f"max_time: must be > 0, got {max_time}")
+    return record_every, int(round(max_time / cfg.dt))
+
+
+class Runner:
+    """Runs of one scenario in progress: one run, or a batch of replicates as one array.
+
+    The one run loop: it steps the active runs with :func:`step`, keeps each run's
+    arrivals, safety record and trajectory, and retires a run when its completion
+    rule holds or its time is up. ``run()`` drives a Runner to the end; the video
+    renderer advances one by a few steps per frame, so a rendered run and a plain
+    run are the same run.
 
     Parameters
     ----------
     cfg : Config
     seed : int, optional
-        Seed of the run's one random generator (default ``cfg.seed``).
+        One run with this seed (default ``cfg.seed``), dense or, for big swarms,
+        sparse (:func:`layouts.single_layout`).
     record : bool
-        Keep the trajectory (every ``record_every`` steps, and the last state).
+        Keep each run's trajectory (every ``record_every`` steps, and the last state).
     max_time : float, optional
         Simulated-time cap in seconds (default ``cfg.max_time``).
-    on_step : callable(state) -> None, optional
-        Called after every step (metrics recorders, progress).
+    on_step : callable, or a sequence of callables with ``seeds``
+        Called at the start and after every ``on_step_every``-th step (and at each
+        run's last step): with the :class:`State` of a single run, or with a
+        :class:`RunView` of each run of a batch.
+    seeds : sequence of int, optional
+        A batch: one run per seed, stepped together (:class:`batch.BatchLayout`);
+        each run gives bitwise the result it gives alone.
+    on_step_every : int
     """
 
     def __init__(self, cfg: Config, seed: int | None = None, record: bool = True,
                  record_every: int | None = None, max_time: float | None = None,
-                 on_step=None):
+                 on_step=None, *, seeds=None, on_step_every: int = 1):
         self.cfg = cfg
-        self.seed = cfg.seed if seed is None else int(seed)
         self.record = record
-        self.record_every = cfg.record_every if record_every is None else int(record_every)
-        if self.record_every < 1:
-            raise ConfigError(f"record_every: must be >= 1, got {self.record_every}")
-        max_time = cfg.max_time if max_time is None else float(max_time)
-        if not max_time > 0:
-            raise ConfigError(f"max_time: must be > 0, got {max_time}")
-        self.max_steps = int(round(max_time / cfg.dt))
-        self.on_step = on_step
+        self.record_every, self.max_steps = run_options(cfg, record_every, max_time)
+        self.on_step_every = int(on_step_every)
+        if self.on_step_every < 1:
+            raise ValueError(f"on_step_every: must be >= 1, got {on_step_every}")
         self._wall0 = time.perf_counter()
+        batched = seeds is not None
+        self.seeds = [int(s) for s in seeds] if batched else [
+            cfg.seed if seed is None else int(seed)]
+        B = len(self.seeds)
+        if batched:
+            self.on_step = list(on_step) if on_step is not None else None
+            if self.on_step is not None and len(self.on_step) != B:
+                raise ValueError(f"on_step: need one callable per seed ({B}), "
+                                 f"got {len(self.on_step)}")
+        else:
+            self.on_step = None if on_step is None else [on_step]
         self.world = make_world(cfg)
-        self.rng = np.random.default_rng(self.seed)
-        self.state = init_state(cfg, self.world, self.rng)
-        self.arrivals = {k: math.nan for k in ARRIVALS}
-        self.min_separation = self.state.min_separation
-        self.min_clearance = self.state.min_clearance
-        self.violations = 0
-        self._times, self._positions, self._velocities = [], [], []
-        self._obstacle_vertices = []
+        rngs = [np.random.default_rng(s) for s in self.seeds]
+        if batched:
+            from batch import BatchLayout, BlockRandom
+
+            self.layout = BatchLayout(cfg, self.world, B)
+            self.state = self.layout.stack(
+                [init_state(cfg, self.world, rng, self.layout.single) for rng in rngs])
+            self.rng = BlockRandom(rngs)
+        else:
+            self.layout = single_layout(cfg)
+            self.rng = rngs[0]
+            self.state = init_state(cfg, self.world, self.rng, self.layout)
+        self.active = np.arange(B)
+        self._arrivals = np.full((B, len(ARRIVALS)), math.nan)
+        self.min_separation = np.full(B, math.inf)
+        self.min_clearance = np.full(B, math.inf)
+        self.violations = np.zeros(B, dtype=np.int64)
+        self.results: list[RunResult | None] = [None] * B
+        self._traj = [([], [], [], []) for _ in range(B)]
         self._check(self.state)
         if record:
-            self._keep(self.state)
-        if on_step is not None:
-            on_step(self.state)
+            self._keep_all(self.state)
+        self._notified = True
+        self._notify(self.state)
+        self._retire()
+
+    @property
+    def seed(self) -> int:
+        return self.seeds[0]
+
+    @property
+    def arrivals(self) -> dict:
+        """Arrival times of the first run, seconds, NaN where not reached yet."""
+        return dict(zip(ARRIVALS, self._arrivals[0].tolist()))
 
     @property
     def done(self) -> bool:
-        """The completion rule holds, or the time cap is reached."""
-        return (not math.isnan(self.arrivals[self.cfg.completion])
-                or self.state.steps >= self.max_steps)
+        """Every run is retired: its completion rule holds, or its time is up."""
+        return len(self.active) == 0
 
-    def _keep(self, s: State) -> None:
-        self._times.append(s.t)
-        self._positions.append(s.pos)
-        self._velocities.append(s.vel)
-        if self.cfg.moving_obstacles:
-            self._obstacle_vertices.append(s.obstacles.vertex_arrays()[0])
+    def _rows(self, values):
+        """``values`` with the run axis first: a single run's arrays gain an axis of 1."""
+        return values if self.layout.batched else values[None]
 
     def _check(self, s: State) -> None:
+        """Arrivals and the safety record of the active runs at state ``s``."""
         cfg = self.cfg
-        for key, hit in arrival_flags(s.pos, cfg, self.world.target).items():
-            if hit and math.isnan(self.arrivals[key]):
-                self.arrivals[key] = s.t
-        speed = norms(s.vel)
-        self.violations += int(s.min_separation < 2 * cfg.radius) + int(s.min_clearance < 0)
-        self.violations += int((speed > cfg.max_speed * (1 + 1e-9)).sum())
-        self.min_separation = min(self.min_separation, s.min_separation)
-        self.min_clearance = min(self.min_clearance, s.min_clearance)
+        flags = arrival_flags(self._rows(s.pos), cfg, self.world.target)
+        rows = self.active
+        for k, key in enumerate(ARRIVALS):
+            hit = flags[key] & np.isnan(self._arrivals[rows, k])
+            self._arrivals[rows[hit], k] = s.t
+        sep = np.asarray(s.min_separation)
+        clear = np.asarray(s.min_clearance)
+        speed = norms(self._rows(s.vel))
+        self.violations[rows] += ((sep < 2 * cfg.radius).astype(np.int64)
+                                  + (clear < 0).astype(np.int64)
+                                  + (speed > cfg.max_speed * (1 + 1e-9)).sum(axis=-1))
+        self.min_separation[rows] = np.minimum(self.min_separation[rows], sep)
+        self.min_clearance[rows] = np.minimum(self.min_clearance[rows], clear)
+
+    def _keep(self, i: int, s: State) -> None:
+        """Record the state of active run ``i`` (its position in the batch)."""
+        times, positions, velocities, vertices = self._traj[int(self.active[i])]
+        times.append(s.t)
+        if self.layout.batched:
+            positions.append(s.pos[i].copy())
+            velocities.append(s.vel[i].copy())
+        else:
+            positions.append(s.pos)
+            velocities.append(s.vel)
+            if self.cfg.moving_obstacles:
+                vertices.append(s.obstacles.vertex_arrays()[0])
+
+    def _keep_all(self, s: State) -> None:
+        for i in range(len(self.active)):
+            self._keep(i, s)
+
+    def _notify(self, s: State, rows=None) -> None:
+        """Call on_step for the active runs (or the positions ``rows`` among them)."""
+        if self.on_step is None:
+            return
+        if not self.layout.batched:
+            self.on_step[0](s)
+            return
+        for i in range(len(self.active)) if rows is None else rows:
+            self.on_step[self.active[i]](RunView(s.t, s.steps, s.pos[i], s.vel[i],
+                                                 float(s.min_clearance[i])))
+
+    def _retire(self) -> None:
+        """Finish the runs whose completion rule holds or whose time is up."""
+        if self.done:
+            return
+        s = self.state
+        k = ARRIVALS.index(self.cfg.completion)
+        done = ~np.isnan(self._arrivals[self.active, k])
+        if s.steps >= self.max_steps:
+            done[:] = True
+        if not done.any():
+            return
+        if not self._notified:
+            self._notify(s, np.flatnonzero(done))       # their last state
+        wall = (time.perf_counter() - self._wall0) / len(self.seeds)
+        for i in np.flatnonzero(done):
+            self.results[int(self.active[i])] = self._result(i, wall)
+        keep = ~done
+        self.active = self.active[keep]
+        if self.layout.batched and not self.done:
+            self.state = self.layout.keep(s, keep)
+            self.rng.keep(keep)
+
+    def _result(self, i: int, wall: float) -> RunResult:
+        """The RunResult of active run ``i`` at the current state."""
+        s = self.state
+        run = int(self.active[i])
+        arrivals = dict(zip(ARRIVALS, self._arrivals[run].tolist()))
+        summary = run_summary(self.cfg, self.seeds[run], arrivals, s.t, s.steps,
+                              float(self.min_separation[run]), float(self.min_clearance[run]),
+                              int(self.violations[run]), wall)
+        trajectory = None
+        if self.record:
+            times, positions, velocities, vertices = self._traj[run]
+            if times[-1] != s.t:
+                self._keep(i, s)
+            extra = ({"obstacle_vertices_t": np.asarray(vertices)}
+                     if self.cfg.moving_obstacles else None)
+            trajectory = trajectory_dict(self.cfg, self.world, times, positions, velocities,
+                                         summary, extra)
+        return RunResult(summary, trajectory, None if self.layout.batched else s)
+
+    def step(self) -> None:
+        """Advance every active run by one time step."""
+        s = step(self.state, self.cfg, self.world, self.rng, self.layout)
+        self.state = s
+        self._check(s)
+        if self.record and s.steps % self.record_every == 0:
+            self._keep_all(s)
+        self._notified = s.steps % self.on_step_every == 0
+        if self._notified:
+            self._notify(s)
+        self._retire()
 
     def advance(self, k: int = 1) -> State:
-        """Take up to ``k`` steps, stopping early when the run is done."""
-        cfg, world, rng = self.cfg, self.world, self.rng
+        """Take up to ``k`` steps, stopping early when every run is done."""
         for _ in range(k):
             if self.done:
                 break
-            self.state = step(self.state, cfg, world, rng)
-            self._check(self.state)
-            if self.record and self.state.steps % self.record_every == 0:
-                self._keep(self.state)
-            if self.on_step is not None:
-                self.on_step(self.state)
+            self.step()
         return self.state
 
     def result(self) -> RunResult:
-        """Summary (and trajectory, if recorded) of the run so far."""
-        state = self.state
-        summary = run_summary(self.cfg, self.seed, self.arrivals, state.t, state.steps,
-                              self.min_separation, self.min_clearance, self.violations,
-                              time.perf_counter() - self._wall0)
-        trajectory = None
-        if self.record:
-            if self._times[-1] != state.t:
-                self._keep(state)
-            trajectory = self.trajectory_arrays(summary)
-        return RunResult(summary, trajectory, state)
+        """The first run's result: final once it is done, else the run so far."""
+        if self.results[0] is not None:
+            return self.results[0]
+        return self._result(0, time.perf_counter() - self._wall0)
 
-    def trajectory_arrays(self, summary: dict) -> dict:
-        extra = {}
-        if self.cfg.moving_obstacles:
-            extra["obstacle_vertices_t"] = np.asarray(self._obstacle_vertices)
-        return trajectory_dict(self.cfg, self.world, self._times, self._positions,
-                               self._velocities, summary, extra)
+    def run(self) -> list:
+        """Step until every run is done; the RunResult of each seed, in order."""
+        while not self.done:
+            self.step()
+        return self.results
 
 
 def trajectory_dict(cfg: Config, world: World, times, positions, velocities, summary: dict,
@@ -664,14 +763,11 @@ def trajectory_dict(cfg: Config, world: World, times, positions, velocities, sum
 
 def run(cfg: Config, seed: int | None = None, record: bool = True, record_every: int | None = None,
         max_time: float | None = None, on_step=None) -> RunResult:
-    """Simulate until the task is complete or the time cap is reached.
+    """Simulate one run until the task is complete or the time cap is reached.
 
     Same parameters as :class:`Runner`. Returns a :class:`RunResult`.
     """
-    runner = Runner(cfg, seed, record, record_every, max_time, on_step)
-    while not runner.done:
-        runner.advance(1000)
-    return runner.result()
+    return Runner(cfg, seed, record, record_every, max_time, on_step).run()[0]
 
 
 # --------------------------------------------------------------------------------------
