@@ -32,6 +32,7 @@ from typing import NamedTuple
 import numpy as np
 
 import config as config_module
+import resources
 from behaviors import Surroundings, norms, surroundings
 from controllers import CONTROLLERS, Sensed, desired_velocity
 from layouts import DenseLayout, SparseLayout, SparsePairs, single_layout, uses_sparse
@@ -40,40 +41,6 @@ from navigation import make_strategy, print_strategy_help, strategy_names
 from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clearance
 
 TRAJECTORY_FORMAT = "flocking-sim-trajectory-1"
-
-
-# --------------------------------------------------------------------------------------
-# Memory allocator
-# --------------------------------------------------------------------------------------
-_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3     # glibc malloc.h
-
-
-def tune_allocator() -> bool:
-    """Let glibc keep freed memory for reuse instead of handing it back to the kernel.
-
-    numpy makes a fresh array for every intermediate result. glibc serves arrays
-    above 128 KiB with ``mmap`` and returns them on free, so every such array costs
-    page faults again at every step: a quarter of the step time at 10,000 robots
-    (24 against 31 steps per second, benchmarks/README.md). This raises the mmap
-    threshold to 32 MiB and keeps up to 256 MiB of freed heap. Only speed and the
-    process's resident memory change, never a result. Done once when this module
-    is imported; a no-op off glibc or with ``FLOCKING_MALLOC=system`` set.
-
-    Returns whether the allocator was tuned.
-    """
-    if os.environ.get("FLOCKING_MALLOC", "") == "system" or not sys.platform.startswith("linux"):
-        return False
-    try:
-        import ctypes
-        libc = ctypes.CDLL("libc.so.6")
-        return all(libc.mallopt(option, value) == 1 for option, value in (
-            (_M_MMAP_THRESHOLD, 32 * 2**20), (_M_TRIM_THRESHOLD, 256 * 2**20),
-            (_M_TOP_PAD, 64 * 2**20)))
-    except (OSError, AttributeError):          # not glibc (musl, macOS): leave it
-        return False
-
-
-ALLOCATOR_TUNED = tune_allocator()
 
 
 class SimulationError(ConfigError):
@@ -840,8 +807,6 @@ def load_trajectory(path: str, available: int | None = None) -> dict:
 def _trajectory_members(path: str, zf, available: int | None) -> dict:
     """The zip members (``ZipInfo``) of the trajectory keys, by key, after checking
     in the zip directory that what they unpack to fits in memory."""
-    import resources
-
     wanted = set(TRAJECTORY_KEYS) | set(TRAJECTORY_OPTIONAL_KEYS)
     members = {}
     for info in zf.infolist():
@@ -1229,7 +1194,6 @@ def _check_run_fits(cfg: Config, record: bool, metrics: bool,
     """Refuse a run of ``cfg`` that cannot fit in memory (``available`` bytes, default
     what the machine has): its neighbourhoods, the trajectory if ``record`` (up to
     ``max_time / dt / record_every`` states) and the flocking metrics if ``metrics``."""
-    import resources
 
     steps = int(round(cfg.max_time / cfg.dt))
     recorded = steps // cfg.record_every + 2 if record else 0
@@ -1325,6 +1289,7 @@ def main(argv=None) -> int:
             with _writing_stdout():
                 print_strategy_help()
             return 0
+        resources.tune_allocator_if_asked()
         with sigterm_as_interrupt(), warnings.catch_warnings():
             warnings.showwarning = config_module.show_warning
             return _main(args)

@@ -19,6 +19,7 @@ A run that cannot fit should be refused in one line at the start, not die with a
 from __future__ import annotations
 
 import os
+import sys
 
 from config import Config, ConfigError
 
@@ -97,3 +98,51 @@ def check_run_fits(cfg: Config, sparse: bool, batch: int = 1, recorded_steps: in
     what = f"robots={cfg.robots}" + (f" x {batch} runs" if batch > 1 else "")
     check_fits(need(cfg.robots), what, f"about {fits} robots fit" if fits else
                "not even one robot fits", have)
+
+
+# --------------------------------------------------------------------------------------
+# The memory allocator (opt-in)
+# --------------------------------------------------------------------------------------
+ALLOCATOR_ENV = "FLOCKING_MALLOC"       # "tuned": the command lines call tune_allocator()
+_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3     # glibc malloc.h
+_TUNED: list = []
+
+
+def tune_allocator() -> bool:
+    """Let glibc keep freed memory for reuse instead of handing it back to the kernel.
+
+    numpy makes a fresh array for every intermediate result. glibc serves arrays
+    above 128 KiB with ``mmap`` and returns them on free, so in a big swarm every
+    such array costs page faults again at every step. This raises the mmap
+    threshold to 32 MiB and keeps up to 256 MiB of freed heap. Only speed and the
+    process's resident memory change, never a result. Nothing calls it on import:
+    the command lines call it when ``FLOCKING_MALLOC=tuned`` is set (see
+    :func:`tune_allocator_if_asked`), the benchmarks of big swarms call it, and so
+    may a user's script. A no-op off glibc.
+
+    Returns whether the allocator is tuned.
+    """
+    if _TUNED:
+        return _TUNED[0]
+    tuned = False
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            libc = ctypes.CDLL("libc.so.6")
+            tuned = all(libc.mallopt(option, value) == 1 for option, value in (
+                (_M_MMAP_THRESHOLD, 32 * 2**20), (_M_TRIM_THRESHOLD, 256 * 2**20),
+                (_M_TOP_PAD, 64 * 2**20)))
+        except (OSError, AttributeError):          # not glibc (musl): leave it
+            tuned = False
+    _TUNED.append(tuned)
+    return tuned
+
+
+def tune_allocator_if_asked() -> bool:
+    """:func:`tune_allocator` when ``FLOCKING_MALLOC=tuned``; whether it tuned."""
+    return os.environ.get(ALLOCATOR_ENV, "") == "tuned" and tune_allocator()
+
+
+def allocator_tuned() -> bool:
+    """Whether this process has tuned the allocator."""
+    return bool(_TUNED and _TUNED[0])

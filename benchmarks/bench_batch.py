@@ -41,6 +41,9 @@ import batch  # noqa: E402
 from experiments.sweep_lib import auto_group_size  # noqa: E402
 import config  # noqa: E402
 import flocking_sim as fs  # noqa: E402
+import resources  # noqa: E402
+
+resources.tune_allocator()     # the figures are of a tuned allocator (resources.py)
 import reference as ref  # noqa: E402
 from bench_step import finite, machine  # noqa: E402
 
@@ -63,7 +66,7 @@ def one_repeat(cfg, B: int, steps: int, ref_steps: int, seed0: int) -> dict:
     for _ in range(steps):
         runner.step()
     batched = (time.perf_counter() - t0) / (steps * B)
-    first = runner.pos[0].copy() if len(runner.active) and runner.active[0] == 0 else None
+    first = runner.state.pos[0].copy() if len(runner.active) and runner.active[0] == 0 else None
 
     world = fs.make_world(cfg)
     rng = np.random.default_rng(seed0)

@@ -82,6 +82,9 @@ def child(n: int, steps: int, ref_max: int) -> dict:
     import numpy as np
 
     import flocking_sim as fs
+    import resources
+
+    resources.tune_allocator()     # the figures are of a tuned allocator (resources.py)
     import reference as ref
     from bench_step import scenario
 

@@ -55,6 +55,9 @@ import numpy as np  # noqa: E402
 import behaviors as b  # noqa: E402
 import config  # noqa: E402
 import flocking_sim as fs  # noqa: E402
+import resources  # noqa: E402
+
+resources.tune_allocator()     # the figures are of a tuned allocator (resources.py)
 import reference as ref  # noqa: E402
 
 SMALL_MAX = 100          # populations up to this use the default 10 m arena

@@ -216,7 +216,7 @@ def probe(n: int, B: int, samples: int) -> dict:
     for _ in range(samples):
         for _ in range(400):
             runner.step()
-        pos, vel = runner.pos.copy(), runner.vel.copy()
+        pos, vel = runner.state.pos.copy(), runner.state.vel.copy()
         a = pairwise_numpy(pos, cfg, bufs_np)
         b = pairwise_compiled(pair_kernel, pos, cfg, bufs_nb)
         same_pairs = _same(a, b)
@@ -229,7 +229,7 @@ def probe(n: int, B: int, samples: int) -> dict:
             runner.step()
         full = (time.perf_counter() - t0) / 20 * 1e6
         rows.append({
-            "steps": runner.steps, "runs": len(pos),
+            "steps": runner.state.steps, "runs": len(pos),
             "pairwise_numpy_us": _time(lambda: pairwise_numpy(pos, cfg, bufs_np)),
             "pairwise_compiled_us": _time(lambda: pairwise_compiled(pair_kernel, pos, cfg,
                                                                      bufs_nb)),

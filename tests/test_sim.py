@@ -5,6 +5,7 @@ import math
 import os
 import subprocess
 import sys
+import tempfile
 
 import numpy as np
 import pytest
@@ -279,24 +280,30 @@ def test_moving_obstacle_config_errors(moving, message):
         config.load_config(overrides={"moving_obstacles": moving})
 
 
-def test_allocator_tuning_changes_no_result():
-    """tune_allocator (glibc mallopt) is on by default on Linux and off with
-    FLOCKING_MALLOC=system; the same run gives the same bits either way."""
-    code = ("import hashlib, flocking_sim as fs, config; "
-            "r = fs.run(config.load_config(overrides={'robots': 40, 'max_time': 3.0}), seed=5); "
-            "print(fs.ALLOCATOR_TUNED, "
-            "hashlib.sha1(r.trajectory['positions'].tobytes()).hexdigest())")
+def test_allocator_tuning_is_opt_in_and_changes_no_result():
+    """Importing the simulator leaves the allocator alone; FLOCKING_MALLOC=tuned makes
+    the command line tune it (glibc mallopt); the same run gives the same bits."""
+    code = ("import hashlib, sys, flocking_sim as fs, config, resources; "
+            "tuned_on_import = resources.allocator_tuned(); "
+            "code = fs.main(['--no-video', '--quiet', '--save-trajectory', sys.argv[1], "
+            "'--robots', '40', '--max-time', '3']); "
+            "import numpy as np; r = np.load(sys.argv[1]); "
+            "print(tuned_on_import, resources.allocator_tuned(), code, "
+            "hashlib.sha1(r['positions'].tobytes()).hexdigest())")
     outputs = {}
-    for mode in ("", "system"):
-        env = {**os.environ, "FLOCKING_MALLOC": mode, "PYTHONPATH": ROOT}
-        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                              env=env, cwd=ROOT, timeout=120)
-        assert proc.returncode == 0, proc.stderr
-        outputs[mode] = proc.stdout.split()
-    assert outputs["system"][0] == "False"
+    with tempfile.TemporaryDirectory() as tmp:
+        for mode in ("", "tuned"):
+            env = {**os.environ, "FLOCKING_MALLOC": mode, "PYTHONPATH": ROOT}
+            proc = subprocess.run([sys.executable, "-c", code, os.path.join(tmp, f"r{mode}.npz")],
+                                  capture_output=True, text=True, env=env, cwd=ROOT,
+                                  timeout=120)
+            assert proc.returncode == 0, proc.stderr
+            outputs[mode] = proc.stdout.split()
+    assert outputs[""][:3] == ["False", "False", "0"]
+    assert outputs["tuned"][0] == "False"                   # not on import
     if sys.platform.startswith("linux") and os.path.exists("/lib/x86_64-linux-gnu/libc.so.6"):
-        assert outputs[""][0] == "True"
-    assert outputs[""][1] == outputs["system"][1]
+        assert outputs["tuned"][1] == "True"
+    assert outputs[""][3] == outputs["tuned"][3]
 
 
 def test_back_off_halves_then_cancels_and_ends():
