@@ -552,30 +552,6 @@ def _limit_blas_threads() -> None:
     threadpool_limits(1)
 
 
-FAULT_ENV = "FLOCKING_SWEEP_FAULT"
-
-
-def _inject_fault(task: Task) -> None:
-    """Test hook: ``FLOCKING_SWEEP_FAULT=KIND:POPULATION:RUN:MARKER`` makes the task
-    holding that run fail once (``exit``: the worker process dies; ``raise``: the
-    task raises). MARKER is a file created when the fault fires, so a retry or a
-    resumed sweep runs the task normally. Unset, this costs one dict lookup."""
-    spec = os.environ.get(FAULT_ENV)
-    if not spec:
-        return
-    kind, population, run, marker = spec.split(":", 3)
-    if task.population != int(population) or int(run) not in task.runs:
-        return
-    try:
-        fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-    except FileExistsError:
-        return
-    os.close(fd)
-    if kind == "exit":
-        os._exit(3)
-    raise RuntimeError(f"injected fault in the task of population {population}, run {run}")
-
-
 _PARENT_PID = None      # the sweep's process, in a pool worker (set by exit_with_parent)
 PR_SET_PDEATHSIG = 1    # prctl option: the signal this process gets when its parent dies
 
@@ -601,7 +577,6 @@ def run_task(task: Task) -> list[dict]:
     """Execute one task in any process: its rows, with the group's vary columns."""
     if _PARENT_PID is not None and os.getppid() != _PARENT_PID:
         os._exit(1)                     # orphaned: nobody will read the rows
-    _inject_fault(task)
     _limit_blas_threads()
     rows = run_group(task.cfg, task.population, task.runs, task.seeds)
     group = dict(task.group)
@@ -1061,11 +1036,11 @@ def one_blas_thread_env():
                 os.environ[name] = value
 
 
-def serial_results(tasks):
-    """Run the tasks in this process, in order."""
+def serial_results(tasks, task_fn=run_task):
+    """Run the tasks in this process, in order, each through ``task_fn`` (Task -> rows)."""
     for task in tasks:
         try:
-            rows = run_task(task)
+            rows = task_fn(task)
         except Exception as exc:
             raise TaskFailed(task, exc) from exc
         yield task, rows
@@ -1093,11 +1068,13 @@ def _stop_pool(executor, kill: bool) -> None:
         proc.join(timeout=5)
 
 
-def pool_results(tasks, workers: int, retries: int = 2):
+def pool_results(tasks, workers: int, retries: int = 2, task_fn=run_task):
     """Run the tasks on a local process pool; restart it if a worker process dies.
 
-    A pool whose worker dies fails every task in flight; those tasks go to a new
-    pool, at most ``retries`` times per sweep.
+    Each task runs through ``task_fn`` (Task -> rows), which must be picklable: a
+    module-level function or a ``functools.partial`` of one. A pool whose worker
+    dies fails every task in flight; those tasks go to a new pool, at most
+    ``retries`` times per sweep.
     """
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -1114,7 +1091,7 @@ def pool_results(tasks, workers: int, retries: int = 2):
                                            initargs=(os.getpid(),))
             kill = True
             try:
-                futures = {executor.submit(run_task, t): t for t in pending.values()}
+                futures = {executor.submit(task_fn, t): t for t in pending.values()}
                 broken = None
                 for fut in as_completed(futures):
                     task = futures[fut]
@@ -1201,15 +1178,16 @@ class DaskCluster:
                 raise SweepError(f"--dask {address}: cannot reach the scheduler "
                                  f"({exc})") from None
 
-    def results(self, tasks, retries: int = 2):
-        """Submit every task (retried ``retries`` times on failure); yield as they finish."""
+    def results(self, tasks, retries: int = 2, task_fn=run_task):
+        """Submit every task to ``task_fn`` (Task -> rows, picklable; retried ``retries``
+        times on failure); yield as they finish."""
         from distributed import as_completed
 
         futures = {}
         try:
             for task in tasks:
                 key = f"flocking-run-{task.population}-{task.runs[0]}-{id(task):x}"
-                futures[self.client.submit(run_task, task, key=key, retries=retries,
+                futures[self.client.submit(task_fn, task, key=key, retries=retries,
                                            pure=False)] = task
             for fut in as_completed(futures):
                 try:
@@ -1257,7 +1235,8 @@ def _progress(total, initial, quiet):
 
 
 def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
-            quiet: bool = False, retries: int = 2, command=None) -> Outcome:
+            quiet: bool = False, retries: int = 2, command=None,
+            task_fn=run_task) -> Outcome:
     """Run the plan's unfinished runs into folder ``out``; resumable and crash-safe.
 
     Parameters
@@ -1269,6 +1248,9 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
     quiet : bool, no progress bar
     retries : int, retries of failed tasks (Dask) or pool restarts (local)
     command : list of str, recorded in meta.json
+    task_fn : callable(Task) -> list of row dicts, what runs each task (default
+        :func:`run_task`); with a pool or Dask it must be picklable, a module-level
+        function or a ``functools.partial`` of one
 
     Returns
     -------
@@ -1324,11 +1306,11 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
         if not tasks:
             results = iter(())
         elif cluster is not None:
-            results = cluster.results(tasks, retries)
+            results = cluster.results(tasks, retries, task_fn)
         elif workers > 1 and len(tasks) > 1:
-            results = pool_results(tasks, workers, retries)
+            results = pool_results(tasks, workers, retries, task_fn)
         else:
-            results = serial_results(tasks)
+            results = serial_results(tasks, task_fn)
         try:
             for task, rows in results:
                 folder.append(rows)

@@ -6,6 +6,7 @@ runs fail (censored), which the files must show.
 """
 
 import csv
+import functools
 import json
 import os
 import signal
@@ -52,6 +53,14 @@ def reference(tmp_path_factory):
     """An uninterrupted 2 populations x 3 runs sweep, in this process."""
     out = tmp_path_factory.mktemp("sweep") / "reference"
     assert sweep(out, populations=("3", "5"), runs="3") == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference5(tmp_path_factory):
+    """An uninterrupted 2 populations x 5 runs sweep, in this process."""
+    out = tmp_path_factory.mktemp("sweep") / "reference5"
+    assert sweep(out, populations=("3", "5"), runs="5") == 0
     return out
 
 
@@ -198,7 +207,7 @@ def _wait_for_rows(proc, out, count, timeout=60.0):
         time.sleep(0.02)
 
 
-def test_resume_after_the_process_is_killed_mid_sweep(tmp_path):
+def test_resume_after_the_process_is_killed_mid_sweep(tmp_path, reference5):
     out = tmp_path / "killed"
     proc = _start(out, runs="5")
     _wait_for_rows(proc, out, 2)
@@ -219,50 +228,66 @@ def test_resume_after_the_process_is_killed_mid_sweep(tmp_path):
     for row in kept:                                         # finished rows kept as they were
         assert row in final
 
-    fresh = tmp_path / "fresh"
-    assert sweep(fresh, runs="5") == 0
-    assert final == rows_of(fresh)                           # same as an uninterrupted sweep
+    assert final == rows_of(reference5)                      # same as an uninterrupted sweep
 
 
-def _run_with_fault(out, kind, marker, workers="2"):
-    env = dict(os.environ, **{sweep_lib.FAULT_ENV: f"{kind}:5:2:{marker}"})
-    cmd = [sys.executable, str(SCRIPT), "--populations", "3", "5", "--runs", "5",
-           "--workers", workers, "--group-size", "1", "--out", str(out), "--quiet", *QUICK]
-    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env, timeout=300)
+def _faulty_task(task, kind, marker):
+    """``sweep_lib.run_task``, except that the task holding population 5's run 2 fails
+    once (``exit``: its worker process dies; ``raise``: it raises). ``marker`` is a file
+    created when the fault fires, so a restarted pool or a rerun runs the task normally."""
+    if task.population == 5 and 2 in task.runs:
+        try:
+            os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            pass
+        else:
+            if kind == "exit":
+                os._exit(3)
+            raise RuntimeError("injected fault in the task of population 5, run 2")
+    return sweep_lib.run_task(task)
 
 
-def test_a_worker_dying_mid_sweep_loses_and_doubles_nothing(tmp_path):
+def _sweep_with_fault(out, kind, marker, workers=2):
+    """The sweep of ``sweep(out, runs="5")``, one run per task on ``workers`` processes,
+    its tasks run by :func:`_faulty_task` (the ``task_fn`` seam of ``execute``)."""
+    args = population_sweep.build_parser().parse_args(
+        ["--populations", "3", "5", "--runs", "5", "--group-size", "1", "--out", str(out),
+         "--quiet", *QUICK])
+    plan = population_sweep.plan_from_args(args)
+    task_fn = functools.partial(_faulty_task, kind=kind, marker=str(marker))
+    return sweep_lib.execute(plan, out, workers=workers, quiet=True, task_fn=task_fn)
+
+
+def test_a_worker_dying_mid_sweep_loses_and_doubles_nothing(tmp_path, reference5):
     out, marker = tmp_path / "died", tmp_path / "fired"
-    proc = _run_with_fault(out, "exit", marker)
+    outcome = _sweep_with_fault(out, "exit", marker)
     assert marker.exists(), "the fault never fired"
-    assert proc.returncode == 0, proc.stderr            # the pool was restarted
+    assert outcome.status == "complete"                 # the pool was restarted
     final = rows_of(out)
     keys = [(int(r["population"]), int(r["run"])) for r in final]
     assert len(keys) == len(set(keys)) == 10
-    fresh = tmp_path / "fresh"
-    assert sweep(fresh, runs="5") == 0
-    assert final == rows_of(fresh)
+    assert final == rows_of(reference5)
 
 
-def test_a_task_raising_stops_the_sweep_and_a_rerun_completes_it(tmp_path):
+@pytest.mark.parametrize("workers", [1, 2], ids=["in-process", "pool"])
+def test_a_task_raising_stops_the_sweep_and_a_rerun_completes_it(tmp_path, workers,
+                                                                   reference5):
     out, marker = tmp_path / "raised", tmp_path / "fired"
-    proc = _run_with_fault(out, "raise", marker)
+    with pytest.raises(sweep_lib.TaskFailed) as failed:
+        _sweep_with_fault(out, "raise", marker, workers)
     assert marker.exists(), "the fault never fired"
-    assert proc.returncode == 1
-    err = proc.stderr.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error: a sweep task failed"), proc.stderr
-    assert "injected fault" in err[0] and "rerun the same command to resume" in err[0]
+    assert str(failed.value) == ("population 5, run 2: RuntimeError: injected fault in the "
+                                 "task of population 5, run 2")
+    assert json.loads((out / "meta.json").read_text())["status"] == "failed"
     kept = rows_of(out)
     assert len(kept) < 10
     assert (5, 2) not in {(int(r["population"]), int(r["run"])) for r in kept}
-    rerun = _run_with_fault(out, "raise", marker)       # the marker exists: no fault now
-    assert rerun.returncode == 0, rerun.stderr
+    rerun = _sweep_with_fault(out, "raise", marker, workers)   # the marker exists: no fault
+    assert rerun.status == "complete" and rerun.finished == 10 - len(kept)
     final = rows_of(out)
     for row in kept:
         assert row in final
-    fresh = tmp_path / "fresh"
-    assert sweep(fresh, runs="5") == 0
-    assert final == rows_of(fresh)
+    assert final == rows_of(reference5)
 
 
 def test_ctrl_c_stops_cleanly_and_keeps_finished_runs(tmp_path):
@@ -460,20 +485,21 @@ def test_dask_local_cluster_gives_the_same_rows(reference, tmp_path):
     assert meta["sessions"][-1]["executor"].startswith("dask local")
 
 
-def test_dask_missing_is_a_clear_error(monkeypatch, tmp_path, capsys):
-    import builtins
-
-    real_import = builtins.__import__
-
-    def no_distributed(name, *args, **kwargs):
-        if name == "distributed" or name.startswith("distributed."):
-            raise ImportError("no distributed")
-        return real_import(name, *args, **kwargs)
-
-    monkeypatch.setattr(builtins, "__import__", no_distributed)
-    assert sweep(tmp_path / "d", "--dask", "local", populations=("3",), runs="1") == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "pip install -e '.[dask]'" in err[0]
+def test_dask_missing_is_a_clear_error(tmp_path):
+    """Without Dask distributed (a ``distributed`` on PYTHONPATH that fails to import
+    stands for a missing one), ``--dask local`` is one error line and makes no folder."""
+    fake = tmp_path / "site" / "distributed"
+    fake.mkdir(parents=True)
+    (fake / "__init__.py").write_text("raise ImportError('No module named distributed')\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(fake.parent)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+    cmd = [sys.executable, str(SCRIPT), "--dask", "local", "--populations", "3", "--runs",
+           "1", "--workers", "1", "--out", str(tmp_path / "d"), "--quiet", *QUICK]
+    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, env=env,
+                          timeout=120)
+    assert proc.returncode == 2
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and "pip install -e '.[dask]'" in err[0]
     assert not (tmp_path / "d").exists()
 
 
