@@ -168,12 +168,13 @@ def _check_directory(path: str, what: str) -> None:
     check_writable(path, what, VideoError)
 
 
-def check_output(path: str) -> None:
+def check_output(path: str, ffmpeg: str | None = None) -> None:
     """Raise :class:`VideoError` unless a video can be written to ``path``.
 
     The format follows the extension: ``.mp4`` (H.264 through ffmpeg) or ``.gif``
-    (Pillow). Checks the extension, the directory and, for MP4, that an ffmpeg with
-    an H.264 encoder exists, and that ``MPLBACKEND`` is valid (:func:`check_backend`).
+    (Pillow). Checks the extension, the directory and, for MP4 without a given
+    ``ffmpeg`` path, that an ffmpeg with an H.264 encoder exists
+    (:func:`find_ffmpeg`), and that ``MPLBACKEND`` is valid (:func:`check_backend`).
     Cheap; call it before simulating.
     """
     check_backend()
@@ -183,7 +184,7 @@ def check_output(path: str) -> None:
         raise VideoError(f"{path}: unsupported video format {shown}; supported: "
                          f"{', '.join(VIDEO_FORMATS)}")
     _check_directory(str(path), "video")
-    if ext == ".mp4":
+    if ext == ".mp4" and ffmpeg is None:
         find_ffmpeg()
 
 
@@ -209,30 +210,43 @@ def _has_h264_encoder(exe: str) -> bool:
     return re.search(r"^\s*V\S*\s+(libx264|libopenh264)\s", out, re.MULTILINE) is not None
 
 
+def _bundled_ffmpeg() -> str:
+    """The ffmpeg binary of the ``imageio-ffmpeg`` package; ImportError without the
+    package, RuntimeError when it has no binary."""
+    import imageio_ffmpeg
+
+    return imageio_ffmpeg.get_ffmpeg_exe()
+
+
 @functools.lru_cache(maxsize=None)
-def find_ffmpeg() -> str:
+def find_ffmpeg(which=shutil.which, bundled=_bundled_ffmpeg) -> str:
     """Path of an ffmpeg that can encode H.264: the system's, else imageio-ffmpeg's.
+
+    Parameters
+    ----------
+    which : callable(name) -> path or None, finds the system's ffmpeg (default
+        ``shutil.which``, on PATH)
+    bundled : callable() -> path, imageio-ffmpeg's binary (default
+        ``imageio_ffmpeg.get_ffmpeg_exe``); raises ImportError if that package is
+        missing, RuntimeError if it has no binary
 
     Raises :class:`VideoError` (one line: why, and how to fix it) when there is none.
     """
-    system = shutil.which("ffmpeg")
+    system = which("ffmpeg")
     if system and _has_h264_encoder(system):
         return system
     try:
-        import imageio_ffmpeg
+        return bundled()
     except ImportError:
         why = ("the system ffmpeg has no H.264 encoder" if system
                else "no ffmpeg on PATH")
         raise VideoError(f"cannot write MP4: {why} and the imageio-ffmpeg package is not "
                          f"installed; fix: pip install imageio-ffmpeg (or write a .gif)"
                          ) from None
-    try:
-        exe = imageio_ffmpeg.get_ffmpeg_exe()
     except RuntimeError as exc:
         raise VideoError(f"cannot write MP4: imageio-ffmpeg found no ffmpeg binary ({exc}); "
                          f"fix: pip install --force-reinstall imageio-ffmpeg (or write a "
                          f".gif)") from None
-    return exe
 
 
 MAX_FRAMES = 1_000_000   # more frames than this is surely a mistaken --speed
@@ -847,25 +861,25 @@ def _ffmpeg_reason(exc: subprocess.CalledProcessError) -> str:
     return lines[-1] if lines else f"exit status {exc.returncode}"
 
 
-def make_writer(output: str, fps: int, frame_source):
+def make_writer(output: str, fps: int, frame_source, ffmpeg: str | None = None):
     """The movie writer for ``output``'s extension and the rcParams it needs.
 
-    MP4: ffmpeg, codec h264 with ``-pix_fmt yuv420p`` (browsers reject yuv444p) and
-    the index at the front (``+faststart``) so browsers start playing at once.
-    GIF: :class:`StreamingGifWriter`.
+    MP4: ffmpeg (the binary at ``ffmpeg``, default :func:`find_ffmpeg`), codec h264
+    with ``-pix_fmt yuv420p`` (browsers reject yuv444p) and the index at the front
+    (``+faststart``) so browsers start playing at once. GIF: :class:`StreamingGifWriter`.
     """
     if output.lower().endswith(".mp4"):
         writer = PipeFFMpegWriter(frame_source, fps=fps, codec="h264",
                                   extra_args=["-pix_fmt", "yuv420p",
                                               "-movflags", "+faststart"])
-        return writer, {"animation.ffmpeg_path": find_ffmpeg()}
+        return writer, {"animation.ffmpeg_path": ffmpeg or find_ffmpeg()}
     return StreamingGifWriter(frame_source, fps=fps), {}
 
 
-def _prepare(output, speed, fps, snapshot, size):
+def _prepare(output, speed, fps, snapshot, size, ffmpeg):
     if output is not None:
         output = str(output)
-        check_output(output)
+        check_output(output, ffmpeg)
     if snapshot is not None:
         snapshot = str(snapshot)
         check_snapshot(snapshot)
@@ -874,7 +888,7 @@ def _prepare(output, speed, fps, snapshot, size):
 
 
 def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snapshot=None,
-               snapshot_at=None, size=DEFAULT_SIZE, on_frame=None) -> int:
+               snapshot_at=None, size=DEFAULT_SIZE, on_frame=None, ffmpeg=None) -> int:
     """Simulate ``runner`` to the end while filming it; returns the number of frames.
 
     Parameters
@@ -890,10 +904,12 @@ def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snap
         last frame, also used when the run ends earlier)
     size : (width, height), pixels, rounded up to even numbers
     on_frame : callable(t), optional, called after each frame with its time [s]
+    ffmpeg : str, optional, path of the ffmpeg binary that writes an MP4 (default
+        :func:`find_ffmpeg`)
 
     The caller asks ``runner.result()`` afterwards.
     """
-    output, speed, fps, snapshot, size = _prepare(output, speed, fps, snapshot, size)
+    output, speed, fps, snapshot, size = _prepare(output, speed, fps, snapshot, size, ffmpeg)
     dt = runner.cfg.dt
     k = steps_per_frame(speed, dt, fps)
     fig = make_figure(size)
@@ -906,7 +922,7 @@ def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snap
     frames = LiveFrames(runner, scene, renderer, k,
                         _Snapshot(snapshot, snapshot_at, k * dt, renderer), progress)
     try:
-        _film(fig, frames, frames.frames, output, fps, renderer)
+        _film(fig, frames, frames.frames, output, fps, renderer, ffmpeg)
         progress.finish()
     finally:
         progress.close()
@@ -914,7 +930,8 @@ def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snap
 
 
 def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=False,
-                  snapshot=None, snapshot_at=None, size=DEFAULT_SIZE, on_frame=None) -> int:
+                  snapshot=None, snapshot_at=None, size=DEFAULT_SIZE, on_frame=None,
+                  ffmpeg=None) -> int:
     """Film a recorded trajectory with the look of :func:`render_run`; returns the frames.
 
     ``traj`` is a trajectory dict (``flocking_sim.load_trajectory`` or
@@ -923,7 +940,7 @@ def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=Fals
     to write only the ``snapshot``: the recorded sample nearest ``snapshot_at``. A trajectory with ``obstacle_vertices_t``
     (T, V, 2) shows its obstacles moving. Other parameters as :func:`render_run`.
     """
-    output, speed, fps, snapshot, size = _prepare(output, speed, fps, snapshot, size)
+    output, speed, fps, snapshot, size = _prepare(output, speed, fps, snapshot, size, ffmpeg)
     if output is None and snapshot is None:
         raise VideoError("replay: nothing to write (no video output and no snapshot)")
     t = np.asarray(traj["t"], dtype=float)
@@ -945,18 +962,20 @@ def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=Fals
     frames = ReplayFrames(traj, scene, renderer, index,
                           _Snapshot(snapshot, snapshot_at, frame_dt, renderer), progress)
     try:
-        _film(fig, frames, len(index), output, fps, renderer)
+        _film(fig, frames, len(index), output, fps, renderer, ffmpeg)
         progress.finish()
     finally:
         progress.close()
     return progress.count
 
 
-def _film(fig, frames: _Frames, frame_source, output, fps: int, renderer) -> None:
+def _film(fig, frames: _Frames, frame_source, output, fps: int, renderer,
+          ffmpeg=None) -> None:
     """FuncAnimation of ``frames`` streamed to ``output`` through a temporary file.
 
     ``frame_source`` is FuncAnimation's ``frames``: a frame count or a generator
-    function. With no ``output`` the same callbacks run without a writer.
+    function. With no ``output`` the same callbacks run without a writer; ``ffmpeg``
+    as :func:`make_writer`.
     """
     if output is None:
         frames.init()
@@ -966,7 +985,7 @@ def _film(fig, frames: _Frames, frame_source, output, fps: int, renderer) -> Non
     anim = animation.FuncAnimation(fig, frames.update, frames=frame_source,
                                    init_func=frames.init, cache_frame_data=False,
                                    repeat=False, interval=1000.0 / fps)
-    writer, rc = make_writer(output, fps, renderer.rgba)
+    writer, rc = make_writer(output, fps, renderer.rgba, ffmpeg)
 
     def write(tmp):
         # matplotlib logs ffmpeg's whole stderr when it fails; the one-line error

@@ -209,18 +209,37 @@ def test_check_output_rejects_unknown_extension_and_missing_directory(tmp_path):
     render.check_output(str(tmp_path / "video.GIF"))
 
 
-def test_mp4_without_any_ffmpeg_says_how_to_fix(monkeypatch):
-    monkeypatch.setattr(render.shutil, "which", lambda name: None)
-    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)   # import fails
-    render.find_ffmpeg.cache_clear()
-    try:
-        with pytest.raises(render.VideoError) as err:
-            render.check_output("video.mp4")
-    finally:
-        render.find_ffmpeg.cache_clear()
+def _no_package():
+    raise ImportError("No module named 'imageio_ffmpeg'")
+
+
+def _no_binary():
+    raise RuntimeError("no ffmpeg exe could be found")
+
+
+def _encoders_script(path, encoders):
+    """An executable at ``path`` that lists ``encoders`` as ``ffmpeg -encoders`` does."""
+    path.write_text(f"#!/bin/sh\necho 'Encoders:'\necho '{encoders}'\n")
+    path.chmod(0o755)
+    return str(path)
+
+
+@pytest.mark.parametrize("system, bundled, expect", [
+    (None, _no_package, ("no ffmpeg on PATH and the imageio-ffmpeg package is not installed",
+                         "pip install imageio-ffmpeg")),
+    ("mpeg4", _no_package, ("the system ffmpeg has no H.264 encoder and the imageio-ffmpeg",
+                            "pip install imageio-ffmpeg")),
+    (None, _no_binary, ("imageio-ffmpeg found no ffmpeg binary (no ffmpeg exe could be found)",
+                        "pip install --force-reinstall imageio-ffmpeg")),
+], ids=["none", "system-without-h264", "package-without-binary"])
+def test_mp4_without_a_usable_ffmpeg_says_how_to_fix(tmp_path, system, bundled, expect):
+    exe = (_encoders_script(tmp_path / "ffmpeg", " V....D mpeg4  MPEG-4 part 2")
+           if system else None)
+    with pytest.raises(render.VideoError) as err:
+        render.find_ffmpeg(which=lambda name: exe, bundled=bundled)
     message = str(err.value)
-    assert "\n" not in message
-    assert "no ffmpeg" in message and "pip install imageio-ffmpeg" in message
+    assert "\n" not in message and message.startswith("cannot write MP4: ")
+    assert all(part in message for part in expect), message
 
 
 def test_bad_rates_and_snapshot_names_are_errors(tmp_path):
@@ -281,39 +300,54 @@ def test_cli_writes_a_gif(tmp_path):
     assert os.listdir(tmp_path / "tmp") == ["x.gif"]
 
 
-def test_ffmpeg_failure_is_one_error_and_leaves_no_file(tmp_path, monkeypatch):
+@pytest.mark.parametrize("film", ["run", "replay"])
+def test_ffmpeg_failure_is_one_error_and_leaves_no_file(tmp_path, film):
     fake = tmp_path / "bin" / "ffmpeg"
     fake.parent.mkdir()
     fake.write_text("#!/bin/sh\necho 'fake encoder failure' >&2\nexit 1\n")
     fake.chmod(0o755)
-    monkeypatch.setattr(render, "find_ffmpeg", lambda: str(fake))
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    runner = fs.Runner(small_cfg(), record=False)
     with pytest.raises(render.VideoError, match="ffmpeg failed: fake encoder failure"):
-        render.render_run(runner, str(out_dir / "x.mp4"), speed=SPEED, fps=FPS, quiet=True,
-                          snapshot=None, snapshot_at=None)
+        if film == "run":
+            render.render_run(fs.Runner(small_cfg(), record=False), str(out_dir / "x.mp4"),
+                              speed=SPEED, fps=FPS, quiet=True, ffmpeg=str(fake))
+        else:
+            render.render_replay(fs.run(small_cfg(), seed=0).trajectory,
+                                 str(out_dir / "x.mp4"), speed=SPEED, fps=FPS, quiet=True,
+                                 ffmpeg=str(fake))
     assert os.listdir(out_dir) == []
 
 
 @pytest.mark.parametrize("encoders, chosen", [
     (" V....D libx264              libx264 H.264 / AVC (codec h264)", "system"),
+    (" V....D libopenh264          OpenH264 H.264 / AVC (codec h264)", "system"),
     (" V....D mpeg4                MPEG-4 part 2", "imageio"),
-])
-def test_system_ffmpeg_is_used_only_if_it_encodes_h264(tmp_path, monkeypatch, encoders,
-                                                       chosen):
+], ids=["libx264", "libopenh264", "mpeg4-only"])
+def test_system_ffmpeg_is_used_only_if_it_encodes_h264(tmp_path, encoders, chosen):
     import imageio_ffmpeg
 
-    fake = tmp_path / "ffmpeg"
-    fake.write_text(f"#!/bin/sh\necho 'Encoders:'\necho '{encoders}'\n")
-    fake.chmod(0o755)
+    fake = _encoders_script(tmp_path / "ffmpeg", encoders)
+    asked = []
+
+    def which(name):
+        asked.append(name)
+        return fake
+
+    exe = render.find_ffmpeg(which=which)
+    assert asked == ["ffmpeg"]
+    assert exe == (fake if chosen == "system" else imageio_ffmpeg.get_ffmpeg_exe())
+
+
+def test_the_system_ffmpeg_is_found_on_path(tmp_path, monkeypatch):
+    """By default ``find_ffmpeg`` looks on PATH (the variable a user sets)."""
+    fake = _encoders_script(tmp_path / "ffmpeg", " V....D libx264  libx264 H.264")
     monkeypatch.setenv("PATH", f"{tmp_path}{os.pathsep}{os.environ.get('PATH', '')}")
-    render.find_ffmpeg.cache_clear()
+    render.find_ffmpeg.cache_clear()        # a cached answer predates this PATH
     try:
-        exe = render.find_ffmpeg()
+        assert render.find_ffmpeg() == fake
     finally:
         render.find_ffmpeg.cache_clear()
-    assert exe == (str(fake) if chosen == "system" else imageio_ffmpeg.get_ffmpeg_exe())
 
 
 @pytest.mark.parametrize("how", ["ctrl-c", "kill"])
