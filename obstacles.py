@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from config import ConfigError, atomic_write
+import scenario_io
+from config import ConfigError
 
 
 class ObstacleError(ConfigError):
@@ -469,80 +470,8 @@ def make_patches(polygons, color="blue", **kwargs):
 
 
 # --------------------------------------------------------------------------------------
-# Scenario files: a small TOML writer (tomllib only reads)
+# Obstacles in scenario files (scenario_io reads and writes the files)
 # --------------------------------------------------------------------------------------
-def toml_value(value) -> str:
-    """One TOML value: bool, int, float, str, list or (inline) table of those.
-
-    >>> toml_value({"rect": [1, 2.5, 3, 4]})
-    '{rect = [1, 2.5, 3, 4]}'
-    """
-    import math
-
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
-        return repr(value)                      # shortest text that reads back exactly
-    if isinstance(value, (np.integer, np.floating, np.bool_)):
-        return toml_value(value.item())
-    if isinstance(value, str):
-        out = ['"']
-        for ch in value:
-            if ch in '"\\':
-                out.append("\\" + ch)
-            elif ch == "\n":
-                out.append("\\n")
-            elif ch == "\t":
-                out.append("\\t")
-            elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-                out.append(f"\\u{ord(ch):04x}")
-            else:
-                out.append(ch)
-        out.append('"')
-        return "".join(out)
-    if isinstance(value, dict):
-        return "{" + ", ".join(f"{_toml_key(k)} = {toml_value(v)}" for k, v in value.items()) + "}"
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return "[" + ", ".join(toml_value(v) for v in value) + "]"
-    raise TypeError(f"cannot write {type(value).__name__} {value!r} as TOML")
-
-
-def _toml_key(key: str) -> str:
-    import re
-
-    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else toml_value(str(key))
-
-
-def _toml_assignment(key: str, value, width: int = 88) -> str:
-    """``key = value``; a long array is written one item per line."""
-    line = f"{_toml_key(key)} = {toml_value(value)}"
-    if len(line) <= width or not isinstance(value, (list, tuple)) or not value:
-        return line
-    items = "".join(f"    {toml_value(v)},\n" for v in value)
-    return f"{_toml_key(key)} = [\n{items}]"
-
-
-def toml_dumps(data: dict) -> str:
-    """A TOML document for ``data``: plain keys first, then one ``[table]`` per sub-dict.
-
-    Reads back with ``tomllib.loads`` as ``data`` (tuples become lists).
-    """
-    plain = {k: v for k, v in data.items() if not isinstance(v, dict)}
-    tables = {k: v for k, v in data.items() if isinstance(v, dict)}
-    lines = [_toml_assignment(k, v) for k, v in plain.items()]
-    for name, table in tables.items():
-        if any(isinstance(v, dict) for v in table.values()):
-            raise TypeError(f"{name}: nested tables are not supported by this writer")
-        lines += ["", f"[{_toml_key(name)}]"] + [_toml_assignment(k, v) for k, v in table.items()]
-    return "\n".join(lines) + "\n"
-
-
 def obstacle_spec(ob, where: str = "obstacle") -> dict:
     """An obstacle as a scenario file writes it: ``{"rect": [x, y, w, h]}`` or
     ``{"polygon": [[x, y], ...]}``, from any form config.py accepts."""
@@ -573,112 +502,19 @@ def spec_vertices(spec: dict) -> np.ndarray:
     return np.asarray(spec["polygon"], dtype=float).reshape(-1, 2)
 
 
-def _value_end(text: str, pos: int) -> int:
-    """End offset of the TOML value starting at or after ``pos`` (brackets, strings, comments)."""
-    depth, i, n = 0, pos, len(text)
-    started = False
-    while i < n:
-        ch = text[i]
-        if ch in "\"'":
-            quote = ch
-            i += 1
-            while i < n and text[i] != quote:
-                i += 2 if (quote == '"' and text[i] == "\\") else 1
-        elif ch == "#":
-            while i < n and text[i] != "\n":
-                i += 1
-            continue
-        elif ch in "[{":
-            depth += 1
-            started = True
-        elif ch in "]}":
-            depth -= 1
-            if depth == 0:
-                return i + 1
-        elif ch == "\n" and depth == 0 and started is False and text[pos:i].strip():
-            return i
-        i += 1
-    return n
-
-
-def replace_toml_key(text: str, key: str, value, table: str | None = None) -> str:
-    """``text`` with the value of ``key`` (top level, or in ``[table]``) replaced.
-
-    Comments and every other line stay as they are; a missing key is added at the
-    end of its table.
-    """
-    import re
-
-    lines = text.splitlines(keepends=True)
-    offsets, total = [], 0
-    for line in lines:
-        offsets.append(total)
-        total += len(line)
-    current = None                                   # the table the line belongs to
-    section_end = None
-    key_re = re.compile(rf"\s*{re.escape(key)}\s*=")
-    for number, line in enumerate(lines):
-        header = re.match(r"\s*\[\s*([^\]\s]+)\s*\]", line)
-        if header and not line.lstrip().startswith("[["):
-            if current == table and section_end is None:
-                section_end = offsets[number]
-            current = header.group(1)
-            continue
-        if current == table and key_re.match(line):
-            start = offsets[number]
-            equals = text.index("=", start) + 1
-            end = _value_end(text, equals)
-            return text[:start] + _toml_assignment(key, value) + text[end:]
-    if section_end is None:
-        section_end = len(text)
-    head = text[:section_end]
-    if head and not head.endswith("\n"):
-        head += "\n"
-    return head + _toml_assignment(key, value) + "\n" + text[section_end:]
-
-
 def save_scenario_obstacles(path, specs, description: str | None = None) -> str:
     """Write ``specs`` (see :func:`obstacle_spec`) as the ``obstacles`` of a scenario file.
 
-    An existing file keeps its other keys and its comments: only the ``obstacles``
-    assignment is rewritten (if the edit cannot be verified, the file is rewritten
-    whole from its data, which keeps every key but drops comments). A new file
-    gets ``description`` and ``obstacles``. Written atomically. Returns a note
-    saying what was done.
+    An existing file keeps its other keys and its comments (see
+    :func:`scenario_io.set_scenario_value`); a new file gets ``description`` and
+    ``obstacles``. Written atomically. Returns a note saying what was done; raises
+    ConfigError naming the file when it cannot be read or written.
     """
-    import os
-
-    from config import tomllib            # tomli on Python 3.10
-
     specs = [obstacle_spec(s, f"obstacles[{i}]") for i, s in enumerate(specs)]
-    note = f"saved {len(specs)} obstacles to {path}"
-    if os.path.exists(path):
-        with open(path, "rb") as fh:
-            text = fh.read().decode("utf-8")
-        data = tomllib.loads(text) if text.strip() else {}
-        table = "scenario" if set(data) == {"scenario"} else None
-        expected = dict(data)
-        if table:
-            expected["scenario"] = dict(data["scenario"], obstacles=specs)
-        else:
-            expected["obstacles"] = specs
-        try:
-            new_text = replace_toml_key(text, "obstacles", specs, table)
-            ok = tomllib.loads(new_text) == expected
-        except (tomllib.TOMLDecodeError, ValueError):
-            ok = False
-        if not ok:
-            new_text = toml_dumps(expected)
-            note += " (rewritten whole: its comments could not be kept)"
-    else:
-        new_text = toml_dumps({"description": description or "Obstacles drawn with "
-                               "obstacles.py --draw", "obstacles": specs})
-    def write(tmp):
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(new_text)
-
-    atomic_write(path, write, "scenario file", ObstacleError)
-    return note
+    whole = scenario_io.set_scenario_value(
+        path, "obstacles", specs, description or "Obstacles drawn with obstacles.py --draw")
+    return (f"saved {counted(len(specs), 'obstacle', 'obstacles')} to {path}"
+            + (" (rewritten whole: its comments could not be kept)" if whole else ""))
 
 
 # --------------------------------------------------------------------------------------
@@ -841,7 +677,7 @@ class ObstacleEditor:
             return False
         try:
             note = save_scenario_obstacles(self.path, self.specs)
-        except (ObstacleError, OSError) as exc:
+        except (ConfigError, OSError) as exc:
             self._say(f"not saved: {exc}")
             return False
         self.saved = True
@@ -933,7 +769,7 @@ def draw_main(path: str, snap: float = 0.01) -> int:
     raw_obstacles = []
     if os.path.exists(path):
         cfg = config.load_config(path)
-        data = config.read_scenario(path)
+        data = scenario_io.read_scenario(path)
         raw_obstacles = data.get("obstacles", [])
         note = (None if "obstacles" in data else
                 f"{path} has no obstacles: the drawing replaces config.py's default ones")

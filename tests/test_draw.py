@@ -1,4 +1,4 @@
-"""Obstacle authoring: validation messages, the TOML writer, mouse capture with synthetic events."""
+"""Obstacle authoring: validation messages, saving obstacles, mouse capture with synthetic events."""
 
 import re
 
@@ -13,6 +13,7 @@ from matplotlib.backend_bases import KeyEvent, MouseButton, MouseEvent  # noqa: 
 
 import config  # noqa: E402
 import obstacles as ob  # noqa: E402
+import scenario_io  # noqa: E402
 from config import tomllib  # noqa: E402
 from obstacles import ObstacleEditor, ObstacleError  # noqa: E402
 
@@ -40,17 +41,8 @@ def test_validation_messages(polygons, message):
 
 
 # --------------------------------------------------------------------------------------
-# TOML writing
+# Saving obstacles to a scenario file (the TOML writer is tested in test_scenario_io.py)
 # --------------------------------------------------------------------------------------
-def test_toml_writer_round_trips_simple_values():
-    data = {"description": 'a "quoted" name\twith tab', "robots": 20, "dt": 0.01,
-            "flag": True, "target": [7.8, 2.2], "big": 1e-300,
-            "obstacles": [{"rect": [1.0, 2.0, 0.5, 0.25]},
-                          {"polygon": [[1.0, 1.0], [2.0, 1.0], [1.5, 2.0]]}] * 3,
-            "scenario extra": {"key": "v", "n": [1, 2]}}
-    assert tomllib.loads(ob.toml_dumps(data)) == data
-
-
 def test_replace_keeps_comments_and_other_keys(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text('description = "keep me"\n# a comment that must survive\n'
@@ -73,6 +65,21 @@ def test_save_adds_missing_key_inside_a_scenario_table(tmp_path):
                                  "obstacles": [{"polygon": [[1.0, 1.0], [2.0, 1.0], [2.0, 2.0]]}]}}
     cfg = config.load_config(str(path))
     assert cfg.obstacles == (((1.0, 1.0), (2.0, 1.0), (2.0, 2.0)),)
+
+
+def test_save_beside_a_description_goes_into_the_scenario_table(tmp_path):
+    """A description above a [scenario] table: the obstacles join the table, where
+    the file's other constants are, and the file still loads."""
+    path = tmp_path / "s.toml"
+    path.write_text('description = "d"\n\n[scenario]\nrobots = 5\n')
+    note = ob.save_scenario_obstacles(str(path), [[1.0, 1.0, 1.0, 1.0]])
+    assert note == f"saved 1 obstacle to {path}"
+    assert tomllib.loads(path.read_text()) == {
+        "description": "d", "scenario": {"robots": 5,
+                                         "obstacles": [{"rect": [1.0, 1.0, 1.0, 1.0]}]}}
+    cfg = config.load_config(str(path))
+    assert cfg.robots == 5 and cfg.obstacles == (((1.0, 1.0), (2.0, 1.0), (2.0, 2.0),
+                                                  (1.0, 2.0)),)
 
 
 # --------------------------------------------------------------------------------------
@@ -108,7 +115,7 @@ def test_clicks_enter_and_w_write_the_polygon(tmp_path):
     path = tmp_path / "drawn.toml"
     path.write_text('description = "drawn here"\nrobots = 12\n'
                     'obstacles = [{rect = [1.0, 1.0, 1.0, 1.0]}]\n')
-    editor, drive = make_editor(path, config.read_scenario(str(path))["obstacles"])
+    editor, drive = make_editor(path, scenario_io.read_scenario(str(path))["obstacles"])
     for x, y in [(5.0, 5.0), (6.0, 5.0), (9.9, 9.9), (6.5, 6.0)]:
         drive.click(x, y)
     drive.click(5.5, 5.5, button=MouseButton.RIGHT)  # removes (6.5, 6.0)
@@ -162,6 +169,29 @@ def test_invalid_polygons_are_refused_with_a_message(tmp_path, clicks, message):
     assert len(editor.specs) == 1 and editor.vertices   # kept, to be fixed
     drive.key("w")
     assert config.load_config(str(path)).obstacles == before      # nothing new saved
+
+
+@pytest.mark.parametrize("spoil, message", [
+    (lambda path: path.write_text("obstacles = [\n"), "not valid TOML"),
+    (lambda path: path.write_bytes(b"robots = 5\n\xff\n"), "not UTF-8 text"),
+    (lambda path: (path.unlink(), path.mkdir()), "it is a directory"),
+], ids=["bad-toml", "not-utf8", "folder"])
+def test_a_file_spoilt_while_drawing_is_not_saved_and_says_why(tmp_path, spoil, message):
+    """``w`` after the file was broken behind the editor's back: a message, no crash,
+    and the file as it was."""
+    path = tmp_path / "s.toml"
+    path.write_text("robots = 5\n")
+    editor, drive = make_editor(path)
+    drive.key("r")
+    drive.click(5.0, 5.0)
+    drive.click(6.0, 6.0)
+    spoil(path)
+    before = path.read_bytes() if path.is_file() else None
+    drive.key("w")
+    assert editor.message.startswith(f"not saved: {path}: ") and message in editor.message
+    assert not editor.saved
+    assert (path.read_bytes() if path.is_file() else None) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]   # no partial file
 
 
 def test_escape_quits_and_disconnects(tmp_path):
