@@ -73,3 +73,16 @@ def test_every_file_the_readme_examples_write_is_ignored_by_git():
     ignored = set(proc.stdout.split())
     tracked = [p for p in outputs if p not in ignored]
     assert not tracked, f"README examples write files git does not ignore: {tracked}"
+
+
+def test_every_top_level_module_is_installed():
+    """pyproject's py-modules lists every module at the root, so the console script
+    ``flocking-sim`` imports in an installed environment as in the checkout."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:     # Python 3.10
+        import tomli as tomllib
+    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as fh:
+        listed = set(tomllib.load(fh)["tool"]["setuptools"]["py-modules"])
+    present = {name[:-3] for name in os.listdir(ROOT) if name.endswith(".py")}
+    assert present <= listed, f"not in pyproject's py-modules: {sorted(present - listed)}"
