@@ -1,13 +1,22 @@
-"""Direction and magnitude of each basic behaviour on hand-made two- and three-robot cases."""
+"""Direction and magnitude of each basic behaviour on hand-made two- and three-robot cases;
+the behaviour registry and the weighted sum; the layout of behaviors.py."""
 
+import ast
+import inspect
 import math
+import pathlib
+import re
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 import behaviors as b
 import config
+import kernels
+from controllers import Sensed
 from obstacles import ObstacleSet
+from registry import Registry
 
 R = 0.105
 AVOID = 0.5
@@ -188,17 +197,6 @@ def test_behaviours_permute_with_the_robots():
     del cfg
 
 
-def test_pdist_fast_path_gives_scipys_bits():
-    from scipy.spatial.distance import pdist as scipy_pdist
-
-    rng = np.random.default_rng(11)
-    for n in (2, 3, 17, 150):
-        pos = rng.uniform(-50, 50, size=(n, 2))
-        assert np.array_equal(b.pdist(pos), scipy_pdist(pos))
-    strided = rng.uniform(0, 10, size=(20, 4))[:, ::2]     # not contiguous: scipy's path
-    assert np.array_equal(b.pdist(strided), scipy_pdist(strided))
-
-
 def test_neighbourhood_distances_are_pdist_with_inf_on_the_diagonal():
     from scipy.spatial.distance import pdist, squareform
     pos = np.random.default_rng(3).random((9, 2)) * 4
@@ -214,60 +212,9 @@ def test_neighbourhood_distances_are_pdist_with_inf_on_the_diagonal():
     assert alone.count.tolist() == [0] and alone.neighbours.tolist() == [[0.0]]
 
 
-def test_gathers_match_fancy_indexing_for_one_run_and_a_batch():
-    rng = np.random.default_rng(0)
-    for shape in [(7,), (4, 7)]:
-        a = rng.random(shape + (5,))
-        vectors = rng.random(shape + (2,))
-        index = rng.integers(0, 5, shape)
-        rows = rng.integers(0, 7, shape)
-        lead = np.indices(shape)
-        assert np.array_equal(b._entries_at(a, index), a[(*lead, index)])
-        assert np.array_equal(b._rows_at(vectors, rows), vectors[(*lead[:-1], rows)])
-
-
-def test_unit_clip_and_mean_helpers():
-    v = np.array([[3.0, 4.0], [0.0, 0.0], [-0.0, 0.0], [1e-300, 0.0], [0.3, -0.1]])
-    u = b._unit(v)
-    assert np.allclose(b.norms(u[[0, 3, 4]]), 1.0)
-    assert np.array_equal(np.abs(u[1:3]), np.zeros((2, 2)))
-    assert np.array_equal(u[0], [0.6, 0.8])
-    clipped = b._clip_norm(v * 2.0, 1.0)
-    assert np.all(b.norms(clipped) <= 1.0 + 1e-15)
-    assert np.array_equal(clipped[4], v[4] * 2.0)          # shorter than 1: unchanged, bitwise
-    assert np.array_equal(b.norms(v), np.linalg.norm(v, axis=-1))
-    total = np.array([[2.0, 4.0], [0.0, 0.0]])
-    assert np.array_equal(b._mean(total, np.array([[2.0], [0.0]])), [[1.0, 2.0], [0.0, 0.0]])
-
-
-@pytest.mark.parametrize("n", [3, 16, 70])
-def test_batched_distances_are_bitwise_pdist(n):
-    """Both ways of forming differences (broadcast below 16 robots, a matrix product
-    from 16) give exactly scipy's pdist distances."""
-    from scipy.spatial.distance import pdist, squareform
-    rng = np.random.default_rng(n)
-    pos = rng.random((4, n, 2)) * rng.choice([1e-3, 1.0, 1e3], size=(4, n, 2))
-    dist = b.pair_distances(pos)
-    for k in range(4):
-        assert np.array_equal(dist[k], squareform(pdist(pos[k])))
-    x = pos[..., 0]
-    assert np.array_equal(b._differences(x, np.empty((4, n, n))), x[..., :, None] - x[..., None, :])
-
-
-def test_square_thresholds_decide_exactly_as_the_square_root():
-    """s <= square_threshold(r) exactly when sqrt(s) <= r (and < r when strict),
-    checked at the threshold and the doubles next to it."""
-    rng = np.random.default_rng(5)
-    for r in [3.5, 0.5, 0.21, 1.0, 2.0, 1e-3, 123.456, *rng.uniform(0.01, 50, 20)]:
-        for strict in (False, True):
-            s = b.square_threshold(r, strict)
-            inside = (lambda v: math.sqrt(v) < r) if strict else (lambda v: math.sqrt(v) <= r)
-            assert inside(s) and not inside(math.nextafter(s, math.inf))
-    assert b.square_threshold(0.0) == 0.0 and b.square_threshold(0.0, True) < 0
-    with pytest.raises(ValueError, match="NaN"):
-        b.square_threshold(math.nan)
-    # The masks of a batch neighbourhood from squared distances are the distance masks,
-    # also for pairs exactly at the sensing range and the avoidance distance.
+def test_a_batch_neighbourhood_from_squares_has_the_distance_masks():
+    """Masks from squared distances (exact thresholds) are the distance masks, also for
+    pairs exactly at the sensing range and the avoidance distance."""
     pos = np.array([[[0.0, 0.0], [SENSE, 0.0], [0.0, AVOID], [0.1, 0.2], [SENSE, 0.3]]])
     n = pos.shape[1]
     eye = np.arange(n)
@@ -285,44 +232,8 @@ def test_square_thresholds_decide_exactly_as_the_square_root():
     assert np.array_equal(plain.nearest, sq.nearest)
     assert np.array_equal(plain.dist_to(plain.nearest), sq.dist_to(sq.nearest))
     assert np.array_equal(plain.close_push(R, AVOID), sq.close_push(R, AVOID))
-
-
-def test_nearest_by_squares_and_escapes_on_a_tie_to_the_last_bit():
-    """Robot 2's square is smaller than robot 1's but both round to the same distance:
-    argmin over the squares names robot 2, argmin over the distances (the single run)
-    robot 1, and so does nearest_by_squares; the escape direction, which uses the
-    index, is the single run's to the bit."""
-    x, e = 0.29, 3e-9
-    pos = np.array([[5.0, 5.0], [5.0 + x, 5.0 + e], [5.0 + x, 5.0], [9.0, 9.0]])
-    squares = b.pair_squares(pos[None])
-    n = len(pos)
-    squares[:, np.arange(n), np.arange(n)] = np.inf
-    assert squares[0, 0, 1] > squares[0, 0, 2]
-    assert math.sqrt(squares[0, 0, 1]) == math.sqrt(squares[0, 0, 2])
-    nearest, dist = b.nearest_by_squares(squares)
-    single = b.neighbourhood(pos, SENSE, AVOID)
-    assert np.argmin(squares, axis=-1)[0, 0] == 2 and single.nearest[0] == 1   # the trap
-    assert np.array_equal(nearest[0], single.nearest)
-    assert np.array_equal(squares[0, :, :], b.pair_squares(pos[None])[0] + np.diag([np.inf] * n))
-    assert np.array_equal(dist[0], single.dist_to(single.nearest))
-    batch = b.neighbourhood(pos[None], SENSE, AVOID, squares, diagonal_masked=True,
-                            nearest=nearest, buffers=b.DenseBuffers(1, n), squared=True)
-    env, env_b = _walls_env(pos), _walls_env(pos[None])
-    for seed in range(20):         # escapes that robot 1 and robot 2 would reflect apart
-        one = b.safe_wandering_velocity(single, env, R, AVOID, np.random.default_rng(seed))
-        many = b.safe_wandering_velocity(batch, env_b, R, AVOID, [np.random.default_rng(seed)])
-        assert np.array_equal(one, many[0])
-    assert np.array_equal(b._nearest_rows(batch, np.array([0, 1])), single.nearest[:2])
-    rng = np.random.default_rng(2)
-    for n in (1, 2, 5, 40):
-        pos = rng.random((3, n, 2)) * 5
-        sq = b.pair_squares(pos)
-        sq[:, np.arange(n), np.arange(n)] = np.inf
-        nearest, dist = b.nearest_by_squares(sq)
-        assert np.array_equal(dist, np.sqrt(sq).min(axis=-1))
-        assert np.array_equal(nearest, np.argmin(np.sqrt(sq), axis=-1))
-    with pytest.raises(ValueError, match="C-contiguous"):
-        b.nearest_by_squares(np.ones((4, 4)).T[:, :3])
+    with pytest.raises(ValueError, match="squared"):
+        b.neighbourhood(pos[0], SENSE, AVOID, squares[0], squared=True)
 
 
 def _walls_env(pos):
@@ -332,41 +243,66 @@ def _walls_env(pos):
                           np.take(b.WALL_NORMALS, walls.argmin(axis=-1), axis=0))
 
 
-def test_escapes_by_rows_equal_the_dense_escapes(monkeypatch):
-    """Big populations and squared batches compute the random escapes only for the
-    robots in danger; that gives bitwise the dense computation of each single run."""
+def test_escapes_on_a_last_bit_tie_are_the_single_runs():
+    """Robot 2's square is smaller than robot 1's but both round to the same distance;
+    a batch from squared distances names robot 1 as the single run does, so the escape
+    directions, which use the index, are the single run's to the bit."""
+    x, e = 0.29, 3e-9
+    pos = np.array([[5.0, 5.0], [5.0 + x, 5.0 + e], [5.0 + x, 5.0], [9.0, 9.0]])
+    n = len(pos)
+    squares = b.pair_squares(pos[None])
+    squares[:, np.arange(n), np.arange(n)] = np.inf
+    nearest, _ = b.nearest_by_squares(squares)
+    single = b.neighbourhood(pos, SENSE, AVOID)
+    assert single.nearest[0] == 1 and np.array_equal(nearest[0], single.nearest)
+    batch = b.neighbourhood(pos[None], SENSE, AVOID, squares, diagonal_masked=True,
+                            nearest=nearest, buffers=b.DenseBuffers(1, n), squared=True)
+    assert np.array_equal(batch.dist_to(batch.nearest)[0], single.dist_to(single.nearest))
+    env, env_b = _walls_env(pos), _walls_env(pos[None])
+    for seed in range(20):         # escapes that robot 1 and robot 2 would reflect apart
+        for by_rows in (10 ** 9, 0):
+            one = b.safe_wandering_velocity(single, env, R, AVOID,
+                                            np.random.default_rng(seed), by_rows=by_rows)
+            many = b.safe_wandering_velocity(batch, env_b, R, AVOID,
+                                             [np.random.default_rng(seed)], by_rows=by_rows)
+            assert np.array_equal(one, many[0])
+
+
+def test_escapes_by_rows_equal_the_dense_escapes():
+    """From ``by_rows`` robots the random escapes are computed only for the robots in
+    danger; that gives bitwise the dense computation of each single run."""
     rng = np.random.default_rng(4)
     B, n = 3, 60
     pos = rng.uniform(0.2, 3.0, size=(B, n, 2))                 # crowded: some in danger
 
-    def single(k, threshold):
-        monkeypatch.setattr(b, "_BY_ROWS", threshold)
+    def single(k, by_rows):
         nb = b.neighbourhood(pos[k], SENSE, AVOID)
         danger = nb.dist_to(nb.nearest) - 2 * R < 0.5 * (AVOID - 2 * R)
         assert danger.any() and not danger.all()               # both kinds of rows
         return b.safe_wandering_velocity(nb, _walls_env(pos[k]), R, AVOID,
-                                         np.random.default_rng(k))
+                                         np.random.default_rng(k), by_rows=by_rows)
 
     dense = np.stack([single(k, 10 ** 9) for k in range(B)])
     rows = np.stack([single(k, 0) for k in range(B)])
     assert np.array_equal(dense, rows)
-    # A batch from squared distances always takes the rows; from distances, the dense
-    # form below the threshold and the rows above it.
+    # A batch, from squared distances or from distances, either way.
     squares = b.pair_squares(pos)
     squares[:, np.arange(n), np.arange(n)] = np.inf
     dist = np.sqrt(squares)
-    for threshold in (10 ** 9, 0):
-        monkeypatch.setattr(b, "_BY_ROWS", threshold)
+    for by_rows in (10 ** 9, 0):
         for d, squared in ((squares, True), (dist, False)):
             nb = b.neighbourhood(pos, SENSE, AVOID, d.copy(), diagonal_masked=True,
                                  buffers=b.DenseBuffers(B, n), squared=squared)
             got = b.safe_wandering_velocity(nb, _walls_env(pos), R, AVOID,
-                                            [np.random.default_rng(k) for k in range(B)])
+                                            [np.random.default_rng(k) for k in range(B)],
+                                            by_rows=by_rows)
             assert np.array_equal(got, dense)
+    # The default switches at BY_ROWS robots in all: below it, the dense path.
+    assert b.BY_ROWS > B * n
 
 
-def test_slides_by_rows_equal_the_dense_slides(monkeypatch):
-    """From _BY_ROWS robots only the rows near a boundary are slid; bitwise the same,
+def test_slides_by_rows_equal_the_dense_slides():
+    """From ``by_rows`` robots only the rows near a boundary are slid; bitwise the same,
     including head-on pushes (the quarter turn) and the input left unchanged."""
     rng = np.random.default_rng(8)
     pos = rng.uniform(0.0, 10.0, size=(4, 50, 2))
@@ -375,11 +311,10 @@ def test_slides_by_rows_equal_the_dense_slides(monkeypatch):
     total = rng.normal(size=pos.shape)
     total[0, :5] = -env.boundary_normal[0, :5] * 0.7          # straight into the wall
     before = total.copy()
-    results = []
-    for threshold in (10 ** 9, 0):
-        monkeypatch.setattr(b, "_BY_ROWS", threshold)
-        results.append(b.slide_along_boundary(total, env, AVOID))
+    results = [b.slide_along_boundary(total, env, AVOID, by_rows=by_rows)
+               for by_rows in (10 ** 9, 0)]
     assert np.array_equal(results[0], results[1])
+    assert np.array_equal(results[0], b.slide_along_boundary(total, env, AVOID))
     assert np.array_equal(total, before)
     near = env.boundary_dist < AVOID
     assert near.any() and not near.all()
@@ -390,10 +325,139 @@ def test_slides_by_rows_equal_the_dense_slides(monkeypatch):
     # weak-drive rule keeps them going up, in both paths, with the same bits.
     vel = rng.normal(size=pos.shape) * 0.2
     vel[0, :3] = [0.0, 0.2]
-    with_vel = []
-    for threshold in (10 ** 9, 0):
-        monkeypatch.setattr(b, "_BY_ROWS", threshold)
-        with_vel.append(b.slide_along_boundary(total, env, AVOID, vel))
+    with_vel = [b.slide_along_boundary(total, env, AVOID, vel, by_rows=by_rows)
+                for by_rows in (10 ** 9, 0)]
     assert np.array_equal(with_vel[0], with_vel[1])
     assert np.allclose(with_vel[0][0, :3], [[0.0, 0.7]] * 3)
     assert not np.array_equal(with_vel[0], results[0])
+
+
+# --------------------------------------------------------------------------------------
+# The registry and the weighted sum
+# --------------------------------------------------------------------------------------
+def _scene(n=30, seed=3):
+    cfg = config.default_config()
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(1, 9, size=(4 * n, 2))
+    keep = [0]
+    for i in range(1, len(pos)):            # robots at least 0.21 m apart
+        if len(keep) < n and np.min(np.linalg.norm(pos[keep] - pos[i], axis=1)) > 0.21:
+            keep.append(i)
+    pos = pos[keep]
+    nb = b.neighbourhood(pos, cfg.sensing_range, cfg.avoidance_distance)
+    env = b.surroundings(pos, ObstacleSet.from_vertices(cfg.obstacles), cfg.arena)
+    vel = rng.normal(size=pos.shape) * 0.1
+    attractor = np.tile(cfg.target, (len(pos), 1))
+    attractor[::4] = np.nan                                     # some without one
+    speeds = rng.uniform(0.05, 0.22, len(pos))
+    return cfg, Sensed(pos, vel, speeds, attractor, nb, env)
+
+
+def test_the_five_behaviours_are_registered_in_the_order_of_summation_with_their_weights():
+    assert b.BEHAVIOURS.names() == ("homing", "aggregation", "dispersion", "following",
+                                    "safe_wandering")
+    cfg = config.default_config()
+    for entry in b.BEHAVIOURS.entries():
+        assert entry.meta["weight"] == getattr(config, f"WEIGHT_{entry.name.upper()}")
+        assert b.weight(cfg, entry.name) == getattr(cfg, f"weight_{entry.name}")
+        assert entry.help and callable(entry.obj)
+
+
+def test_registered_behaviours_are_the_velocity_functions_on_what_robots_sense():
+    cfg, s = _scene()
+    expected = {
+        "homing": b.homing_velocity(s.pos, s.attractor),
+        "aggregation": b.aggregation_velocity(s.nb, cfg.avoidance_distance),
+        "dispersion": b.dispersion_velocity(s.nb, cfg.radius, cfg.avoidance_distance),
+        "following": b.following_velocity(s.nb, s.vel, cfg.max_speed),
+        "safe_wandering": b.safe_wandering_velocity(s.nb, s.env, cfg.radius,
+                                                    cfg.avoidance_distance,
+                                                    np.random.default_rng(9)),
+    }
+    for entry in b.BEHAVIOURS.entries():
+        rng = np.random.default_rng(9)
+        got = entry.obj(s, cfg, rng)
+        assert got.shape == s.pos.shape and np.array_equal(got, expected[entry.name])
+
+
+def test_flocking_is_the_weighted_sum_over_the_registry():
+    cfg, s = _scene()
+    default = b.flocking(s, cfg, np.random.default_rng(1))
+    assert np.array_equal(default, b.flocking_velocity(s.vel, s.attractor, s.speeds, s.nb,
+                                                       s.env, cfg, np.random.default_rng(1)))
+    # The same entries in a registry of one's own: the same bits.
+    mine = Registry("behaviour")
+    for e in b.BEHAVIOURS.entries():
+        mine.add(e.name, e.obj, e.help, **e.meta)
+    assert np.array_equal(b.flocking(s, cfg, np.random.default_rng(1), mine), default)
+    # A sixth behaviour adds its weighted term; one of weight 0 changes nothing.
+    mine.add("still", lambda sensed, cfg, rng: np.ones(sensed.pos.shape), "adds (1, 1)",
+             weight=0.0)
+    assert np.array_equal(b.flocking(s, cfg, np.random.default_rng(1), mine), default)
+    assert np.linalg.norm(default, axis=1).max() <= s.speeds.max() * (1 + 1e-12)
+
+
+def test_a_behaviour_alone_is_weighted_clipped_and_scaled_to_each_speed():
+    pos = np.array([[5.0, 5.0], [2.0, 8.0]])                   # far from walls and apart
+    nb = b.neighbourhood(pos, 0.5, AVOID)
+    env = b.surroundings(pos, ObstacleSet.from_vertices([]), (0, 10, 0, 10))
+    sensed = Sensed(pos, np.zeros((2, 2)), np.array([0.2, 0.1]), pos, nb, env)
+    east = Registry("behaviour")
+    east.add("east", lambda sensed, cfg, rng: np.tile([1.0, 0.0], (len(sensed.pos), 1)),
+             "due east", weight=0.5)
+    cfg = SimpleNamespace(avoidance_distance=AVOID)             # no weight_east: the default
+    assert b.weight(cfg, "east", east) == 0.5
+    assert np.array_equal(b.flocking(sensed, cfg, None, east), [[0.1, 0.0], [0.05, 0.0]])
+    cfg = SimpleNamespace(avoidance_distance=AVOID, weight_east=4.0)      # clipped to 1
+    assert b.weight(cfg, "east", east) == 4.0
+    assert np.array_equal(b.flocking(sensed, cfg, None, east), [[0.2, 0.0], [0.1, 0.0]])
+    assert np.array_equal(b.flocking(sensed, cfg, None, Registry("behaviour")), np.zeros((2, 2)))
+
+
+# --------------------------------------------------------------------------------------
+# The module reads like the paper
+# --------------------------------------------------------------------------------------
+def test_behaviors_opens_with_the_interface_then_the_behaviours_then_the_sum():
+    line = {name: inspect.getsourcelines(getattr(b, name))[1] for name in (
+        "NeighbourhoodProtocol", "Surroundings", "homing_velocity", "safe_wandering_velocity",
+        "flocking", "Neighbourhood", "neighbourhood", "SparseNeighbourhood", "surroundings")}
+    tree = ast.parse(pathlib.Path(b.__file__).read_text())
+    first = next(node for node in tree.body if isinstance(node, (ast.ClassDef, ast.FunctionDef)))
+    assert first.name == "NeighbourhoodProtocol"
+    assert (line["NeighbourhoodProtocol"] < line["Surroundings"] < line["homing_velocity"]
+            < line["safe_wandering_velocity"] < line["flocking"] < line["Neighbourhood"])
+    assert min(line["neighbourhood"], line["SparseNeighbourhood"], line["surroundings"]) \
+        > line["flocking"]
+    # Both neighbourhoods offer everything the interface names.
+    wanted = [n for n in vars(b.NeighbourhoodProtocol) if not n.startswith("_")]
+    wanted += list(b.NeighbourhoodProtocol.__annotations__)
+    for cls in (b.Neighbourhood, b.SparseNeighbourhood):
+        missing = [n for n in wanted if not hasattr(cls, n)
+                   and n not in cls.__dataclass_fields__]
+        assert missing == [], (cls, missing)
+
+
+# Numbers with time units, speed ratios, percentages, dates: measurement history.
+_HISTORY = re.compile(r"\d\s*(%|us\b|µs|ms\b)|times as (fast|slow)|side by side|"
+                      r"\(measured\)|\b(19|20)\d\d\b|faster than|slower than", re.I)
+
+
+@pytest.mark.parametrize("module", [b, kernels])
+def test_comments_and_docstrings_carry_no_timings_or_dates(module):
+    source = pathlib.Path(module.__file__).read_text()
+    hits = [line.strip() for line in source.splitlines() if _HISTORY.search(line)]
+    assert hits == []
+
+
+@pytest.mark.parametrize("module", [b, kernels])
+def test_every_public_function_and_method_has_a_docstring(module):
+    missing = []
+    for name, obj in vars(module).items():
+        if name.startswith("_") or getattr(obj, "__module__", None) != module.__name__:
+            continue
+        if inspect.isfunction(obj) and not obj.__doc__:
+            missing.append(name)
+        if inspect.isclass(obj):
+            missing += [f"{name}.{m}" for m, f in vars(obj).items()
+                        if inspect.isfunction(f) and not m.startswith("_") and not f.__doc__]
+    assert missing == []

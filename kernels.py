@@ -1,0 +1,337 @@
+"""Vectorisation kernels for the behaviours: exact numpy forms of plain formulas.
+
+Each kernel computes numbers a behaviour could compute the obvious way, with the
+same bits, and exists because the obvious way costs more numpy calls, more memory
+or more square roots. Each docstring says what it computes and why the result is
+exact; tests/test_kernels.py checks every one against the obvious form.
+
+Shapes: ``(..., n, 2)`` positions or vectors in metres, with an optional leading
+batch axis B for independent runs (``(B, n, 2)``); ``(..., n, n)`` pair matrices.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import sys
+
+import numpy as np
+from scipy.spatial.distance import pdist as scipy_pdist, squareform
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    """``a`` made read-only: cached arrays are shared between callers."""
+    a.flags.writeable = False
+    return a
+
+
+# --------------------------------------------------------------------------------------
+# Distances between robots
+# --------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=64)
+def _pair_index(n: int) -> np.ndarray:
+    """(2, n (n - 1) / 2) int: the pairs i < j in ``pdist``'s order (row by row)."""
+    return _frozen(np.stack(np.triu_indices(n, 1)))
+
+
+def pdist(pos: np.ndarray) -> np.ndarray:
+    """Condensed Euclidean distances of positions ``pos`` (n, 2), metres:
+    ``scipy.spatial.distance.pdist(pos)``, (n (n - 1) / 2,), the same bits.
+
+    For float (n, 2) positions this is numpy's sqrt(dx * dx + dy * dy) over the pairs
+    i < j in pdist's order, because the public ``pdist``'s array-API dispatch costs
+    more than the arithmetic at swarm sizes. Exact: pdist computes, per pair, the two
+    differences x_i - x_j and y_i - y_j, their squares and their sum (each rounded
+    once, the sum starting from 0, which is exact), then the correctly rounded square
+    root: the same four IEEE operations on the same operands as here. Other inputs
+    (other dimensions or dtypes) go to scipy's ``pdist``.
+    """
+    pos = np.asarray(pos)
+    if pos.ndim != 2 or pos.shape[1] != 2 or pos.dtype != np.float64:
+        return scipy_pdist(pos)
+    ends = np.take(pos, _pair_index(len(pos)), axis=0)        # (2, P, 2): p_i, p_j
+    d = np.subtract(ends[0], ends[1])
+    d *= d
+    return np.sqrt(d[:, 0] + d[:, 1])
+
+
+def square_distances(condensed: np.ndarray, n: int) -> np.ndarray:
+    """The (n, n) distance matrix of condensed distances (n (n - 1) / 2,), metres:
+    ``scipy.spatial.distance.squareform(condensed)`` with inf on the diagonal (a
+    robot is never its own neighbour or nearest robot)."""
+    if n < 2:
+        return np.full((n, n), np.inf)
+    dist = squareform(condensed, checks=False)
+    dist.reshape(-1)[::n + 1] = np.inf
+    return dist
+
+
+OUTER_BY_MATMUL = 16        # robots from which differences() replaces broadcasting
+
+
+def differences(x: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """out[..., i, j] = x[..., i] - x[..., j] for coordinates x (..., n): (..., n, n).
+
+    One matrix product, [x_i, 1] . [1, -x_j] = x_i * 1 + 1 * (-x_j), instead of a
+    broadcast subtraction, which is slower for many robots. Exact: both products
+    are exact and the sum is rounded once, so every entry is exactly x_i - x_j (up
+    to the sign of a zero difference), with or without fused multiply-add, in any
+    BLAS.
+    """
+    left = np.empty(x.shape + (2,))
+    left[..., 0] = x
+    left[..., 1] = 1.0
+    right = np.empty(x.shape[:-1] + (2, x.shape[-1]))
+    right[..., 0, :] = 1.0
+    np.negative(x, out=right[..., 1, :])
+    return np.matmul(left, right, out=out)
+
+
+def pair_squares(pos: np.ndarray, out: np.ndarray | None = None,
+                 scratch: np.ndarray | None = None) -> np.ndarray:
+    """Squared distance matrices dx * dx + dy * dy of positions (..., n, 2):
+    (..., n, n), square metres.
+
+    ``out`` and ``scratch`` (both (..., n, n), C-contiguous) may pass reusable
+    buffers, since for a batch of big runs a fresh matrix is most of the cost.
+    The differences are exact either way (:func:`differences` from
+    ``OUTER_BY_MATMUL`` robots, a broadcast subtraction below), so the square root
+    of every entry is bitwise ``pdist``'s distance; the square root is left to
+    the caller, which may need it for a few entries only.
+    """
+    n = pos.shape[-2]
+    shape = pos.shape[:-1] + (n,)
+    out = np.empty(shape) if out is None else out
+    scratch = np.empty(shape) if scratch is None else scratch
+    if n >= OUTER_BY_MATMUL:
+        differences(pos[..., 0], out)
+        np.multiply(out, out, out=out)
+        differences(pos[..., 1], scratch)
+    else:
+        # Contiguous coordinate columns make the broadcast subtractions cheaper.
+        x, y = np.ascontiguousarray(pos[..., 0]), np.ascontiguousarray(pos[..., 1])
+        np.subtract(x[..., :, None], x[..., None, :], out=out)
+        np.multiply(out, out, out=out)
+        np.subtract(y[..., :, None], y[..., None, :], out=scratch)
+    np.multiply(scratch, scratch, out=scratch)
+    return np.add(out, scratch, out=out)
+
+
+def pair_distances(pos: np.ndarray, out: np.ndarray | None = None,
+                   scratch: np.ndarray | None = None) -> np.ndarray:
+    """Distance matrices of positions (..., n, 2): (..., n, n), metres, 0 on the
+    diagonal; the square roots of :func:`pair_squares` (buffers as there), so each
+    run's off-diagonal entries are bitwise ``squareform(pdist(pos))``."""
+    squares = pair_squares(pos, out, scratch)
+    return np.sqrt(squares, out=squares)
+
+
+@functools.lru_cache(maxsize=64)
+def square_threshold(limit: float, strict: bool = False) -> float:
+    """The largest double s with sqrt(s) <= limit (sqrt(s) < limit when ``strict``).
+
+    Comparing squared distances with it decides exactly as comparing distances
+    with ``limit``, without taking the square roots: the square root is correctly
+    rounded and monotone, so for every square s >= 0, ``s <= square_threshold(r)``
+    exactly when ``sqrt(s) <= r``, and ``s <= square_threshold(r, strict=True)``
+    exactly when ``sqrt(s) < r``. ``limit`` in metres, the result in square metres.
+    """
+    limit = float(limit)
+    if math.isnan(limit):
+        raise ValueError("square_threshold: limit is NaN")
+    if not limit > 0:
+        return -math.inf if strict or limit < 0 else 0.0
+    if math.isinf(limit):
+        return math.inf if not strict else sys.float_info.max
+
+    def inside(s):
+        return math.sqrt(s) < limit if strict else math.sqrt(s) <= limit
+
+    s = limit * limit
+    while s > 0 and not inside(s):
+        s = math.nextafter(s, -math.inf)
+    while inside(math.nextafter(s, math.inf)):
+        s = math.nextafter(s, math.inf)
+    return s
+
+
+def nearest_by_squares(squares: np.ndarray):
+    """Each row's nearest other robot from squared distances (..., n, n), square
+    metres, C-contiguous, inf on the diagonal.
+
+    Returns ``(argmin(sqrt(squares), -1), min(sqrt(squares), -1))``: (..., n) int and
+    (..., n) metres, exactly, with n square roots instead of n x n.
+
+    Exact: the square root is monotone, so the smallest square has the smallest
+    distance. But it maps a few neighbouring squares to the same distance, and
+    argmin over distances takes the first of equal ones, which may come before
+    the smallest square. So each row's second-smallest square is looked at too; in
+    the rare row where it has the same distance (a tie to the last bit), the row is
+    decided on its distances. ``squares`` is written and restored.
+    """
+    if not squares.flags.c_contiguous:
+        raise ValueError("nearest_by_squares: squares must be C-contiguous")
+    nearest = np.argmin(squares, axis=-1)
+    flat = squares.reshape(-1)
+    rows = offsets(nearest.shape, squares.shape[-1])
+    where = nearest + rows
+    smallest = np.take(flat, where)
+    dist = np.sqrt(smallest)
+    flat[where] = np.inf
+    second = np.take(flat, np.argmin(squares, axis=-1) + rows)    # argmin then a gather
+    flat[where] = smallest
+    tie = np.sqrt(second) == dist
+    if tie.any():
+        at = np.nonzero(tie)
+        nearest[at] = np.argmin(np.sqrt(squares[at]), axis=-1)
+    return nearest, dist
+
+
+@functools.lru_cache(maxsize=64)
+def _ones(n: int) -> np.ndarray:
+    return _frozen(np.ones(n))
+
+
+def row_counts(mask: np.ndarray) -> np.ndarray:
+    """Row sums of a 0/1 float matrix (..., n, n): (..., n) float.
+
+    A matrix-vector product instead of ``sum(axis=-1)``, which is slower. Exact:
+    every partial sum is a whole number below 2^53, so any order of summation, with
+    or without fused multiply-add, gives the same count.
+    """
+    return mask @ _ones(mask.shape[-1])
+
+
+class DenseBuffers:
+    """Reusable (B, n, n) arrays for the batched engine, sized for its first batch.
+
+    The batch uses views of the first ``B`` runs (``buffers.dist[:B]``: C-contiguous
+    prefixes), so a batch that shrinks as runs finish keeps using the same memory.
+    Four matrices in all, because a batch step is bound by memory traffic: the
+    step's distances are dead once the behaviours are computed, so the safety check
+    writes the next ones over them, and the neighbour matrix, dead by then too, is
+    its scratch. ``zeros`` stays all zero between uses (close pushes fill and clear
+    their few entries).
+    """
+
+    def __init__(self, batch: int, n: int):
+        shape = (batch, n, n)
+        self.dist = np.empty(shape)
+        self.neighbours = np.empty(shape)
+        self.scratch = self.neighbours
+        self.close = np.empty(shape, dtype=bool)
+        self.zeros = np.zeros(shape)
+
+
+# --------------------------------------------------------------------------------------
+# Gathers: np.take on flat indices, cheaper than fancy indexing or take_along_axis
+# --------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=256)
+def offsets(shape: tuple, stride: int) -> np.ndarray:
+    """0, stride, 2 stride, ... shaped ``shape`` (int, read-only): the flat index of
+    the first entry of each row, for rows of ``stride`` entries."""
+    return _frozen(np.arange(0, math.prod(shape) * stride, stride).reshape(shape))
+
+
+def entries_at(a: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """a[..., i, index[..., i]] for a (..., n, k) C-contiguous and index (..., n) int:
+    (..., n). Exact: a gather copies entries."""
+    return np.take(a.reshape(-1), index + offsets(index.shape, a.shape[-1]))
+
+
+def rows_at(a: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """a[..., index[..., i], :] for a (..., n, 2) C-contiguous and index (..., n) int,
+    rows within each run: (..., n, 2). Exact: a gather copies entries."""
+    if a.ndim == 2:
+        return np.take(a, index, axis=0)
+    return np.take(a.reshape(-1, a.shape[-1]), flat_rows(index, a.shape[-2]), axis=0)
+
+
+def flat_rows(index: np.ndarray, rows: int) -> np.ndarray:
+    """Row indices ``index`` (..., m) int, each within its run of ``rows`` rows, as
+    indices into the runs' rows stacked one after another (``pos.reshape(-1, 2)``):
+    (..., m) int; ``index`` itself for one run."""
+    if index.ndim == 1:
+        return index
+    return index + offsets(index.shape[:-1] + (1,), rows)
+
+
+# --------------------------------------------------------------------------------------
+# Walls
+# --------------------------------------------------------------------------------------
+# walls = pos[..., WALL_AXES] * WALL_SIGNS + (-xmin, xmax, -ymin, ymax)
+WALL_AXES = _frozen(np.array([0, 0, 1, 1]))
+WALL_SIGNS = _frozen(np.array([1.0, -1.0, 1.0, -1.0]))
+WALL_NORMALS = _frozen(np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]))
+
+
+@functools.lru_cache(maxsize=64)
+def _wall_offsets(arena: tuple) -> np.ndarray:
+    xmin, xmax, ymin, ymax = arena
+    return _frozen(np.array([-xmin, xmax, -ymin, ymax]))
+
+
+def wall_distances(pos: np.ndarray, arena) -> np.ndarray:
+    """Distances from positions (..., 2) to the left, right, bottom and top wall of
+    ``arena`` (xmin, xmax, ymin, ymax): (..., 4), metres (negative outside).
+
+    Three numpy calls instead of nine. Exact: x * 1 + (-xmin) and x * -1 + xmax are
+    exactly x - xmin and xmax - x (the products are exact, the sum rounded once).
+    """
+    return pos[..., WALL_AXES] * WALL_SIGNS + _wall_offsets(tuple(float(v) for v in arena))
+
+
+# --------------------------------------------------------------------------------------
+# Vectors
+# --------------------------------------------------------------------------------------
+def norms(vectors: np.ndarray) -> np.ndarray:
+    """Lengths of (..., 2) vectors: (...,), sqrt(x * x + y * y).
+
+    Bitwise ``np.linalg.norm(vectors, axis=-1)``, which for two components computes
+    the same two squares, their sum and the correctly rounded square root, at a
+    higher cost per call.
+    """
+    squares = vectors * vectors
+    return np.sqrt(squares[..., 0] + squares[..., 1])
+
+
+NORM_FLOOR = 1e-300      # below every non-zero norm of doubles (see unit)
+
+
+def unit(vectors: np.ndarray, norm: np.ndarray | None = None) -> np.ndarray:
+    """Unit vectors of (..., 2) vectors, (..., 2); zero vectors stay zero. ``norm``
+    (...,) may pass ``norms(vectors)`` when the caller has it.
+
+    The divisor is max(norm, 1e-300), one call instead of a masked ``np.divide``.
+    Exact for every non-zero norm: a non-zero norm of doubles is at least
+    sqrt(5e-324) ~ 2e-162, so the maximum leaves it unchanged and the result is
+    plain vectors / norm. A zero vector stays zero (keeping its signs of zero); one
+    whose squares both underflow to zero (components below about 1e-162) is
+    divided by 1e-300: finite, but not of unit length.
+    """
+    if norm is None:
+        norm = norms(vectors)
+    return vectors / np.maximum(norm, NORM_FLOOR)[..., None]
+
+
+def clip_norm(vectors: np.ndarray, limit: float = 1.0) -> np.ndarray:
+    """(..., 2) vectors shortened to length at most ``limit`` (> 0), direction kept:
+    (..., 2). Vectors no longer than ``limit`` come back bitwise unchanged, since
+    their factor limit / limit is exactly 1."""
+    norm = norms(vectors)[..., None]
+    return vectors * (limit / np.maximum(norm, limit))
+
+
+def mean_of(total: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """total / count for totals (..., k) and counts (..., 1), whole numbers >= 0;
+    rows with count 0 (whose total is 0) stay 0: (..., k)."""
+    return total / np.maximum(count, 1.0)
+
+
+def scatter_add(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """out[k] = sum of values[p] over p with index[p] == k, for index (P,) int and
+    values (P, 2): (n, 2), summed in the order of p."""
+    out = np.empty((n, 2))
+    out[:, 0] = np.bincount(index, values[:, 0], minlength=n)
+    out[:, 1] = np.bincount(index, values[:, 1], minlength=n)
+    return out
