@@ -58,7 +58,8 @@ class NeighbourhoodProtocol(Protocol):
     ----------
     pos : (n, 2) float, metres, the positions it was computed for
     count : (n,) float, number of neighbours of each robot (never itself)
-    nearest : (n,) int, each robot's nearest other robot
+    nearest : (n,) int, each robot's nearest other robot (beyond sensing range it may
+        or may not count; itself when there is none)
     """
 
     pos: np.ndarray
@@ -305,8 +306,10 @@ def safe_wandering(sensed, cfg, rng) -> np.ndarray:
 def weight(cfg, name: str, behaviours: Registry = BEHAVIOURS) -> float:
     """The weight of behaviour ``name``: ``cfg.weight_<name>``, or its registered
     default when ``cfg`` has no such field."""
-    w = getattr(cfg, f"weight_{name}", None)
-    return behaviours.entry(name).meta["weight"] if w is None else w
+    try:
+        return getattr(cfg, "weight_" + name)
+    except AttributeError:
+        return behaviours.entry(name).meta["weight"]
 
 
 def flocking(sensed, cfg, rng, behaviours: Registry = BEHAVIOURS) -> np.ndarray:
