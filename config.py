@@ -278,14 +278,16 @@ def scaled_overrides(robots: int, density: float | None = None) -> dict:
     * the route's legs get a clear line (:func:`_scaled_route`): a short leg lets a
       robot slide round the small obstacle it crosses (the default route's leg across
       O3), but grown with the arena the obstacle is many sensing ranges across;
+    * every start position senses a landmark, as in the default scenario: where the
+      route leaves part of the grown start region out of range, a sweep of landmarks
+      across it replaces the route's points there (:func:`_scaled_route`);
     * the target tolerance and region grow by k, as the flock does (its packed size
       grows with sqrt(robots)): with 0.5 m, 300 robots packed round the target never
       put their centroid within it;
     * the time cap grows by k, as the distances do.
 
-    At 1 robot per m^2 (``density=1``) the start region is many sensing ranges across:
-    robots that sense no landmark and no moving neighbour stay where they started
-    (152 of 300 did), so the default density is the default scenario's.
+    Starting sparser than the default (``density=1``) works too, but slower: at 300
+    robots, 560 s against 396 s.
     Use: ``load_config(overrides=scaled_overrides(10000))``.
     """
     xmin, xmax, ymin, ymax = ARENA
@@ -313,7 +315,7 @@ def scaled_overrides(robots: int, density: float | None = None) -> dict:
         "obstacles": obstacles,
         "start_region": [sx(sx0), sx(sx1), sy(sy0), sy(sy1)],
         "route": _scaled_route([(sx(x), sy(y)) for x, y in ROUTE], target, obstacles, arena,
-                               (sx(xmax) - xmin) / 100.0),
+                               (sx(sx0), sx(sx1), sy(sy0), sy(sy1)), (sx(xmax) - xmin) / 100.0),
         "target": list(target),
         "target_tolerance": TARGET_TOLERANCE * k,
         "target_region_radius": TARGET_REGION_RADIUS * k,
@@ -321,19 +323,39 @@ def scaled_overrides(robots: int, density: float | None = None) -> dict:
     }
 
 
-def _scaled_route(route, target, obstacles, arena, resolution: float) -> list:
+def _scaled_route(route, target, obstacles, arena, start_region, resolution: float) -> list:
     """The grown route: every point and leg kept RADIUS + AVOIDANCE_DISTANCE from the
     obstacles and walls, consecutive points at most 0.85 x SENSING_RANGE apart, so a
     robot at one landmark senses the next in a clear line (see
-    :func:`navigation.clear_route`; grid cells of ``resolution`` metres)."""
+    :func:`navigation.clear_route`; grid cells of ``resolution`` metres).
+
+    In the default scenario every start position senses the first landmark. Where the
+    grown route's points leave part of the start region out of 0.9 x SENSING_RANGE, the
+    route's points in the start region give way to a sweep of it
+    (:func:`navigation.sweep`), so no robot starts sensing neither a landmark nor a
+    robot that moves off.
+    """
     import numpy as np
 
-    from navigation import clear_route
+    from navigation import clear_route, sweep, uncovered
     from obstacles import ObstacleSet
 
-    points = clear_route(np.array(list(route) + [target]), ObstacleSet.from_vertices(obstacles),
-                         arena, RADIUS + AVOIDANCE_DISTANCE, 0.85 * SENSING_RANGE, resolution)
-    return points[:-1].tolist()       # the target is the route's last point: drop it
+    obstacles = ObstacleSet.from_vertices(obstacles)
+    reach, gap = 0.9 * SENSING_RANGE, 0.85 * SENSING_RANGE
+    points = np.array(list(route) + [target])
+
+    def cleared(points):
+        return clear_route(points, obstacles, arena, RADIUS + AVOIDANCE_DISTANCE, gap,
+                           resolution)
+
+    route_points = cleared(points)
+    if len(uncovered(route_points, start_region, reach)):
+        x0, x1, y0, y1 = start_region
+        inside = (points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0) & (
+            points[:, 1] <= y1)
+        rest = points[~inside]
+        route_points = cleared(np.vstack([sweep(start_region, rest[0], reach, gap), rest]))
+    return route_points[:-1].tolist()       # the target is the route's last point: drop it
 
 
 def default_config() -> Config:
@@ -698,8 +720,11 @@ def read_scenario(path) -> dict:
     label = _shown(path)
     try:
         info = os.stat(path)
+        if stat.S_ISDIR(info.st_mode):
+            raise ConfigError(f"{label}: cannot read scenario file: it is a directory")
         if not stat.S_ISREG(info.st_mode):
-            raise ConfigError(f"{label}: not a regular file (a scenario is a TOML text file)")
+            raise ConfigError(f"{label}: cannot read scenario file: not a regular file (a "
+                              f"device, pipe or socket; a scenario is a TOML text file)")
         if info.st_size > MAX_SCENARIO_BYTES:
             raise ConfigError(f"{label}: scenario file is {info.st_size} bytes, more than the "
                               f"{MAX_SCENARIO_BYTES} a scenario may have")

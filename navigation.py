@@ -54,6 +54,7 @@ from typing import ClassVar
 import numpy as np
 
 from config import ConfigError, naming_sources, suggest
+from registry import Registry
 from obstacles import ObstacleSet, point_segment_distance, wall_clearance
 
 
@@ -705,6 +706,41 @@ def subdivide(points: np.ndarray, max_gap: float) -> np.ndarray:
     return np.concatenate(out)
 
 
+def uncovered(points: np.ndarray, region, reach: float, step: float = 0.25) -> np.ndarray:
+    """Points of a grid over ``region`` (xmin, xmax, ymin, ymax) farther than ``reach``
+    from every one of ``points`` (m, 2): (k, 2) metres, sampled every ``step`` metres."""
+    x0, x1, y0, y1 = region
+    gx, gy = np.meshgrid(np.linspace(x0, x1, max(2, int(math.ceil((x1 - x0) / step)) + 1)),
+                         np.linspace(y0, y1, max(2, int(math.ceil((y1 - y0) / step)) + 1)))
+    from scipy.spatial import cKDTree
+
+    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    dist, _ = cKDTree(np.asarray(points, dtype=float).reshape(-1, 2)).query(grid)
+    return grid[dist > reach]
+
+
+def sweep(region, toward, reach: float, max_gap: float) -> np.ndarray:
+    """Rows of points across ``region`` (xmin, xmax, ymin, ymax), visited back and forth
+    (a boustrophedon) and ending at the row end nearest to ``toward`` (2,), so that every
+    point of the region is within ``reach`` of one of them when they are
+    :func:`subdivide`-d to ``max_gap``: (m, 2) metres, the rows' ends, in order.
+
+    Rows are parallel to x, at most ``2 sqrt(reach^2 - (max_gap / 2)^2)`` apart.
+    """
+    x0, x1, y0, y1 = region
+    apart = 2.0 * math.sqrt(reach ** 2 - (max_gap / 2.0) ** 2)
+    rows = max(1, int(math.ceil((y1 - y0) / apart)))
+    ys = y0 + (np.arange(rows) + 0.5) * (y1 - y0) / rows
+    ys = ys[np.argsort(-np.abs(ys - toward[1]), kind="stable")]       # nearest row last
+    # The last row runs towards ``toward``; the others alternate before it.
+    last_right = abs(x1 - toward[0]) <= abs(x0 - toward[0])
+    out = []
+    for j, y in enumerate(ys):
+        right = last_right == ((rows - 1 - j) % 2 == 0)
+        out += [(x0, y), (x1, y)] if right else [(x1, y), (x0, y)]
+    return np.array(out)
+
+
 def clear_route(points, obstacles: ObstacleSet, arena, clearance: float, max_gap: float,
                 resolution: float) -> np.ndarray:
     """The route through ``points`` with a clear line along every leg, subdivided.
@@ -1134,26 +1170,21 @@ class PotentialFieldStrategy:
 # --------------------------------------------------------------------------------------
 # Choosing a strategy
 # --------------------------------------------------------------------------------------
-STRATEGY_HELP = {
-    "reactive": "intensity landmarks along the route, sensed within sensing range (paper)",
-    "waypoints": "explicit route coordinates known to every robot",
-    "potential_field": "attraction to the target, repulsion from obstacles and walls within "
-                       "pf_influence; escapes local minima after pf_stall_time",
-    "dijkstra": "global plan on an occupancy grid (obstacles inflated by radius + "
-                "planner_margin), pruned to waypoints by line of sight",
-    "astar": "the same plan as dijkstra, found with the octile heuristic (fewer nodes "
-             "expanded, same path cost)",
-}
+STRATEGIES = Registry("strategy")
+"""Navigation strategies by name: a factory ``make(cfg, obstacles) -> strategy`` with a
+one-line help and metadata: ``robots_independent`` (each robot's attractor depends
+on that robot alone, so the batched engine may stack replicates into one call) and
+``reads`` (the config keys it uses). A strategy object has ``init(pos) -> nav`` and
+``attractors(pos, nav) -> (attractor (n, 2) metres, NaN rows for none; nav)``."""
 
 
 def print_strategy_help() -> None:
     """What ``--strategy help`` prints: one line per strategy."""
-    for name, text in STRATEGY_HELP.items():
-        print(f"{name:16s} {text}")
+    print(STRATEGIES.help_text())
 
 
 def strategy_names():
-    return tuple(STRATEGY_HELP)
+    return STRATEGIES.names()
 
 
 def _plan_key(cfg, obstacles: ObstacleSet, algorithm: str):
@@ -1177,6 +1208,52 @@ def _planned_strategy(cfg, obstacles: ObstacleSet, algorithm: str) -> PlannedRou
             _PLANNED.pop(next(iter(_PLANNED)))
         _PLANNED[key] = strategy
     return strategy
+
+
+@STRATEGIES.register("reactive", robots_independent=True,
+                     reads=("route", "target", "waypoint_reach", "sensing_range"),
+                     help="intensity landmarks along the route, sensed within sensing range "
+                          "(paper)")
+def _reactive(cfg, obstacles: ObstacleSet) -> RouteStrategy:
+    return _route_strategy(cfg, obstacles, cfg.sensing_range)
+
+
+@STRATEGIES.register("waypoints", robots_independent=True,
+                     reads=("route", "target", "waypoint_reach"),
+                     help="explicit route coordinates known to every robot")
+def _waypoints(cfg, obstacles: ObstacleSet) -> RouteStrategy:
+    return _route_strategy(cfg, obstacles, np.inf)
+
+
+@STRATEGIES.register("potential_field", robots_independent=False,
+                     reads=("target", "pf_attraction_gain", "pf_repulsion_gain",
+                            "pf_influence", "pf_stall_time"),
+                     help="attraction to the target, repulsion from obstacles and walls within "
+                          "pf_influence; escapes local minima after pf_stall_time")
+def _potential_field(cfg, obstacles: ObstacleSet) -> PotentialFieldStrategy:
+    return PotentialFieldStrategy.from_config(cfg, obstacles)
+
+
+@STRATEGIES.register("dijkstra", robots_independent=True,
+                     reads=("target", "start_region", "grid_resolution", "planner_margin"),
+                     help="global plan on an occupancy grid (obstacles inflated by radius + "
+                          "planner_margin), pruned to waypoints by line of sight")
+def _dijkstra(cfg, obstacles: ObstacleSet) -> PlannedRouteStrategy:
+    return _planned_strategy(cfg, obstacles, "dijkstra")
+
+
+@STRATEGIES.register("astar", robots_independent=True,
+                     reads=("target", "start_region", "grid_resolution", "planner_margin"),
+                     help="the same plan as dijkstra, found with the octile heuristic (fewer "
+                          "nodes expanded, same path cost)")
+def _astar(cfg, obstacles: ObstacleSet) -> PlannedRouteStrategy:
+    return _planned_strategy(cfg, obstacles, "astar")
+
+
+def _route_strategy(cfg, obstacles: ObstacleSet, sensing_range: float) -> RouteStrategy:
+    check_route(cfg, obstacles)
+    points = np.array(list(cfg.route) + [cfg.target], dtype=float).reshape(-1, 2)
+    return RouteStrategy(cfg.strategy, points, cfg.waypoint_reach, sensing_range)
 
 
 def check_route(cfg, obstacles: ObstacleSet) -> None:
@@ -1224,21 +1301,14 @@ def make_strategy(cfg, world=None):
         the value at fault was set (:func:`config.naming_sources`).
     """
     with naming_sources(cfg):
-        if cfg.strategy not in STRATEGY_HELP:
+        if cfg.strategy not in STRATEGIES:
             raise NavigationError(f"strategy: unknown strategy {cfg.strategy!r}"
                                   f"{suggest(cfg.strategy, strategy_names())}; choose one of "
                                   f"{', '.join(strategy_names())}")
         obstacles = getattr(world, "obstacles", None)
         if obstacles is None:
             obstacles = ObstacleSet.from_vertices(cfg.obstacles)
-        if cfg.strategy in ("waypoints", "reactive"):
-            check_route(cfg, obstacles)
-            points = np.array(list(cfg.route) + [cfg.target], dtype=float).reshape(-1, 2)
-            rng = np.inf if cfg.strategy == "waypoints" else cfg.sensing_range
-            return RouteStrategy(cfg.strategy, points, cfg.waypoint_reach, rng)
-        if cfg.strategy == "potential_field":
-            return PotentialFieldStrategy.from_config(cfg, obstacles)
-        return _planned_strategy(cfg, obstacles, cfg.strategy)
+        return STRATEGIES.get(cfg.strategy)(cfg, obstacles)
 
 
 # --------------------------------------------------------------------------------------

@@ -180,7 +180,8 @@ def test_huge_values_give_one_error_line_and_nothing_else(assignment):
 # --------------------------------------------------------------------------------------
 @pytest.mark.parametrize("path", ["/dev/zero", "/dev/urandom", "/dev/null"])
 def test_a_device_is_refused_before_it_is_read(path):
-    with pytest.raises(ConfigError, match=rf"^{path}: not a regular file"):
+    with pytest.raises(ConfigError, match=rf"^{path}: cannot read scenario file: not a regular "
+                                          rf"file"):
         config.read_scenario(path)
 
 
@@ -189,6 +190,11 @@ def test_a_fifo_is_refused_without_opening_it(tmp_path):
     os.mkfifo(fifo)                # opening it would wait for a writer for ever
     with pytest.raises(ConfigError, match="not a regular file"):
         config.read_scenario(fifo)
+
+
+def test_a_folder_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read scenario file: it is a directory"):
+        config.read_scenario(tmp_path)
 
 
 def test_a_scenario_larger_than_the_cap_is_refused(tmp_path):

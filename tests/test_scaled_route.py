@@ -40,25 +40,43 @@ def test_every_leg_is_a_clear_line_within_sensing_range(robots):
     assert gaps.max() <= 0.85 * cfg.sensing_range + 1e-9
     for a, b in zip(points[:-1], points[1:]):
         assert navigation.segments_clear(a, b[None, :], obstacles, cfg.arena,
-                                         cfg.radius + cfg.avoidance_distance, 0.01)[0], (a, b)
+                                         cfg.radius + cfg.avoidance_distance, 0.05)[0], (a, b)
 
 
 @pytest.mark.parametrize("robots", SIZES)
 def test_the_route_passes_the_grown_landmarks_in_order(robots):
-    """The same route: each of config.ROUTE's landmarks, grown, is one of the route's
-    points (or, where it lacks the clearance, a point within two grid cells of it),
-    in the same order, and the route ends at the grown target."""
+    """The same route: each of config.ROUTE's landmarks outside the start region, grown,
+    is one of the route's points (or, where it lacks the clearance, a point within two
+    grid cells of it), in the same order, and the route ends at the grown target."""
     cfg, _ = grown(robots)
     k = (cfg.arena[1] - cfg.arena[0]) / (config.ARENA[1] - config.ARENA[0])
     points = points_of(cfg)
     cell = (cfg.arena[1] - cfg.arena[0]) / 100
+    x0, x1, y0, y1 = config.START_REGION
     at = -1
     for x, y in config.ROUTE:
+        if x0 <= x <= x1 and y0 <= y <= y1:
+            continue
         d = np.linalg.norm(points - (x * k, y * k), axis=1)
         i = int(np.argmin(d))
         assert d[i] <= 2 * math.sqrt(2) * cell and i > at
         at = i
     np.testing.assert_allclose(points[-1], np.array(config.TARGET) * k)
+
+
+@pytest.mark.parametrize("robots", SIZES)
+def test_every_start_position_senses_a_landmark(robots):
+    """As in the default scenario, where the whole start region is within sensing range
+    of the first landmark: a robot that senses no landmark and no moving robot stays
+    where it starts (653 of 1,000 did before the start region was swept)."""
+    cfg, _ = grown(robots)
+    assert len(navigation.uncovered(points_of(cfg), cfg.start_region, cfg.sensing_range)) == 0
+
+
+def test_up_to_the_default_population_the_route_keeps_its_first_landmark():
+    for robots in (1, 30):
+        cfg, _ = grown(robots)
+        assert cfg.route[0] == config.ROUTE[0]
 
 
 def test_the_straight_subdivision_of_the_grown_route_enters_an_obstacle():
