@@ -286,8 +286,8 @@ def scaled_overrides(robots: int, density: float | None = None) -> dict:
       put their centroid within it;
     * the time cap grows by k, as the distances do.
 
-    Starting sparser than the default (``density=1``) works too, but slower: at 300
-    robots, 560 s against 396 s.
+    A sparser start (``density=1``: one robot per m^2) is the same task too, with a
+    bigger layout and a longer sweep, so it takes longer.
     Use: ``load_config(overrides=scaled_overrides(10000))``.
     """
     xmin, xmax, ymin, ymax = ARENA
