@@ -27,6 +27,7 @@ import numpy as np
 from behaviors import DenseBuffers, Surroundings, nearest_by_squares, neighbourhood, pair_squares
 from config import Config, ConfigError
 from layouts import DenseLayout, uses_sparse
+from navigation import STRATEGIES
 
 
 def batch_supported(cfg: Config) -> bool:
@@ -110,7 +111,7 @@ class BatchLayout:
         self.single = DenseLayout()       # how each run is set up before stacking
         # Strategies whose state is per robot (route, planned route) run all replicates
         # as one flat population; others (the potential field) one replicate at a time.
-        self.flat_nav = bool(getattr(world.strategy, "robots_independent", False))
+        self.flat_nav = bool(STRATEGIES.entry(cfg.strategy).meta.get("robots_independent"))
 
     def measure(self, pos: np.ndarray) -> BatchPairs:
         B, n = pos.shape[:2]

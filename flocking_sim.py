@@ -1103,6 +1103,11 @@ def config_from_args(args) -> Config:
     overrides = {}
     if args.scaled:
         robots = args.robots if args.robots is not None else config_module.ROBOTS
+        # The grown layout's route takes longer to lay out the bigger the swarm: refuse
+        # a swarm whose neighbourhoods alone cannot fit before laying it out.
+        small = config_module.default_config()
+        _check_run_fits(small.replace(robots=robots), record=False,
+                        metrics=bool(args.save_metrics))
         overrides.update(config_module.scaled_overrides(robots))
     if args.robots is not None:
         overrides["robots"] = args.robots

@@ -176,7 +176,9 @@ def test_unreachable_target_is_an_error_before_the_run(capsys, tmp_path):
     path.write_text('obstacles = [[0.0, 4.8, 10.0, 0.4]]\ntarget = [5.0, 2.0]\n')
     assert fs.main(["--scenario", str(path), "--strategy", "dijkstra", "--no-video"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: target: (5, 2) is unreachable") and err.count("\n") == 1
+    # The message names the file that set the target, then what is wrong.
+    assert err.startswith(f"error: {path}: target: (5, 2) is unreachable")
+    assert err.count("\n") == 1
 
 
 def test_target_inside_an_inflated_obstacle_names_it():
