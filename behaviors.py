@@ -304,12 +304,13 @@ def safe_wandering(sensed, cfg, rng) -> np.ndarray:
 # Flocking = weighted sum
 # --------------------------------------------------------------------------------------
 def weight(cfg, name: str, behaviours: Registry = BEHAVIOURS) -> float:
-    """The weight of behaviour ``name``: ``cfg.weight_<name>``, or its registered
-    default when ``cfg`` has no such field."""
+    """The weight of behaviour ``name``: ``cfg.weight_<name>`` (a plugin behaviour's is
+    kept in ``cfg.extras``), or its registered default when it was not set."""
     try:
         return getattr(cfg, "weight_" + name)
     except AttributeError:
-        return behaviours.entry(name).meta["weight"]
+        extras = getattr(cfg, "extras", {})
+        return extras.get("weight_" + name, behaviours.entry(name).meta["weight"])
 
 
 def flocking(sensed, cfg, rng, behaviours: Registry = BEHAVIOURS) -> np.ndarray:

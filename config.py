@@ -153,6 +153,16 @@ RECORD_EVERY = 1
 NEIGHBOURHOOD = "auto"
 SPARSE_ABOVE = 300                            # measured crossover ~250 robots (benchmarks/)
 
+# --------------------------------------------------------------------------------------
+# Controller and plugins
+# --------------------------------------------------------------------------------------
+# What each robot does with what it senses: "paper" is the weighted sum of the five
+# behaviours above (`python flocking_sim.py --controller help` lists the others).
+CONTROLLER = "paper"
+# User .py files that register behaviours, strategies or controllers (plugins.py);
+# a scenario file's `plugins` are relative to that file.
+PLUGINS = ()
+
 
 # --------------------------------------------------------------------------------------
 # The frozen config
@@ -207,6 +217,8 @@ class Config:
     record_every: int
     neighbourhood: str
     sparse_above: int
+    controller: str
+    plugins: tuple
     extras: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
     # Where each name not left at config.py's value was set (a scenario file, "--set NAME",
     # "command line"), in the order they were set: errors found later name it.
@@ -239,7 +251,8 @@ _FLOAT_FIELDS = {
     "completion_fraction", "target_region_radius", "grid_resolution", "planner_margin",
     "pf_influence", "pf_repulsion_gain", "pf_stall_time",
 }
-_STR_FIELDS = {"robot_profile", "speed_mode", "strategy", "completion", "neighbourhood"}
+_STR_FIELDS = {"robot_profile", "speed_mode", "strategy", "completion", "neighbourhood",
+               "controller"}
 _POINT_FIELDS = {"target"}
 _BOX_FIELDS = {"arena", "start_region"}
 _POINTS_FIELDS = {"route"}
@@ -452,6 +465,11 @@ def _coerce(name: str, value, where: str):
         return _obstacles(value, label)
     if name == "moving_obstacles":
         return _moving(value, label)
+    if name == "plugins":
+        if isinstance(value, str) or not isinstance(value, (list, tuple)) or not all(
+                isinstance(v, str) for v in value):
+            raise ConfigError(f"{label}: expected a list of .py file paths, got {value!r}")
+        return tuple(value)
     return value
 
 
@@ -554,8 +572,11 @@ def _problems(cfg: Config):
             yield (name,), f"{name}: must be > 0, got {value!r}"
         if name in _NON_NEGATIVE and value < 0:
             yield (name,), f"{name}: must be >= 0, got {value!r}"
+    from controllers import CONTROLLERS
+
     choices = (("robot_profile", "profile", tuple(PROFILES)), ("speed_mode", "mode", SPEED_MODES),
-               ("completion", "rule", COMPLETIONS), ("neighbourhood", "kind", NEIGHBOURHOODS))
+               ("completion", "rule", COMPLETIONS), ("neighbourhood", "kind", NEIGHBOURHOODS),
+               ("controller", "controller", CONTROLLERS.names()))
     for name, what, allowed in choices:
         if getattr(cfg, name) not in allowed:
             yield (name,), f"{name}: {_unknown(what, getattr(cfg, name), allowed)}"
@@ -638,8 +659,17 @@ def _lookup(name: str, where: str) -> str:
     key = name.strip().lower().replace("-", "_")
     if key in _FIELD_NAMES or key in _EXTRA_FIELDS:
         return key
-    known = _FIELD_NAMES + sorted(_EXTRA_FIELDS)
+    from behaviors import BEHAVIOURS        # a plugin's behaviour brings its weight
+
+    weights = [f"weight_{n}" for n in BEHAVIOURS.names()]
+    if key in weights:
+        return key
+    known = _FIELD_NAMES + sorted(_EXTRA_FIELDS) + [w for w in weights if w not in _FIELD_NAMES]
     raise ConfigError(f"{_at(where)}unknown config name {name!r}{suggest(name, known)}")
+
+
+def _lookup_plain(name) -> str:
+    return str(name).strip().lower().replace("-", "_")
 
 
 def apply_overrides(cfg: Config, overrides: Mapping[str, Any],
@@ -656,10 +686,27 @@ def apply_overrides(cfg: Config, overrides: Mapping[str, Any],
     return new
 
 
+def _weight(key: str, value, where: str | None) -> float:
+    """A plugin behaviour's weight: a finite number >= 0."""
+    label = f"{_at(where)}{key}"
+    if not _is_number(value) or not _finite(value):
+        raise ConfigError(f"{label}: expected a finite number, got {value!r}")
+    if value < 0:
+        raise ConfigError(f"{label}: must be >= 0, got {value!r}")
+    return float(value)
+
+
 def _apply(cfg: Config, overrides: Mapping[str, Any], where: str | None) -> Config:
     """``cfg`` with ``overrides`` applied, each value's type checked, not yet validated
     as a whole; ``where`` becomes the source of every name set (None: no source)."""
     keyed, given = {}, {}
+    for name, value in overrides.items():
+        if _lookup_plain(name) == "plugins":
+            # Loaded first, so the names they register are known to the other keys.
+            import plugins
+
+            paths = _coerce("plugins", value, where)
+            plugins.load_plugins(plugins.plugin_path(p) for p in paths)
     for name, value in overrides.items():
         key = _lookup(name, where)
         if key in keyed:
@@ -675,10 +722,16 @@ def _apply(cfg: Config, overrides: Mapping[str, Any], where: str | None) -> Conf
                               f"{_unknown('profile', profile, tuple(PROFILES))}")
         changes.update(PROFILES[profile])
     for key, value in keyed.items():
-        if key in _EXTRA_FIELDS and key not in _FIELD_NAMES:
+        if key.startswith("weight_") and key not in _FIELD_NAMES:
+            extras[key] = _weight(key, value, where)
+        elif key in _EXTRA_FIELDS and key not in _FIELD_NAMES:
             extras[key] = value
         else:
             changes[key] = _coerce(key, value, where)
+    if "plugins" in changes:
+        import plugins
+
+        changes["plugins"] = tuple(plugins.plugin_path(p) for p in changes["plugins"])
     sources = dict(cfg.sources)
     for key in list(changes) + [k for k in keyed if k not in changes]:
         sources.pop(key, None)                 # re-set names move to the end
@@ -871,8 +924,10 @@ def atomic_write(path, write, what: str = "file", error=ConfigError) -> None:
             os.remove(tmp)
 
 
-def load_config(scenario=None, sets=(), overrides: Mapping[str, Any] | None = None) -> Config:
-    """Defaults from this module, then a scenario file, then ``--set`` pairs, then overrides.
+def load_config(scenario=None, sets=(), overrides: Mapping[str, Any] | None = None,
+                plugins=()) -> Config:
+    """Defaults from this module, then a scenario file, then ``--plugin`` files, then
+    ``--set`` pairs, then overrides.
 
     Parameters
     ----------
@@ -882,10 +937,25 @@ def load_config(scenario=None, sets=(), overrides: Mapping[str, Any] | None = No
         ``NAME=VALUE`` strings as given to ``--set``.
     overrides : mapping or None
         Final overrides (for example from dedicated command-line options).
+    plugins : iterable of paths
+        Plugin files (``--plugin``), loaded before anything else is read and added
+        to the config's ``plugins``.
     """
+    import plugins as plugin_files
+
+    extra = [plugin_files.plugin_path(p) for p in plugins]
+    plugin_files.load_plugins(extra)
     cfg = default_config()
     if scenario is not None:
-        cfg = _apply(cfg, read_scenario(scenario), _shown(scenario))
+        values = read_scenario(scenario)
+        for key in [k for k in values if _lookup_plain(k) == "plugins"]:
+            folder = os.path.dirname(os.path.abspath(scenario))
+            if isinstance(values[key], (list, tuple)):
+                values[key] = [os.path.join(folder, p) if isinstance(p, str) and p
+                               and not os.path.isabs(p) else p for p in values[key]]
+        cfg = _apply(cfg, values, _shown(scenario))
+    if extra:
+        cfg = _apply(cfg, {"plugins": list(cfg.plugins) + extra}, "--plugin")
     for assignment in sets:
         name, value = parse_set(assignment)
         cfg = _apply(cfg, {name: value}, f"--set {name}")

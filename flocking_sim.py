@@ -32,6 +32,7 @@ from typing import NamedTuple
 import numpy as np
 
 import config as config_module
+import plugins
 import resources
 from behaviors import Surroundings, norms, surroundings
 from controllers import CONTROLLERS, Sensed, desired_velocity
@@ -106,6 +107,7 @@ class State:
 
 def make_world(cfg: Config) -> World:
     """Validate the geometry of ``cfg`` and build the static world."""
+    plugins.load_plugins(cfg.plugins)      # a worker process given this config loads them too
     validate_obstacles(cfg.obstacles, cfg.arena, cfg.start_region, cfg.target, cfg.radius)
     xmin, xmax, ymin, ymax = cfg.arena
     tx, ty = cfg.target
@@ -124,7 +126,7 @@ def make_world(cfg: Config) -> World:
                                           None if cfg.moving_obstacles else cfg.arena)
     world = World(cfg, obstacles, None, np.asarray(cfg.target, dtype=float), cfg.arena)
     strategy = make_strategy(cfg, world)
-    controller = CONTROLLERS.entry(getattr(cfg, "controller", "paper"))
+    controller = CONTROLLERS.entry(cfg.controller)
     return World(cfg, obstacles, strategy, world.target, cfg.arena, controller)
 
 
@@ -1001,6 +1003,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--strategy", metavar="NAME",
                    help=f"navigation strategy: {strategies}; 'help' describes them "
                         f"(default: STRATEGY = {c.STRATEGY})")
+    p.add_argument("--controller", metavar="NAME",
+                   help=f"flocking controller: {', '.join(CONTROLLERS.names())}; 'help' "
+                        f"describes them (default: CONTROLLER = {c.CONTROLLER})")
+    p.add_argument("--plugin", dest="plugins", action="append", default=[], metavar="FILE.py",
+                   help="load a Python file that registers behaviours, strategies or "
+                        "controllers (repeatable; see docs/extending.md)")
     p.add_argument("--max-time", type=float, metavar="SECONDS",
                    help=f"simulated-time cap (default: MAX_TIME = {c.MAX_TIME:g} s)")
     p.add_argument("--scaled", action="store_true",
@@ -1041,6 +1049,7 @@ def _json_value(v):
 # Options that shape a simulation, not the picture: meaningless with --replay.
 _SIMULATION_OPTIONS = (("--robots", "robots"), ("--seed", "seed"), ("--scenario", "scenario"),
                        ("--set", "sets"), ("--strategy", "strategy"),
+                       ("--controller", "controller"), ("--plugin", "plugins"),
                        ("--max-time", "max_time"), ("--scaled", "scaled"),
                        ("--record-every", "record_every"),
                        ("--save-trajectory", "save_trajectory"),
@@ -1119,7 +1128,9 @@ def config_from_args(args) -> Config:
         overrides["max_time"] = args.max_time
     if args.record_every is not None:
         overrides["record_every"] = args.record_every
-    return config_module.load_config(args.scenario, args.sets, overrides)
+    if args.controller is not None:
+        overrides["controller"] = args.controller
+    return config_module.load_config(args.scenario, args.sets, overrides, plugins=args.plugins)
 
 
 def _video_options(args) -> dict:
@@ -1290,9 +1301,13 @@ def main(argv=None) -> int:
             with _writing_stdout():
                 pass
             return int(exc.code or 0)
-        if args.strategy == "help":
+        if "help" in (args.strategy, args.controller):
+            plugins.load_plugins(args.plugins)          # their entries are listed too
             with _writing_stdout():
-                print_strategy_help()
+                if args.strategy == "help":
+                    print_strategy_help()
+                if args.controller == "help":
+                    print(CONTROLLERS.help_text())
             return 0
         resources.tune_allocator_if_asked()
         with sigterm_as_interrupt(), warnings.catch_warnings():

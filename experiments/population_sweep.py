@@ -79,6 +79,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"runs per population (default {sweep_lib.PAPER_RUNS})")
     p.add_argument("--scenario", metavar="FILE", help="TOML scenario file overriding config.py")
     p.add_argument("--strategy", help="navigation strategy (default from config.py)")
+    p.add_argument("--controller", metavar="NAME",
+                   help="flocking controller (default CONTROLLER from config.py)")
+    p.add_argument("--plugin", dest="plugins", action="append", default=[], metavar="FILE.py",
+                   help="load a Python file that registers behaviours, strategies or "
+                        "controllers (repeatable; docs/extending.md); workers load it too")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                    help="override one config constant (repeatable)")
     p.add_argument("--vary", action="append", default=[], metavar="NAME=V1,V2,...",
@@ -115,6 +120,8 @@ def plan_from_args(args) -> sweep_lib.Plan:
     overrides = {}
     if args.strategy is not None:
         overrides["strategy"] = args.strategy
+    if args.controller is not None:
+        overrides["controller"] = args.controller
     if args.max_time is not None:
         overrides["max_time"] = args.max_time
     if args.seed is not None:
@@ -123,7 +130,7 @@ def plan_from_args(args) -> sweep_lib.Plan:
         if config_module.set_name(assignment) in ("robots", "population"):
             raise sweep_lib.SweepError(f"--set {assignment}: the population is swept by "
                                        f"--populations")
-    base = config_module.load_config(args.scenario, args.sets, overrides)
+    base = config_module.load_config(args.scenario, args.sets, overrides, plugins=args.plugins)
     vary = [sweep_lib.parse_vary(text, base) for text in args.vary]
     populations = ([n for group in args.populations for n in group] if args.populations
                    else sweep_lib.PAPER_POPULATIONS)
