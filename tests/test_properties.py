@@ -79,8 +79,10 @@ def scenarios(draw, max_robots=150):
                 y0 + k * ch + inset * ch, y0 + (k + 1) * ch - inset * ch)
 
     obstacles = []
+    free_cells = []
     for cell in cells:
         if cell in (start_cell, target_cell) or not draw(st.booleans()):
+            free_cells.append(cell)
             continue
         left = draw(st.floats(0.05, 0.6))
         right = draw(st.floats(0.05, 0.95 - left))
@@ -108,8 +110,13 @@ def scenarios(draw, max_robots=150):
     dt = min(draw(st.sampled_from([0.005, 0.01, 0.02, 0.05, 0.1])), 0.99 * dt_limit)
     multiplier = draw(st.floats(0.05, 1.0))
     mode = draw(st.sampled_from(["constant", "random"]))
-    route = draw(st.lists(st.tuples(st.floats(arena[0], arena[1]),
-                                    st.floats(arena[2], arena[3])), max_size=3))
+    # Route points a robot can stand on (a point within a radius of a wall or obstacle
+    # is an input error): anywhere in a cell without an obstacle, 0.25 m from its edges.
+    route = []
+    for cell in draw(st.lists(st.sampled_from(free_cells), max_size=3)):
+        bx0, bx1, by0, by1 = cell_box(cell, 0.0)
+        route.append((draw(st.floats(bx0 + 0.25, bx1 - 0.25)),
+                      draw(st.floats(by0 + 0.25, by1 - 0.25))))
     return {
         "robot_profile": profile,
         "arena": arena,
