@@ -205,26 +205,26 @@ def safe_wandering_velocity(nb: NeighbourhoodProtocol, env: Surroundings, radius
 
     angle = _uniform(rng, nb.pos.shape[:-1]) * (2.0 * np.pi)   # drawn in danger or not
     danger = gap < 0.5 * (avoidance_distance - 2.0 * radius)
-    if not danger.any():
+    if not np.count_nonzero(danger):
         return push
     if danger.size < by_rows:
         away = np.where(robot_first[..., None], _away_from_nearest(nb, robot_dist),
                         env.boundary_normal)
         return push + np.where(danger[..., None], _escape(angle, away), 0.0)
     # Only the robots in danger, by flat index (rows of pos.reshape(-1, 2)).
-    at = np.flatnonzero(danger)
+    at = danger.reshape(-1).nonzero()[0]
     pos = nb.pos.reshape(-1, 2)
-    away = np.take(env.boundary_normal.reshape(-1, 2), at, axis=0)
+    away = env.boundary_normal.reshape(-1, 2).take(at, axis=0)
     if n > 1:
-        first = np.flatnonzero(np.take(robot_first.reshape(-1), at))
-        robots = np.take(at, first)
-        other = np.take(flat_rows(nb.nearest, n).reshape(-1), robots)
-        away[first] = unit(np.take(pos, robots, axis=0) - np.take(pos, other, axis=0),
-                           np.take(robot_dist.reshape(-1), robots))
+        first = robot_first.reshape(-1).take(at).nonzero()[0]
+        robots = at.take(first)
+        other = flat_rows(nb.nearest, n).reshape(-1).take(robots)
+        away[first] = unit(pos.take(robots, axis=0) - pos.take(other, axis=0),
+                           robot_dist.reshape(-1).take(robots))
     # push + 0 is push (push holds no -0), so only the escaping rows change.
     push = np.ascontiguousarray(push)          # a view of it by flat rows, not a copy
     flat = push.reshape(-1, 2)
-    flat[at] += _escape(np.take(angle.reshape(-1), at), away)
+    flat[at] += _escape(angle.reshape(-1).take(at), away)
     return push
 
 
@@ -360,17 +360,16 @@ def slide_along_boundary(total: np.ndarray, env: Surroundings, avoidance_distanc
     normal = env.boundary_normal
     into = total[..., 0] * normal[..., 0] + total[..., 1] * normal[..., 1]
     near = (env.boundary_dist < avoidance_distance) & (into < 0)
-    if not near.any():
+    if not np.count_nonzero(near):
         return total
     if near.size < by_rows:
         return np.where(near[..., None], _slide(total, normal, into, vel), total)
-    at = np.flatnonzero(near)
+    at = near.reshape(-1).nonzero()[0]
     out = np.array(total, order="C")
     rows = out.reshape(-1, 2)
-    rows[at] = _slide(np.take(rows, at, axis=0),
-                      np.take(normal.reshape(-1, 2), at, axis=0),
-                      np.take(into.reshape(-1), at),
-                      None if vel is None else np.take(vel.reshape(-1, 2), at, axis=0))
+    rows[at] = _slide(rows.take(at, axis=0), normal.reshape(-1, 2).take(at, axis=0),
+                      into.reshape(-1).take(at),
+                      None if vel is None else vel.reshape(-1, 2).take(at, axis=0))
     return out
 
 
@@ -460,12 +459,12 @@ class Neighbourhood:
         span = avoidance_distance - 2.0 * radius
         # Close pairs are few: find them once (flat indices, row-major order), drop
         # coincident robots (no direction), and fill only their weights.
-        where = np.flatnonzero(self.close)
-        d = np.take(self.dist.reshape(-1), where)
+        where = self.close.reshape(-1).nonzero()[0]
+        d = self.dist.reshape(-1).take(where)
         if self.squared:
             d = np.sqrt(d)
         apart = d > 0
-        if not apart.all():
+        if np.count_nonzero(apart) < apart.size:
             where, d = where[apart], d[apart]
         # weight_ij = strength_ij / d_ij, so sum_j weight_ij (p_i - p_j) sums unit pushes.
         weights = np.zeros(self.dist.shape) if self.zeros is None else self.zeros
@@ -505,7 +504,7 @@ def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: flo
             neighbours = np.less_equal(pair_dist, sensing_range, out=buffers.neighbours[:B])
             close = np.less(pair_dist, avoidance_distance, out=buffers.close[:B])
         if nearest is None:
-            nearest = np.argmin(pair_dist, axis=-1)
+            nearest = pair_dist.argmin(axis=-1)
         return Neighbourhood(pos, pair_dist, neighbours, close, row_counts(neighbours),
                              nearest, buffers.zeros[:B], squared)
     if squared:
@@ -522,7 +521,7 @@ def neighbourhood(pos: np.ndarray, sensing_range: float, avoidance_distance: flo
             # The diagonal is 0 and sensing_range > 0, so mask it out explicitly.
             masked = dist.copy()
             masked[..., np.arange(n), np.arange(n)] = np.inf
-    nearest = np.argmin(masked, axis=-1) if n > 1 else np.zeros(pos.shape[:-1], dtype=np.int64)
+    nearest = masked.argmin(axis=-1) if n > 1 else np.zeros(pos.shape[:-1], dtype=np.int64)
     neighbours = np.less_equal(masked, sensing_range, out=np.empty(masked.shape))
     close = masked < avoidance_distance
     return Neighbourhood(pos, dist, neighbours, close, row_counts(neighbours), nearest)
@@ -614,9 +613,9 @@ def surroundings(pos: np.ndarray, obstacles: ObstacleSet, arena) -> Surroundings
     """The :class:`Surroundings` of positions ``pos`` (n, 2) or (B, n, 2), metres, in
     ``arena`` (xmin, xmax, ymin, ymax), metres, among ``obstacles``."""
     walls = wall_distances(pos, arena)
-    w = np.argmin(walls, axis=-1)
+    w = walls.argmin(axis=-1)
     boundary_dist = entries_at(walls, w)
-    boundary_normal = np.take(WALL_NORMALS, w, axis=0)
+    boundary_normal = WALL_NORMALS.take(w, axis=0)
     if len(obstacles):
         odist, closest = obstacles.nearest(pos.reshape(-1, 2))
         odist = odist.reshape(pos.shape[:-1])

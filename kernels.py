@@ -49,7 +49,7 @@ def pdist(pos: np.ndarray) -> np.ndarray:
     pos = np.asarray(pos)
     if pos.ndim != 2 or pos.shape[1] != 2 or pos.dtype != np.float64:
         return scipy_pdist(pos)
-    ends = np.take(pos, _pair_index(len(pos)), axis=0)        # (2, P, 2): p_i, p_j
+    ends = pos.take(_pair_index(len(pos)), axis=0)        # (2, P, 2): p_i, p_j
     d = np.subtract(ends[0], ends[1])
     d *= d
     return np.sqrt(d[:, 0] + d[:, 1])
@@ -171,19 +171,19 @@ def nearest_by_squares(squares: np.ndarray):
     """
     if not squares.flags.c_contiguous:
         raise ValueError("nearest_by_squares: squares must be C-contiguous")
-    nearest = np.argmin(squares, axis=-1)
+    nearest = squares.argmin(axis=-1)
     flat = squares.reshape(-1)
     rows = offsets(nearest.shape, squares.shape[-1])
     where = nearest + rows
-    smallest = np.take(flat, where)
+    smallest = flat.take(where)
     dist = np.sqrt(smallest)
     flat[where] = np.inf
-    second = np.take(flat, np.argmin(squares, axis=-1) + rows)    # argmin then a gather
+    second = flat.take(squares.argmin(axis=-1) + rows)    # argmin then a gather
     flat[where] = smallest
     tie = np.sqrt(second) == dist
-    if tie.any():
-        at = np.nonzero(tie)
-        nearest[at] = np.argmin(np.sqrt(squares[at]), axis=-1)
+    if np.count_nonzero(tie):
+        at = tie.nonzero()
+        nearest[at] = np.sqrt(squares[at]).argmin(axis=-1)
     return nearest, dist
 
 
@@ -224,7 +224,7 @@ class DenseBuffers:
 
 
 # --------------------------------------------------------------------------------------
-# Gathers: np.take on flat indices, cheaper than fancy indexing or take_along_axis
+# Gathers: take on flat indices, cheaper than fancy indexing or take_along_axis
 # --------------------------------------------------------------------------------------
 @functools.lru_cache(maxsize=256)
 def offsets(shape: tuple, stride: int) -> np.ndarray:
@@ -236,15 +236,15 @@ def offsets(shape: tuple, stride: int) -> np.ndarray:
 def entries_at(a: np.ndarray, index: np.ndarray) -> np.ndarray:
     """a[..., i, index[..., i]] for a (..., n, k) C-contiguous and index (..., n) int:
     (..., n). Exact: a gather copies entries."""
-    return np.take(a.reshape(-1), index + offsets(index.shape, a.shape[-1]))
+    return a.reshape(-1).take(index + offsets(index.shape, a.shape[-1]))
 
 
 def rows_at(a: np.ndarray, index: np.ndarray) -> np.ndarray:
     """a[..., index[..., i], :] for a (..., n, 2) C-contiguous and index (..., n) int,
     rows within each run: (..., n, 2). Exact: a gather copies entries."""
     if a.ndim == 2:
-        return np.take(a, index, axis=0)
-    return np.take(a.reshape(-1, a.shape[-1]), flat_rows(index, a.shape[-2]), axis=0)
+        return a.take(index, axis=0)
+    return a.reshape(-1, a.shape[-1]).take(flat_rows(index, a.shape[-2]), axis=0)
 
 
 def flat_rows(index: np.ndarray, rows: int) -> np.ndarray:
