@@ -7,6 +7,11 @@ exact; tests/test_kernels.py checks every one against the obvious form.
 
 Shapes: ``(..., n, 2)`` positions or vectors in metres, with an optional leading
 batch axis B for independent runs (``(B, n, 2)``); ``(..., n, n)`` pair matrices.
+
+Here and in :mod:`behaviors`, the per-step code calls array methods (``a.take``,
+``a.argmin``, ``a.nonzero()``) and ``np.count_nonzero`` rather than ``np.take``,
+``np.argmin``, ``np.flatnonzero`` or ``a.any()``: the same operations without
+numpy's Python-level wrappers, which at swarm sizes cost as much as the work.
 """
 
 from __future__ import annotations
