@@ -764,50 +764,6 @@ def naming_sources(cfg: Config):
 MAX_SCENARIO_BYTES = 16 * 2 ** 20    # a scenario is a short text file; anything bigger is not one
 
 
-def read_scenario(path) -> dict:
-    """Parse a TOML scenario file into a dict of overrides (data only, never executed).
-
-    Only a regular file of at most MAX_SCENARIO_BYTES is read (never a device, a pipe
-    or a FIFO, which may never end), and never more than that many bytes.
-    """
-    label = _shown(path)
-    try:
-        info = os.stat(path)
-        if stat.S_ISDIR(info.st_mode):
-            raise ConfigError(f"{label}: cannot read scenario file: it is a directory")
-        if not stat.S_ISREG(info.st_mode):
-            raise ConfigError(f"{label}: cannot read scenario file: not a regular file (a "
-                              f"device, pipe or socket; a scenario is a TOML text file)")
-        if info.st_size > MAX_SCENARIO_BYTES:
-            raise ConfigError(f"{label}: scenario file is {info.st_size} bytes, more than the "
-                              f"{MAX_SCENARIO_BYTES} a scenario may have")
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_SCENARIO_BYTES + 1)
-    except OSError as exc:
-        raise ConfigError(f"{label}: cannot read scenario file: {exc.strerror}") from None
-    if len(raw) > MAX_SCENARIO_BYTES:                       # it grew after the stat
-        raise ConfigError(f"{label}: scenario file is more than the {MAX_SCENARIO_BYTES} "
-                          f"bytes a scenario may have")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{label}: scenario file is not UTF-8 text "
-                          f"(byte {exc.start})") from None
-    if not text.strip():
-        raise ConfigError(f"{label}: scenario file is empty")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{label}: not valid TOML: {_shown(exc)}") from None
-    # Allow one optional [scenario] table for readability; everything else is flat.
-    # (a description may stand above it).
-    if ("scenario" in data and isinstance(data["scenario"], Mapping)
-            and set(data) <= {"scenario", "description"}):
-        data = dict(data["scenario"])
-    data.pop("description", None)
-    return data
-
-
 def show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     """``warnings.showwarning`` for the command lines: one ``warning: ...`` line on
     stderr, not Python's source path and code line."""
@@ -947,7 +903,9 @@ def load_config(scenario=None, sets=(), overrides: Mapping[str, Any] | None = No
     plugin_files.load_plugins(extra)
     cfg = default_config()
     if scenario is not None:
-        values = read_scenario(scenario)
+        import scenario_io
+
+        values = scenario_io.read_scenario(scenario)
         for key in [k for k in values if _lookup_plain(k) == "plugins"]:
             folder = os.path.dirname(os.path.abspath(scenario))
             if isinstance(values[key], (list, tuple)):

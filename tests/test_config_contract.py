@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import config
+import scenario_io
 import flocking_sim as fs
 import navigation
 from config import ConfigError
@@ -182,19 +183,19 @@ def test_huge_values_give_one_error_line_and_nothing_else(assignment):
 def test_a_device_is_refused_before_it_is_read(path):
     with pytest.raises(ConfigError, match=rf"^{path}: cannot read scenario file: not a regular "
                                           rf"file"):
-        config.read_scenario(path)
+        scenario_io.read_scenario(path)
 
 
 def test_a_fifo_is_refused_without_opening_it(tmp_path):
     fifo = tmp_path / "s.toml"
     os.mkfifo(fifo)                # opening it would wait for a writer for ever
     with pytest.raises(ConfigError, match="not a regular file"):
-        config.read_scenario(fifo)
+        scenario_io.read_scenario(fifo)
 
 
 def test_a_folder_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="cannot read scenario file: it is a directory"):
-        config.read_scenario(tmp_path)
+        scenario_io.read_scenario(tmp_path)
 
 
 def test_a_scenario_larger_than_the_cap_is_refused(tmp_path):
@@ -204,7 +205,7 @@ def test_a_scenario_larger_than_the_cap_is_refused(tmp_path):
     assert stat.S_ISREG(os.stat(path).st_mode)
     with pytest.raises(ConfigError, match=r"big.toml: scenario file is 16777217 bytes, more "
                                           r"than the 16777216"):
-        config.read_scenario(path)
+        scenario_io.read_scenario(path)
 
 
 def test_a_device_scenario_is_one_error_line():

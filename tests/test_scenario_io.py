@@ -91,22 +91,6 @@ def test_a_control_character_in_the_name_is_shown_escaped(tmp_path):
     assert one_line(err).startswith(str(tmp_path / "a\\nb.toml"))
 
 
-@pytest.mark.parametrize("data", [r[1].encode() for r in READS] + [r[1] for r in BAD_FILES],
-                         ids=[r[0] for r in READS] + [r[0] for r in BAD_FILES])
-def test_reads_as_config_read_scenario_does(tmp_path, data):
-    """The same overrides, or the same message, as config.read_scenario, which is to
-    become this function."""
-    path = tmp_path / "s.toml"
-    path.write_bytes(data)
-    outcomes = []
-    for read in (scenario_io.read_scenario, config.read_scenario):
-        try:
-            outcomes.append(read(path))
-        except ConfigError as exc:
-            outcomes.append(f"ConfigError: {exc}")
-    assert outcomes[0] == outcomes[1]
-
-
 # --------------------------------------------------------------------------------------
 # Writing TOML
 # --------------------------------------------------------------------------------------
