@@ -19,7 +19,6 @@ import difflib
 import math
 import os
 import re
-import stat
 import sys
 from dataclasses import dataclass, field
 from typing import Any, Mapping
