@@ -317,17 +317,21 @@ def test_back_off_halves_then_cancels_and_ends():
     assert fs.back_off(None, np.zeros(3, dtype=bool)) is None
 
 
-def test_warnings_on_the_command_line_are_one_line(monkeypatch, capsys):
-    import warnings
-
-    from navigation import StallWarning
-
-    def warn(args):
-        warnings.warn("potential_field: robots keep stalling", StallWarning, stacklevel=2)
-        return 0
-
-    monkeypatch.setattr(fs, "_main", warn)
-    with warnings.catch_warnings():
-        warnings.simplefilter("always")
-        assert fs.main(["--no-video"]) == 0
-    assert capsys.readouterr().err == "warning: potential_field: robots keep stalling\n"
+def test_warnings_on_the_command_line_are_one_line(tmp_path):
+    """A warning raised during a run (here by a plugin controller) prints as one
+    ``warning:`` line, with no source path or code line."""
+    plugin = tmp_path / "warns.py"
+    plugin.write_text(
+        "import warnings\n"
+        "from controllers import CONTROLLERS\n"
+        "from navigation import StallWarning\n\n"
+        "@CONTROLLERS.register('warns', help='warns, then stays put')\n"
+        "def warns(sensed, cfg, rng):\n"
+        "    warnings.warn('potential_field: robots keep stalling', StallWarning)\n"
+        "    return 0.0 * sensed.vel\n")
+    proc = subprocess.run([sys.executable, os.path.join(ROOT, "flocking_sim.py"), "--no-video",
+                           "--quiet", "--json", "--plugin", str(plugin), "--controller", "warns",
+                           "--robots", "3", "--max-time", "0.05"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == "warning: potential_field: robots keep stalling\n"
