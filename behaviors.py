@@ -175,7 +175,7 @@ def safe_wandering_velocity(nb: NeighbourhoodProtocol, env: Surroundings, radius
 
     Walls and obstacle boundaries closer than ``avoidance_distance`` (metres, from
     the centre) push the robot away (strength 0 at the avoidance distance, 1 at
-    contact, ``radius`` metres). When a possible collision is detected (a robot,
+    contact, ``radius`` metres from the centre). When a possible collision is detected (a robot,
     wall or obstacle within half of the avoidance margin), the robot also moves in
     a random direction that does not close the gap to that nearest threat: the
     paper's rule. One uniform draw per robot per step from ``rng`` (a Generator,

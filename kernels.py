@@ -57,7 +57,8 @@ def pdist(pos: np.ndarray) -> np.ndarray:
     ends = pos.take(_pair_index(len(pos)), axis=0)        # (2, P, 2): p_i, p_j
     d = np.subtract(ends[0], ends[1])
     d *= d
-    return np.sqrt(d[:, 0] + d[:, 1])
+    squares = d[:, 0] + d[:, 1]
+    return np.sqrt(squares, out=squares)
 
 
 def square_distances(condensed: np.ndarray, n: int) -> np.ndarray:
