@@ -316,15 +316,21 @@ def weight(cfg, name: str, behaviours: Registry = BEHAVIOURS) -> float:
 def flocking(sensed, cfg, rng, behaviours: Registry = BEHAVIOURS) -> np.ndarray:
     """Desired velocity of every robot, (n, 2), m/s, before the safety check.
 
-    ``sensed`` is a controllers.Sensed. The behaviours of ``behaviours`` are
-    weighted (:func:`weight`) and summed in registration order, then limited to unit
+    ``sensed`` is a controllers.Sensed. The behaviours of ``behaviours`` that are
+    built in or come from one of ``cfg.plugins`` (a plugin loaded for another
+    config leaves this one's runs unchanged) are weighted (:func:`weight`) and
+    summed in registration order, then limited to unit
     length and scaled by each robot's speed ``sensed.speeds`` (n,), m/s, so
     ``|velocity[i]| <= speeds[i]``. Near a wall or obstacle the component into it is
     turned along its boundary first (:func:`slide_along_boundary`), so robots slide
     round obstacles instead of stalling against them.
     """
     total = None
+    plugins = getattr(cfg, "plugins", ())
     for entry in behaviours.entries():
+        source = entry.meta.get("plugin")
+        if source is not None and source not in plugins:
+            continue
         term = weight(cfg, entry.name, behaviours) * entry.obj(sensed, cfg, rng)
         if total is None:
             total = term

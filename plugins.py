@@ -27,6 +27,7 @@ import os
 import sys
 import traceback
 
+import registry
 from config import ConfigError
 
 
@@ -61,7 +62,8 @@ def load_plugin(path) -> object:
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     try:
-        spec.loader.exec_module(module)
+        with registry.loading(path):
+            spec.loader.exec_module(module)
     except SyntaxError as exc:
         del sys.modules[name]
         raise PluginError(f"{path}:{exc.lineno}: syntax error: {exc.msg}") from None

@@ -15,6 +15,7 @@ the command line then know them by name without further edits.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -33,6 +34,20 @@ class Entry:
     obj: Any
     help: str
     meta: dict = field(default_factory=dict)
+
+
+_LOADING: list = []     # the plugin files being loaded now, innermost last
+
+
+@contextlib.contextmanager
+def loading(path: str):
+    """Entries registered inside this block come from plugin file ``path``: their
+    metadata records it as ``plugin`` (built-in entries have ``plugin`` None)."""
+    _LOADING.append(path)
+    try:
+        yield
+    finally:
+        _LOADING.pop()
 
 
 class Registry:
@@ -54,7 +69,8 @@ class Registry:
             raise RegistryError(f"{self.kind} name {name!r}: must be a lower-case identifier")
         if name in self._entries and self._entries[name].obj is not obj:
             raise RegistryError(f"{self.kind} {name!r} is registered already")
-        self._entries[name] = Entry(name, obj, " ".join(str(help).split()), dict(meta))
+        meta = {"plugin": _LOADING[-1] if _LOADING else None, **meta}
+        self._entries[name] = Entry(name, obj, " ".join(str(help).split()), meta)
 
     def entry(self, name: str) -> Entry:
         try:

@@ -66,6 +66,19 @@ def test_a_sixth_behaviour_adds_to_the_weighted_sum_with_its_own_weight():
     assert np.allclose(kept[-1], kept[0], atol=0.05)        # only the initial velocity decays
 
 
+def test_a_plugin_behaviour_leaves_runs_of_configs_without_it_unchanged():
+    """In one process, a config that does not name the plugin runs as if it were never
+    loaded (a sweep's worker may hold plugins of other configs)."""
+    plain = config.load_config(overrides={"robots": 5, "max_time": 2.0})
+    before = fs.run(plain, seed=3).trajectory["positions"]
+    with_it = config.load_config(overrides={"robots": 5, "max_time": 2.0,
+                                            "weight_centring": 1.0}, plugins=[CENTRING])
+    pulled = fs.run(with_it, seed=3).trajectory["positions"]
+    after = fs.run(plain, seed=3).trajectory["positions"]
+    assert np.array_equal(before, after)
+    assert not np.array_equal(before, pulled)
+
+
 def test_a_plugin_behaviour_weight_is_a_parameter_with_checks():
     with pytest.raises(config.ConfigError, match="weight_centring: must be >= 0"):
         config.load_config(overrides={"weight_centring": -1}, plugins=[CENTRING])
