@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from behaviors import Surroundings, flocking_velocity, norms
+from behaviors import Surroundings, flocking, norms
 from registry import Registry
 
 CONTROLLERS = Registry("controller")
@@ -66,9 +66,8 @@ class Sensed:
                       help="the paper's flocking: five weighted basic behaviours (safe "
                            "wandering, following, aggregation, dispersion, homing)")
 def paper(sensed: Sensed, cfg, rng) -> np.ndarray:
-    """The weighted sum of the registered behaviours (:func:`behaviors.flocking_velocity`)."""
-    return flocking_velocity(sensed.vel, sensed.attractor, sensed.speeds, sensed.nb,
-                             sensed.env, cfg, rng)
+    """The weighted sum of the registered behaviours (:func:`behaviors.flocking`)."""
+    return flocking(sensed, cfg, rng)
 
 
 def desired_velocity(controller, sensed: Sensed, cfg, rng) -> np.ndarray:

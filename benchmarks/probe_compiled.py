@@ -166,7 +166,7 @@ def pairwise_numpy(pos, cfg, bufs):
     squares, nearest, ndist = batch._squares_and_nearest(pos, squares, neighbours)
     np.less_equal(squares, bh.square_threshold(cfg.sensing_range), out=neighbours)
     np.less_equal(squares, bh.square_threshold(cfg.avoidance_distance, True), out=close)
-    return neighbours, bh._count(neighbours), nearest, ndist, np.flatnonzero(close)
+    return neighbours, bh.row_counts(neighbours), nearest, ndist, np.flatnonzero(close)
 
 
 def pairwise_compiled(kernel, pos, cfg, bufs):

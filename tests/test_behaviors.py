@@ -354,10 +354,11 @@ def _scene(n=30, seed=3):
 
 
 def test_the_five_behaviours_are_registered_in_the_order_of_summation_with_their_weights():
-    assert b.BEHAVIOURS.names() == ("homing", "aggregation", "dispersion", "following",
-                                    "safe_wandering")
+    built_in = [e for e in b.BEHAVIOURS.entries() if e.meta["plugin"] is None]  # not plugins'
+    assert tuple(e.name for e in built_in) == ("homing", "aggregation", "dispersion",
+                                               "following", "safe_wandering")
     cfg = config.default_config()
-    for entry in b.BEHAVIOURS.entries():
+    for entry in built_in:
         assert entry.meta["weight"] == getattr(config, f"WEIGHT_{entry.name.upper()}")
         assert b.weight(cfg, entry.name) == getattr(cfg, f"weight_{entry.name}")
         assert entry.help and callable(entry.obj)
