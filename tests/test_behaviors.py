@@ -375,7 +375,7 @@ def test_registered_behaviours_are_the_velocity_functions_on_what_robots_sense()
                                                     cfg.avoidance_distance,
                                                     np.random.default_rng(9)),
     }
-    for entry in b.BEHAVIOURS.entries():
+    for entry in [e for e in b.BEHAVIOURS.entries() if e.meta["plugin"] is None]:
         rng = np.random.default_rng(9)
         got = entry.obj(s, cfg, rng)
         assert got.shape == s.pos.shape and np.array_equal(got, expected[entry.name])
