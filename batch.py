@@ -25,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 
 from behaviors import DenseBuffers, Surroundings, nearest_by_squares, neighbourhood, pair_squares
-from config import Config, ConfigError
+from parameters import Config, ConfigError
 from layouts import DenseLayout, uses_sparse
 from navigation import STRATEGIES
 

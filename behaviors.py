@@ -35,6 +35,7 @@ from typing import Protocol
 import numpy as np
 from scipy.spatial import cKDTree
 
+import config
 from kernels import (  # noqa: F401  (re-exported: layouts, batch, benchmarks import them here)
     WALL_NORMALS, DenseBuffers, clip_norm, entries_at, flat_rows, mean_of,
     nearest_by_squares, norms, pair_distances, pair_squares, pdist, row_counts, rows_at,
@@ -259,15 +260,16 @@ def _escape(angle: np.ndarray, away: np.ndarray) -> np.ndarray:
 
 # The registered behaviours: fn(sensed, cfg, rng) -> (n, 2), dimensionless, with sensed
 # a controllers.Sensed (pos, vel, speeds, attractor, nb, env). Registration order is the
-# order of summation.
-@BEHAVIOURS.register("homing", weight=1.0,
+# order of summation. The five built-in weights default to config.py's WEIGHT_<NAME>
+# (the user's control panel); a plugin's behaviour gives its default here.
+@BEHAVIOURS.register("homing", weight=config.WEIGHT_HOMING,
                      help="towards the attractor the navigation strategy gives (none: 0)")
 def homing(sensed, cfg, rng) -> np.ndarray:
     """:func:`homing_velocity` of what the robots sense: (n, 2), dimensionless."""
     return homing_velocity(sensed.pos, sensed.attractor)
 
 
-@BEHAVIOURS.register("aggregation", weight=0.5,
+@BEHAVIOURS.register("aggregation", weight=config.WEIGHT_AGGREGATION,
                      help="towards the neighbours' centroid, fading to 0 inside the "
                           "avoidance distance")
 def aggregation(sensed, cfg, rng) -> np.ndarray:
@@ -275,7 +277,7 @@ def aggregation(sensed, cfg, rng) -> np.ndarray:
     return aggregation_velocity(sensed.nb, cfg.avoidance_distance)
 
 
-@BEHAVIOURS.register("dispersion", weight=3.0,
+@BEHAVIOURS.register("dispersion", weight=config.WEIGHT_DISPERSION,
                      help="away from every robot closer than the avoidance distance, "
                           "strength 0 there and 1 at contact")
 def dispersion(sensed, cfg, rng) -> np.ndarray:
@@ -283,14 +285,14 @@ def dispersion(sensed, cfg, rng) -> np.ndarray:
     return dispersion_velocity(sensed.nb, cfg.radius, cfg.avoidance_distance)
 
 
-@BEHAVIOURS.register("following", weight=0.5,
+@BEHAVIOURS.register("following", weight=config.WEIGHT_FOLLOWING,
                      help="the mean velocity of the neighbours in sensing range")
 def following(sensed, cfg, rng) -> np.ndarray:
     """:func:`following_velocity` of what the robots sense: (n, 2), dimensionless."""
     return following_velocity(sensed.nb, sensed.vel, cfg.max_speed)
 
 
-@BEHAVIOURS.register("safe_wandering", weight=3.0,
+@BEHAVIOURS.register("safe_wandering", weight=config.WEIGHT_SAFE_WANDERING,
                      help="pushed off walls and obstacles closer than the avoidance "
                           "distance; on a possible collision a random direction that "
                           "does not close the gap")

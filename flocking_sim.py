@@ -31,13 +31,16 @@ from typing import NamedTuple
 
 import numpy as np
 
+import cli
 import config as config_module
 import plugins
 import resources
 from behaviors import Surroundings, norms, surroundings
 from controllers import CONTROLLERS, Sensed, desired_velocity
 from layouts import DenseLayout, SparseLayout, SparsePairs, single_layout, uses_sparse
-from config import Config, ConfigError, atomic_write, check_writable, sigterm_as_interrupt
+from cli import sigterm_as_interrupt
+from outputs import atomic_write, check_writable
+from parameters import Config, ConfigError
 from navigation import make_strategy, print_strategy_help, strategy_names
 from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clearance
 
@@ -986,7 +989,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line's options; defaults in the help are config.py's."""
     c = config_module
     strategies = ", ".join(strategy_names())
-    p = config_module.ArgumentParser(
+    p = cli.ArgumentParser(
         prog="flocking-sim", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Simulate a flocking swarm of TurtleBot3 robots and film it.\n"
                     "config.py holds the scenario; the options override it.",
@@ -1311,7 +1314,7 @@ def main(argv=None) -> int:
             return 0
         resources.tune_allocator_if_asked()
         with sigterm_as_interrupt(), warnings.catch_warnings():
-            warnings.showwarning = config_module.show_warning
+            warnings.showwarning = cli.show_warning
             return _main(args)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse import csr_matrix
 
-from config import atomic_write
+from outputs import atomic_write
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial.distance import pdist
 

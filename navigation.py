@@ -53,7 +53,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from config import ConfigError, naming_sources, suggest
+from parameters import ConfigError, naming_sources, suggest
 from registry import Registry
 from obstacles import ObstacleSet, point_segment_distance, wall_clearance
 

@@ -14,8 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+import outputs
 import scenario_io
-from config import ConfigError
+from parameters import ConfigError
 
 
 class ObstacleError(ConfigError):
@@ -778,7 +779,7 @@ def draw_main(path: str, snap: float = 0.01) -> int:
         note = f"{path} does not exist yet: 'w' creates it"
     if not isinstance(raw_obstacles, list):
         raise ObstacleError(f"{path}: obstacles: expected a list, got {raw_obstacles!r}")
-    config.check_writable(path, "scenario file", ObstacleError)
+    outputs.check_writable(path, "scenario file", ObstacleError)
     plt = pyplot()
     backend = plt.get_backend()
     if not _interactive_backend(backend):
@@ -807,7 +808,7 @@ def draw_main(path: str, snap: float = 0.01) -> int:
 def _main(argv=None) -> int:
     import sys
 
-    from config import ArgumentParser
+    from cli import ArgumentParser
 
     parser = ArgumentParser(prog="obstacles.py",
                                      description="Obstacle geometry; --draw edits a scenario "

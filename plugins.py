@@ -28,7 +28,7 @@ import sys
 import traceback
 
 import registry
-from config import ConfigError
+from parameters import ConfigError
 
 
 class PluginError(ConfigError):

@@ -19,7 +19,7 @@ import contextlib
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from config import ConfigError, suggest
+from parameters import ConfigError, suggest
 
 
 class RegistryError(ConfigError):

@@ -71,7 +71,8 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Circle, Patch, Rectangle  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-from config import ConfigError, atomic_write, check_writable  # noqa: E402
+from outputs import atomic_write, check_writable  # noqa: E402
+from parameters import ConfigError  # noqa: E402
 from obstacles import counted, make_patches, split_vertices  # noqa: E402
 
 VIDEO_FORMATS = (".mp4", ".gif")

@@ -21,7 +21,7 @@ from __future__ import annotations
 import os
 import sys
 
-from config import Config, ConfigError
+from parameters import Config, ConfigError
 
 DENSE_DOUBLES_PER_PAIR = 6          # (n, n) float64 arrays alive at once in a dense step
 SPARSE_BYTES_PER_ROBOT = 4096       # k-d tree pairs, offsets and masks per robot

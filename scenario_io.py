@@ -17,7 +17,10 @@ import stat
 
 import numpy as np
 
-from config import MAX_SCENARIO_BYTES, ConfigError, _shown, atomic_write, tomllib
+from outputs import atomic_write
+from parameters import ConfigError, _shown, tomllib
+
+MAX_SCENARIO_BYTES = 16 * 2 ** 20    # a scenario is a short text file; anything bigger is not one
 
 SCENARIO_TABLE = "scenario"
 

@@ -29,7 +29,7 @@ if str(ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 
 import config as config_module  # noqa: E402
-from config import ConfigError  # noqa: E402
+from parameters import ConfigError  # noqa: E402
 from experiments import population_sweep, sweep_lib  # noqa: E402
 
 QUICK_SETS = ["target=[4.4, 8.0]", "route=[]"]

@@ -35,10 +35,11 @@ import render  # noqa: E402  (first: it imports matplotlib whatever MPLBACKEND s
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+import cli  # noqa: E402
 import config as config_module  # noqa: E402
 import flocking_sim as fs  # noqa: E402
 import resources  # noqa: E402
-from config import ConfigError  # noqa: E402
+from parameters import ConfigError  # noqa: E402
 from experiments import sweep_lib  # noqa: E402
 
 POPULATIONS = (20, 30, 40, 50)   # the paper's four panels
@@ -50,7 +51,7 @@ DOCS_SCENARIO_OUT = ROOT / "docs" / "images" / "default_scenario.png"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = config_module.ArgumentParser(
+    p = cli.ArgumentParser(
         prog="figure5.py", description="The paper's Fig. 5: four populations performing "
                                        "the same task, each shown mid-route, as one PNG.")
     p.add_argument("--out", metavar="PATH.png",
@@ -157,7 +158,7 @@ def preflight(base, populations, seed: int) -> None:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        with config_module.sigterm_as_interrupt():
+        with cli.sigterm_as_interrupt():
             return _main(args)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -20,7 +20,9 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from config import ArgumentParser, ConfigError, atomic_write, check_png  # noqa: E402
+from cli import ArgumentParser  # noqa: E402
+from outputs import atomic_write, check_png  # noqa: E402
+from parameters import ConfigError  # noqa: E402
 
 # The columns the panels draw; centroid_to_target_m is drawn when present.
 REQUIRED = ("t_s", "order", "cohesion_radius_m", "fragments", "min_separation_m",

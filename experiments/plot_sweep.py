@@ -16,7 +16,8 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from config import ArgumentParser, ConfigError  # noqa: E402
+from cli import ArgumentParser  # noqa: E402
+from parameters import ConfigError  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -48,8 +48,9 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+import cli  # noqa: E402
 import config as config_module  # noqa: E402
-from config import ConfigError  # noqa: E402
+from parameters import ConfigError  # noqa: E402
 from experiments import sweep_lib  # noqa: E402
 
 
@@ -69,7 +70,7 @@ def default_workers() -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = config_module.ArgumentParser(prog="population_sweep.py",
+    p = cli.ArgumentParser(prog="population_sweep.py",
                 description="Sweep the population size (and optionally other config "
                             "constants), many seeded runs each; write results.csv, "
                             "summary.csv, boxplot.png, fit.json and meta.json.")
@@ -165,8 +166,8 @@ def main(argv=None) -> int:
         return 0
     workers = default_workers() if args.workers is None else args.workers
     try:
-        with config_module.sigterm_as_interrupt(), warnings.catch_warnings():
-            warnings.showwarning = config_module.show_warning
+        with cli.sigterm_as_interrupt(), warnings.catch_warnings():
+            warnings.showwarning = cli.show_warning
             plan = plan_from_args(args)
             if not args.no_plots:       # a bad MPLBACKEND is refused now, not after the sweep
                 import render

@@ -31,8 +31,10 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+import cli  # noqa: E402
 import config as config_module  # noqa: E402
-from config import ConfigError  # noqa: E402
+import outputs  # noqa: E402
+from parameters import ConfigError  # noqa: E402
 from experiments import sweep_analysis, sweep_lib  # noqa: E402
 from experiments.sweep_lib import SweepError  # noqa: E402
 
@@ -141,7 +143,7 @@ def strategy_rows(folders) -> tuple[list[int], dict]:
 
 
 def build_parser():
-    p = config_module.ArgumentParser(prog="reproduction_report.py",
+    p = cli.ArgumentParser(prog="reproduction_report.py",
                                      description=__doc__.splitlines()[0])
     p.add_argument("sweep", metavar="DIR", help="folder of the paper's full sweep")
     p.add_argument("--strategies", nargs="*", default=[], metavar="DIR",
@@ -188,10 +190,10 @@ def write(sweep: Path, out: Path, text: str) -> None:
         raise ConfigError(f"--out {out}: cannot create folder: {exc.strerror or exc}") \
             from None
     for name in COPIED:
-        config_module.atomic_write(out / name,
+        outputs.atomic_write(out / name,
                                    lambda tmp, src=sweep / name: shutil.copyfile(src, tmp),
                                    "copy", SweepError)
-    config_module.atomic_write(out / "REPORT.md",
+    outputs.atomic_write(out / "REPORT.md",
                                lambda tmp: Path(tmp).write_text(text, encoding="utf-8"),
                                "report", SweepError)
 

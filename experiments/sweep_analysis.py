@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from config import atomic_write, check_png  # noqa: E402
+from outputs import atomic_write, check_png  # noqa: E402
 from experiments.sweep_lib import (  # noqa: E402
     ResultsFolder, SweepError, _atomic_write_text, _sort_key, check_path_options, read_results,
 )

@@ -66,11 +66,12 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:  # the simulator's modules live at the repository root
     sys.path.insert(0, str(ROOT))
 
+import cli  # noqa: E402
 import config as config_module  # noqa: E402
 import flocking_sim  # noqa: E402
 import metrics  # noqa: E402
 import resources  # noqa: E402
-from config import Config, ConfigError  # noqa: E402
+from parameters import Config, ConfigError  # noqa: E402
 
 FORMAT = "flocking-sweep-1"
 PAPER_POPULATIONS = (5, 10, 20, 30, 40, 50, 60, 70, 80, 90, 100)
@@ -1052,7 +1053,7 @@ def _init_pool_worker(parent_pid: int | None = None) -> None:
     # Ctrl-C reaches the whole process group; only the parent handles it.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _limit_blas_threads()
-    warnings.showwarning = config_module.show_warning    # one line, as on the command line
+    warnings.showwarning = cli.show_warning    # one line, as on the command line
 
 
 def _stop_pool(executor, kill: bool) -> None:

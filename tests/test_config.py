@@ -118,7 +118,7 @@ def test_one_constant_named_twice_in_different_case_is_refused(tmp_path):
     ({"arena": [0, 10, 10, 0]}, "arena: need xmin < xmax"),
     ({"dt": 0.4}, "dt: a step at max speed moves"),
     ({"dt": 1.0}, "dt: .* not less than the robot radius"),
-    ({"completion": "most"}, "completion: unknown rule 'most'"),
+    ({"completion": "most"}, "completion: unknown completion 'most'"),
     ({"obstacles": [[1, 1, -1, 1]]}, r"obstacles\[0\]: rectangle width and height must be > 0"),
     ({"obstacles": [{"circle": [1, 1]}]}, r"obstacles\[0\]: an obstacle table needs"),
 ])

@@ -201,7 +201,7 @@ def test_a_folder_is_refused(tmp_path):
 def test_a_scenario_larger_than_the_cap_is_refused(tmp_path):
     path = tmp_path / "big.toml"
     with open(path, "wb") as fh:                       # sparse: costs no disk
-        fh.truncate(config.MAX_SCENARIO_BYTES + 1)
+        fh.truncate(scenario_io.MAX_SCENARIO_BYTES + 1)
     assert stat.S_ISREG(os.stat(path).st_mode)
     with pytest.raises(ConfigError, match=r"big.toml: scenario file is 16777217 bytes, more "
                                           r"than the 16777216"):
@@ -332,10 +332,10 @@ def test_suggest(value, choices, hint):
     (["robot=3"], r"--set robot: unknown config name 'robot' \(did you mean 'robots'\?\)"),
     (["weight-homeing=2"], r"unknown config name 'weight-homeing' \(did you mean "
                            r"'weight_homing'\?\)"),
-    (["completion=centroids"], r"completion: unknown rule 'centroids' \(did you mean "
+    (["completion=centroids"], r"completion: unknown completion 'centroids' \(did you mean "
                                r"'centroid'\?\); choose one of centroid, first"),
-    (["speed_mode=randon"], r"speed_mode: unknown mode 'randon' \(did you mean 'random'\?\)"),
-    (["neighbourhood=spars"], r"neighbourhood: unknown kind 'spars' \(did you mean 'sparse'\?\)"),
+    (["speed_mode=randon"], r"speed_mode: unknown speed mode 'randon' \(did you mean 'random'\?\)"),
+    (["neighbourhood=spars"], r"neighbourhood: unknown neighbourhood 'spars' \(did you mean 'sparse'\?\)"),
     (["robot_profile=waffle"], r"robot_profile: unknown profile 'waffle' \(did you mean "
                                r"'waffle_pi'\?\)"),
     (['moving_obstacles=[{index = 0, rule = "bounc", velocity = [1, 0]}]'],

@@ -14,7 +14,7 @@ from matplotlib.backend_bases import KeyEvent, MouseButton, MouseEvent  # noqa: 
 import config  # noqa: E402
 import obstacles as ob  # noqa: E402
 import scenario_io  # noqa: E402
-from config import tomllib  # noqa: E402
+from parameters import tomllib  # noqa: E402
 from obstacles import ObstacleEditor, ObstacleError  # noqa: E402
 
 ARENA = (0.0, 10.0, 0.0, 10.0)

@@ -233,37 +233,26 @@ def scenario(content: str) -> dict:
     return {"s.toml": text(content)}
 
 
-# Numeric constants that may legitimately be zero; every other numeric constant
-# must be > 0. (Stated here, not read from config.py, so the test checks config.py.)
-ZERO_ALLOWED = {"seed", "speed_multiplier_min", "weight_safe_wandering", "weight_following",
-                "weight_aggregation", "weight_dispersion", "weight_homing",
-                "planner_margin", "pf_repulsion_gain",
-                "sparse_above"}  # 0: always use the sparse neighbour search
-
-
-def numeric_constants() -> list:
-    """Names of the config fields whose default value is a number (int or float)."""
-    import config
-
-    cfg = config.default_config()
-    names = []
-    for f in dataclasses.fields(cfg):
-        value = getattr(cfg, f.name)
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            names.append(f.name)
-    return names
-
-
 def numeric_cases() -> list:
-    """Each numeric constant set to a non-number, NaN, +inf, -1 and (if not allowed) 0."""
+    """Each numeric constant of config.py's schema set to a non-number, NaN, +inf, a
+    value below its range and, where its range excludes it, 0; one more case for a
+    value above the range's top."""
+    from parameters import NUMBER_KINDS, SCHEMA
+
     cases = []
-    for name in numeric_constants():
+    for name, p in SCHEMA.items():
+        if p.kind not in NUMBER_KINDS:
+            continue
         guard = [] if name == "max_time" else ["--max-time", "0.05"]
         bad = [("abc", "'abc'"), ("nan", "nan"), ("inf", "inf"), ("-1", "-1")]
-        if name not in ZERO_ALLOWED:
-            bad.append(("0", "> 0"))
+        if p.low == 0 and p.low_open:
+            bad.append(("0", p.range_text))
+        if p.high is not None:
+            bad.append((f"{p.high + 1:g}", p.range_text))
         for value, shown in bad:
             label = {"abc": "text", "-1": "negative", "0": "zero"}.get(value, value)
+            if p.high is not None and value == f"{p.high + 1:g}":
+                label = "above"
             cases.append(Case(f"{name}-{label}",
                               sim("--no-video", *guard, "--set", f"{name}={value}"),
                               expect=(f"--set {name}", shown)))
@@ -985,7 +974,11 @@ def test_bad_input_gives_one_clear_error_line(case, tmp_path):
 
 
 def test_table_covers_every_numeric_constant_and_the_issue_list():
-    names = numeric_constants()
+    import config
+
+    cfg = config.default_config()
+    names = [f.name for f in dataclasses.fields(cfg)
+             if isinstance(getattr(cfg, f.name), (int, float))]
     # The constants the issue names must all be found as numeric (a config refactor
     # that hid them would silently shrink the table).
     for name in ("robots", "radius", "max_speed", "sensing_range", "avoidance_distance",

@@ -8,7 +8,7 @@ import pytest
 
 import config
 import scenario_io
-from config import ConfigError, tomllib
+from parameters import ConfigError, tomllib
 
 
 def one_line(exc) -> str:
@@ -77,9 +77,9 @@ def test_a_fifo_is_refused_without_opening_it(tmp_path):
 def test_a_file_over_the_cap_is_refused_unread(tmp_path):
     path = tmp_path / "big.toml"
     with open(path, "wb") as fh:                       # sparse: costs no disk
-        fh.truncate(config.MAX_SCENARIO_BYTES + 1)
-    with pytest.raises(ConfigError, match=rf"is {config.MAX_SCENARIO_BYTES + 1} bytes, more "
-                                          rf"than the {config.MAX_SCENARIO_BYTES}"):
+        fh.truncate(scenario_io.MAX_SCENARIO_BYTES + 1)
+    with pytest.raises(ConfigError, match=rf"is {scenario_io.MAX_SCENARIO_BYTES + 1} bytes, more "
+                                          rf"than the {scenario_io.MAX_SCENARIO_BYTES}"):
         scenario_io.read_scenario(path)
 
 
