@@ -1121,18 +1121,9 @@ def config_from_args(args) -> Config:
         _check_run_fits(small.replace(robots=robots), record=False,
                         metrics=bool(args.save_metrics))
         overrides.update(config_module.scaled_overrides(robots))
-    if args.robots is not None:
-        overrides["robots"] = args.robots
-    if args.seed is not None:
-        overrides["seed"] = args.seed
-    if args.strategy is not None:
-        overrides["strategy"] = args.strategy
-    if args.max_time is not None:
-        overrides["max_time"] = args.max_time
-    if args.record_every is not None:
-        overrides["record_every"] = args.record_every
-    if args.controller is not None:
-        overrides["controller"] = args.controller
+    for name in ("robots", "seed", "strategy", "max_time", "record_every", "controller"):
+        if getattr(args, name) is not None:                 # options named as constants
+            overrides[name] = getattr(args, name)
     return config_module.load_config(args.scenario, args.sets, overrides, plugins=args.plugins)
 
 
