@@ -8,7 +8,7 @@ import contextlib
 import signal
 import sys
 
-from parameters import _shown
+from parameters import ConfigError, _shown
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -37,3 +37,24 @@ def sigterm_as_interrupt():
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def options_given(args, *names) -> dict:
+    """``{name: args.<name>}`` for those of the options ``names`` that were given (not
+    None), in that order: the config overrides a command line's options make."""
+    return {name: getattr(args, name) for name in names if getattr(args, name) is not None}
+
+
+def run_main(body, *args, sigterm: bool = False) -> int:
+    """``body(*args)``'s exit code, with the command lines' errors turned into one
+    ``error:`` line on stderr: a ConfigError (a SweepError too) exits 2, Ctrl-C 130
+    (and SIGTERM, if ``sigterm``: see :func:`sigterm_as_interrupt`)."""
+    try:
+        with sigterm_as_interrupt() if sigterm else contextlib.nullcontext():
+            return body(*args)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130

@@ -156,16 +156,7 @@ def preflight(base, populations, seed: int) -> None:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        with cli.sigterm_as_interrupt():
-            return _main(args)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+    return cli.run_main(_main, build_parser().parse_args(argv), sigterm=True)
 
 
 def _main(args) -> int:

@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from cli import ArgumentParser  # noqa: E402
+from cli import ArgumentParser, run_main  # noqa: E402
 from outputs import atomic_write, check_png  # noqa: E402
 from parameters import ConfigError  # noqa: E402
 
@@ -104,7 +104,10 @@ def read_series(path) -> dict:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    return run_main(_main, build_parser().parse_args(argv))
+
+
+def _main(args) -> int:
     from experiments import sweep_lib
 
     try:
@@ -112,43 +115,26 @@ def main(argv=None) -> int:
         out = args.out or str(Path(args.csv).with_suffix(".png"))
         check_png(out, "plot")
         series = read_series(args.csv)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except ConfigError:
+        raise
     except FileNotFoundError:
-        print(f"error: {args.csv}: no such file", file=sys.stderr)
-        return 2
+        raise ConfigError(f"{args.csv}: no such file") from None
     except UnicodeDecodeError:
-        print(f"error: {args.csv}: not a text file", file=sys.stderr)
-        return 2
+        raise ConfigError(f"{args.csv}: not a text file") from None
     except ValueError as exc:   # read_csv's messages name the file
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        raise ConfigError(str(exc)) from None
     except OSError as exc:
-        print(f"error: {args.csv}: cannot read: {exc.strerror or exc}", file=sys.stderr)
-        return 2
+        raise ConfigError(f"{args.csv}: cannot read: {exc.strerror or exc}") from None
     except csv.Error as exc:
-        print(f"error: {args.csv}: not a CSV file ({exc})", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+        raise ConfigError(f"{args.csv}: not a CSV file ({exc})") from None
     radius = args.radius
     if radius is None:
         import config
 
         radius = config.RADIUS
     if not (radius > 0 and math.isfinite(radius)):
-        print(f"error: --radius: must be > 0, got {radius}", file=sys.stderr)
-        return 2
-    try:
-        plot_metrics(series, out, radius, args.title)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+        raise ConfigError(f"--radius: must be > 0, got {radius}")
+    plot_metrics(series, out, radius, args.title)
     print(f"wrote {out}", file=sys.stderr)
     return 0
 

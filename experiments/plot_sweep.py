@@ -16,8 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from cli import ArgumentParser  # noqa: E402
-from parameters import ConfigError  # noqa: E402
+from cli import ArgumentParser, run_main  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,20 +31,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    return run_main(_main, build_parser().parse_args(argv))
+
+
+def _main(args) -> int:
     import render
     from experiments import sweep_analysis, sweep_lib
 
-    try:
-        render.pyplot("Agg")
-        sweep_lib.check_path_options([("DIR", args.folder), ("--out", args.out)])
-        report = sweep_analysis.analyse(args.folder, png=args.out, title=args.title)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+    render.pyplot("Agg")
+    sweep_lib.check_path_options([("DIR", args.folder), ("--out", args.out)])
+    report = sweep_analysis.analyse(args.folder, png=args.out, title=args.title)
     if not args.quiet:
         print(f"{args.folder}: {report['successes']} of {report['runs']} runs reached the "
               f"target")

@@ -118,15 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def plan_from_args(args) -> sweep_lib.Plan:
     sweep_lib.check_path_options([("--out", args.out), ("--scenario", args.scenario)])
-    overrides = {}
-    if args.strategy is not None:
-        overrides["strategy"] = args.strategy
-    if args.controller is not None:
-        overrides["controller"] = args.controller
-    if args.max_time is not None:
-        overrides["max_time"] = args.max_time
-    if args.seed is not None:
-        overrides["seed"] = args.seed
+    overrides = cli.options_given(args, "strategy", "controller", "max_time", "seed")
     for assignment in args.sets:
         if config_module.set_name(assignment) in ("robots", "population"):
             raise sweep_lib.SweepError(f"--set {assignment}: the population is swept by "
@@ -164,9 +156,13 @@ def main(argv=None) -> int:
 
         print_strategy_help()
         return 0
+    return cli.run_main(_main, args, argv, sigterm=True)
+
+
+def _main(args, argv) -> int:
     workers = default_workers() if args.workers is None else args.workers
     try:
-        with cli.sigterm_as_interrupt(), warnings.catch_warnings():
+        with warnings.catch_warnings():
             warnings.showwarning = cli.show_warning
             plan = plan_from_args(args)
             if not args.no_plots:       # a bad MPLBACKEND is refused now, not after the sweep
@@ -196,12 +192,8 @@ def main(argv=None) -> int:
             if not args.quiet:
                 _report(outcome, analysis, args.out)
             return 0
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+    except ConfigError:
+        raise
     except sweep_lib.TaskFailed as exc:  # a run crashed: a bug, not bad input
         print(f"error: a sweep task failed ({exc}); the finished runs are kept in "
               f"{args.out}/results.csv; rerun the same command to resume", file=sys.stderr)

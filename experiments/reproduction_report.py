@@ -143,8 +143,7 @@ def strategy_rows(folders) -> tuple[list[int], dict]:
 
 
 def build_parser():
-    p = cli.ArgumentParser(prog="reproduction_report.py",
-                                     description=__doc__.splitlines()[0])
+    p = cli.ArgumentParser(prog="reproduction_report.py", description=__doc__.splitlines()[0])
     p.add_argument("sweep", metavar="DIR", help="folder of the paper's full sweep")
     p.add_argument("--strategies", nargs="*", default=[], metavar="DIR",
                    help="folders of sweeps with the other strategies")
@@ -158,25 +157,21 @@ def build_parser():
 
 def main(argv=None) -> int:
     """The command line; returns the exit code (2 with one ``error:`` line on bad input)."""
-    args = build_parser().parse_args(argv)
-    try:
-        sweep_lib.check_path_options([("DIR", args.sweep), ("--out", args.out),
-                                      ("--notes", args.notes)]
-                                     + [("--strategies", d) for d in args.strategies])
-        if args.docs and args.out:
-            raise ConfigError(f"--docs: writes {DOCS_OUT.relative_to(ROOT)}/; give --out "
-                              f"without it")
-        out = DOCS_OUT if args.docs else Path(args.out or DEFAULT_OUT)
-        if out.exists() and not out.is_dir():
-            raise ConfigError(f"--out {out}: exists and is not a folder")
-        text = report(Path(args.sweep), args.strategies, args.notes)
-        write(Path(args.sweep), out, text)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+    return cli.run_main(_main, build_parser().parse_args(argv))
+
+
+def _main(args) -> int:
+    sweep_lib.check_path_options([("DIR", args.sweep), ("--out", args.out),
+                                  ("--notes", args.notes)]
+                                 + [("--strategies", d) for d in args.strategies])
+    if args.docs and args.out:
+        raise ConfigError(f"--docs: writes {DOCS_OUT.relative_to(ROOT)}/; give --out "
+                          f"without it")
+    out = DOCS_OUT if args.docs else Path(args.out or DEFAULT_OUT)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a folder")
+    text = report(Path(args.sweep), args.strategies, args.notes)
+    write(Path(args.sweep), out, text)
     print(f"wrote {out / 'REPORT.md'}")
     return 0
 
@@ -191,11 +186,11 @@ def write(sweep: Path, out: Path, text: str) -> None:
             from None
     for name in COPIED:
         outputs.atomic_write(out / name,
-                                   lambda tmp, src=sweep / name: shutil.copyfile(src, tmp),
-                                   "copy", SweepError)
+                             lambda tmp, src=sweep / name: shutil.copyfile(src, tmp),
+                             "copy", SweepError)
     outputs.atomic_write(out / "REPORT.md",
-                               lambda tmp: Path(tmp).write_text(text, encoding="utf-8"),
-                               "report", SweepError)
+                         lambda tmp: Path(tmp).write_text(text, encoding="utf-8"),
+                         "report", SweepError)
 
 
 def report(sweep: Path, strategies, notes) -> str:
