@@ -165,8 +165,16 @@ def pyplot(backend: str | None = None):
 # --------------------------------------------------------------------------------------
 # Output checks and ffmpeg
 # --------------------------------------------------------------------------------------
-def _check_directory(path: str, what: str) -> None:
-    check_writable(path, what, VideoError)
+def _check_file(path: str, what: str, formats: tuple) -> str:
+    """Check ``MPLBACKEND``, the extension of ``path`` and its directory; the extension."""
+    check_backend()
+    ext = os.path.splitext(str(path))[1].lower()
+    if ext not in formats:
+        shown = f"'{ext}'" if ext else "(no extension)"
+        raise VideoError(f"{path}: unsupported {what} format {shown}; supported: "
+                         f"{', '.join(formats)}")
+    check_writable(str(path), what, VideoError)
+    return ext
 
 
 def check_output(path: str, ffmpeg: str | None = None) -> None:
@@ -178,27 +186,14 @@ def check_output(path: str, ffmpeg: str | None = None) -> None:
     (:func:`find_ffmpeg`), and that ``MPLBACKEND`` is valid (:func:`check_backend`).
     Cheap; call it before simulating.
     """
-    check_backend()
-    ext = os.path.splitext(str(path))[1].lower()
-    if ext not in VIDEO_FORMATS:
-        shown = f"'{ext}'" if ext else "(no extension)"
-        raise VideoError(f"{path}: unsupported video format {shown}; supported: "
-                         f"{', '.join(VIDEO_FORMATS)}")
-    _check_directory(str(path), "video")
-    if ext == ".mp4" and ffmpeg is None:
+    if _check_file(path, "video", VIDEO_FORMATS) == ".mp4" and ffmpeg is None:
         find_ffmpeg()
 
 
 def check_snapshot(path: str) -> None:
     """Raise :class:`VideoError` unless a snapshot image can be written to ``path``
     (and ``MPLBACKEND`` is valid)."""
-    check_backend()
-    ext = os.path.splitext(str(path))[1].lower()
-    if ext not in SNAPSHOT_FORMATS:
-        shown = f"'{ext}'" if ext else "(no extension)"
-        raise VideoError(f"{path}: unsupported snapshot format {shown}; supported: "
-                         f"{', '.join(SNAPSHOT_FORMATS)}")
-    _check_directory(str(path), "snapshot")
+    _check_file(path, "snapshot", SNAPSHOT_FORMATS)
 
 
 def _has_h264_encoder(exe: str) -> bool:
@@ -720,15 +715,38 @@ class _Progress:
 
 
 class _Frames:
-    """What both kinds of video share: ``init()`` draws the background once."""
+    """What both kinds of video share: a figure of ``size`` px showing ``background``,
+    whose ``init()`` draws the background once; each frame shown is offered to the
+    snapshot (of ``snapshot_path`` at ``snapshot_at``) and counted by ``progress``."""
 
-    scene: Scene
-    renderer: FrameRenderer
+    def __init__(self, background: Background, size, moving_obstacles: bool, snapshot_path,
+                 snapshot_at, frame_dt: float, progress: _Progress):
+        self.fig = make_figure(size)
+        self.scene = Scene(self.fig.axes[0], background, moving_obstacles=moving_obstacles)
+        self.renderer = FrameRenderer(self.fig)
+        self.snapshot = _Snapshot(snapshot_path, snapshot_at, frame_dt, self.renderer)
+        self.progress = progress
 
     def init(self) -> list:
         artists = self.scene.init()
         self.renderer.reset(self.scene.moving_artists())
         return artists
+
+    def _show(self, t: float, pos, arrival: float, finished: bool, polygons,
+              last: bool) -> list:
+        artists = self.scene.draw(t, pos, arrival, finished, polygons)
+        self.snapshot.offer(t, last)
+        self.progress.frame(t)
+        return artists
+
+    def film(self, frame_source, output, fps: int, ffmpeg) -> int:
+        """Show every frame, into ``output`` if given (:func:`_film`); the frame count."""
+        try:
+            _film(self, frame_source, output, fps, ffmpeg)
+            self.progress.finish()
+        finally:
+            self.progress.close()
+        return self.progress.count
 
 
 class LiveFrames(_Frames):
@@ -740,14 +758,10 @@ class LiveFrames(_Frames):
     is not known in advance.
     """
 
-    def __init__(self, runner, scene: Scene, renderer: FrameRenderer, k: int,
-                 snapshot: _Snapshot, progress: _Progress):
+    def __init__(self, runner, k: int, *args):
+        super().__init__(Background.from_runner(runner), *args)
         self.runner = runner
-        self.scene = scene
-        self.renderer = renderer
         self.k = k
-        self.snapshot = snapshot
-        self.progress = progress
 
     def frames(self):
         frame = 0
@@ -762,13 +776,8 @@ class LiveFrames(_Frames):
             runner.advance(self.k)
         state = runner.state
         arrival = runner.arrivals[runner.cfg.completion]
-        polygons = None
-        if self.scene.moving_obstacles:
-            polygons = state.obstacles.polygons
-        artists = self.scene.draw(state.t, state.pos, arrival, runner.done, polygons)
-        self.snapshot.offer(state.t, runner.done)
-        self.progress.frame(state.t)
-        return artists
+        polygons = state.obstacles.polygons if self.scene.moving_obstacles else None
+        return self._show(state.t, state.pos, arrival, runner.done, polygons, runner.done)
 
 
 def live_frame_cap(max_steps: int, k: int) -> int:
@@ -802,30 +811,22 @@ def frame_indices(t: np.ndarray, frame_dt: float) -> np.ndarray:
 class ReplayFrames(_Frames):
     """FuncAnimation callbacks for a recorded trajectory: frame i shows sample index[i]."""
 
-    def __init__(self, traj: dict, scene: Scene, renderer: FrameRenderer,
-                 index: np.ndarray, snapshot: _Snapshot, progress: _Progress):
+    def __init__(self, traj: dict, index: np.ndarray, *args):
+        super().__init__(Background.from_trajectory(traj), *args)
         self.t = np.asarray(traj["t"], dtype=float)
         self.positions = traj["positions"]
         self.arrival = float(traj.get("time_to_target", math.nan))
         self.moving = traj.get("obstacle_vertices_t")
         self.sizes = np.asarray(traj["obstacle_sizes"], dtype=np.int64)
-        self.scene = scene
-        self.renderer = renderer
         self.index = index
-        self.snapshot = snapshot
-        self.progress = progress
 
     def update(self, frame: int) -> list:
         j = int(self.index[frame])
         polygons = None
         if self.moving is not None:
             polygons = split_vertices(np.asarray(self.moving[j]), self.sizes)
-        t = float(self.t[j])
-        finished = j == len(self.t) - 1
-        artists = self.scene.draw(t, self.positions[j], self.arrival, finished, polygons)
-        self.snapshot.offer(t, frame == len(self.index) - 1)
-        self.progress.frame(t)
-        return artists
+        return self._show(float(self.t[j]), self.positions[j], self.arrival,
+                          j == len(self.t) - 1, polygons, frame == len(self.index) - 1)
 
 
 # --------------------------------------------------------------------------------------
@@ -913,21 +914,12 @@ def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snap
     output, speed, fps, snapshot, size = _prepare(output, speed, fps, snapshot, size, ffmpeg)
     dt = runner.cfg.dt
     k = steps_per_frame(speed, dt, fps)
-    fig = make_figure(size)
-    scene = Scene(fig.axes[0], Background.from_runner(runner),
-                  moving_obstacles=bool(getattr(runner.cfg, "moving_obstacles", ())))
-    renderer = FrameRenderer(fig)
-    progress = _Progress(live_frame_cap(runner.max_steps, k),
-                         os.path.basename(output) if output else "simulating", quiet,
-                         on_frame, cap=runner.max_steps * dt)
-    frames = LiveFrames(runner, scene, renderer, k,
-                        _Snapshot(snapshot, snapshot_at, k * dt, renderer), progress)
-    try:
-        _film(fig, frames, frames.frames, output, fps, renderer, ffmpeg)
-        progress.finish()
-    finally:
-        progress.close()
-    return progress.count
+    frames = LiveFrames(runner, k, size, bool(getattr(runner.cfg, "moving_obstacles", ())),
+                        snapshot, snapshot_at, k * dt,
+                        _Progress(live_frame_cap(runner.max_steps, k),
+                                  os.path.basename(output) if output else "simulating", quiet,
+                                  on_frame, cap=runner.max_steps * dt))
+    return frames.film(frames.frames, output, fps, ffmpeg)
 
 
 def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=False,
@@ -953,25 +945,14 @@ def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=Fals
         index, snapshot_at, quiet = np.array([pick]), None, True
     else:
         index = frame_indices(t, frame_dt)
-    fig = make_figure(size)
-    background = Background.from_trajectory(traj)
-    scene = Scene(fig.axes[0], background,
-                  moving_obstacles="obstacle_vertices_t" in traj)
-    renderer = FrameRenderer(fig)
-    progress = _Progress(len(index), os.path.basename(output) if output else "snapshot",
-                         quiet, on_frame)
-    frames = ReplayFrames(traj, scene, renderer, index,
-                          _Snapshot(snapshot, snapshot_at, frame_dt, renderer), progress)
-    try:
-        _film(fig, frames, len(index), output, fps, renderer, ffmpeg)
-        progress.finish()
-    finally:
-        progress.close()
-    return progress.count
+    frames = ReplayFrames(traj, index, size, "obstacle_vertices_t" in traj, snapshot,
+                          snapshot_at, frame_dt,
+                          _Progress(len(index), os.path.basename(output) if output
+                                    else "snapshot", quiet, on_frame))
+    return frames.film(len(index), output, fps, ffmpeg)
 
 
-def _film(fig, frames: _Frames, frame_source, output, fps: int, renderer,
-          ffmpeg=None) -> None:
+def _film(frames: _Frames, frame_source, output, fps: int, ffmpeg=None) -> None:
     """FuncAnimation of ``frames`` streamed to ``output`` through a temporary file.
 
     ``frame_source`` is FuncAnimation's ``frames``: a frame count or a generator
@@ -983,10 +964,11 @@ def _film(fig, frames: _Frames, frame_source, output, fps: int, renderer,
         for frame in (frame_source() if callable(frame_source) else range(frame_source)):
             frames.update(frame)
         return
+    fig = frames.fig
     anim = animation.FuncAnimation(fig, frames.update, frames=frame_source,
                                    init_func=frames.init, cache_frame_data=False,
                                    repeat=False, interval=1000.0 / fps)
-    writer, rc = make_writer(output, fps, renderer.rgba, ffmpeg)
+    writer, rc = make_writer(output, fps, frames.renderer.rgba, ffmpeg)
 
     def write(tmp):
         # matplotlib logs ffmpeg's whole stderr when it fails; the one-line error
@@ -996,14 +978,13 @@ def _film(fig, frames: _Frames, frame_source, output, fps: int, renderer,
         try:
             with mpl.rc_context(rc):
                 anim.save(tmp, writer=writer, dpi=fig.dpi)
-        except subprocess.CalledProcessError as exc:
+        except (subprocess.CalledProcessError, BrokenPipeError) as exc:
             if _interrupted(exc):   # Ctrl-C reached ffmpeg too: an interruption, not an error
                 raise KeyboardInterrupt from None
+            if isinstance(exc, BrokenPipeError):
+                raise VideoError(f"{output}: ffmpeg stopped before the end of the video"
+                                 ) from None
             raise VideoError(f"{output}: ffmpeg failed: {_ffmpeg_reason(exc)}") from None
-        except BrokenPipeError as exc:
-            if _interrupted(exc):
-                raise KeyboardInterrupt from None
-            raise VideoError(f"{output}: ffmpeg stopped before the end of the video") from None
         finally:
             log.removeFilter(_drop_writer_output)
 
