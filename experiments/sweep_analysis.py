@@ -21,6 +21,7 @@ import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -68,23 +69,6 @@ def box_stats(values) -> dict:
     }
 
 
-@dataclass
-class Cell:
-    """All runs of one (vary values, population) combination."""
-
-    group: tuple            # vary value texts, in vary-name order
-    population: int
-    rows: list
-
-    @property
-    def times(self) -> np.ndarray:
-        return np.array([r["time_to_target_s"] for r in self.rows if r["success"]], dtype=float)
-
-    @property
-    def censored(self) -> int:
-        return sum(1 for r in self.rows if not r["success"])
-
-
 def load(folder) -> tuple[dict, list[str], list[dict]]:
     """(meta, vary names, typed rows) of a sweep folder; SweepError naming the file
     if one is missing or malformed."""
@@ -116,32 +100,36 @@ def load(folder) -> tuple[dict, list[str], list[dict]]:
     return meta, vary_names, rows
 
 
-def cells(rows, vary_names) -> list[Cell]:
-    """Rows grouped by (vary values, population), in sorted order."""
-    grouped: dict = {}
+def _texts(row, names) -> tuple:
+    return tuple(str(row[name]) for name in names)
+
+
+def _groups(rows, key) -> list[tuple[tuple, list]]:
+    """(key, rows) pairs: ``rows`` grouped by ``key(row)``, a tuple, in sorted order."""
+    groups: dict = {}
     for r in rows:
-        key = tuple(str(r[name]) for name in vary_names) + (int(r["population"]),)
-        grouped.setdefault(key, []).append(r)
-    return [Cell(key[:-1], key[-1], grouped[key]) for key in sorted(grouped, key=_sort_key)]
+        groups.setdefault(key(r), []).append(r)
+    return [(k, groups[k]) for k in sorted(groups, key=_sort_key)]
 
 
 def summarize(rows, vary_names) -> list[dict]:
-    """One summary row per cell: counts, success rate and time statistics."""
+    """One summary row per (vary values, population) cell: counts, success rate and
+    time statistics."""
     out = []
-    for cell in cells(rows, vary_names):
-        stats = box_stats(cell.times)
+    for key, cell in _groups(rows, lambda r: _texts(r, vary_names) + (int(r["population"]),)):
+        times = [r["time_to_target_s"] for r in cell if r["success"]]
+        stats = box_stats(times)
         stats.pop("fliers")
-        runs = len(cell.rows)
-        ok = runs - cell.censored
-        order = [r["mean_order"] for r in cell.rows if not math.isnan(r["mean_order"])]
-        row = dict(zip(vary_names, cell.group))
-        row.update({"population": cell.population, "runs": runs, "successes": ok,
-                    "censored": cell.censored, "success_rate": ok / runs})
+        runs, ok = len(cell), len(times)
+        order = [r["mean_order"] for r in cell if not math.isnan(r["mean_order"])]
+        row = dict(zip(vary_names, key[:-1]))
+        row.update({"population": key[-1], "runs": runs, "successes": ok,
+                    "censored": runs - ok, "success_rate": ok / runs})
         row.update(stats)
         row["mean_order"] = float(np.mean(order)) if order else math.nan
-        row["max_fragments"] = max(int(r["max_fragments"]) for r in cell.rows)
-        row["violations"] = sum(int(r["violations"]) for r in cell.rows)
-        row["median_wall_s"] = float(np.median([r["wall_s"] for r in cell.rows]))
+        row["max_fragments"] = max(int(r["max_fragments"]) for r in cell)
+        row["violations"] = sum(int(r["violations"]) for r in cell)
+        row["median_wall_s"] = float(np.median([r["wall_s"] for r in cell]))
         out.append(row)
     return out
 
@@ -172,33 +160,31 @@ def _cell(value) -> str:
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Law:
+    """A sizing law ``t = f(x, *params)``; ``text`` and ``math_text`` are its formula
+    as text and as matplotlib mathtext, with ``{a}`` a parameter's value, ``{sb}``
+    the value of ``b`` with its sign (``+ 4``) and ``{x}`` the variable."""
+
     name: str
     params: tuple
     needs_positive_x: bool
+    f: Callable
+    text: str
+    math_text: str
 
     def __call__(self, x, *p):
-        x = np.asarray(x, dtype=float)
-        if self.name == "linear":
-            a, b = p
-            return a * x + b
-        if self.name == "power":
-            a, b, c = p
-            return a * np.power(x, b) + c
-        if self.name == "logarithmic":
-            a, b = p
-            return a * np.log(x) + b
-        if self.name == "quadratic":
-            a, b, c = p
-            return a * x ** 2 + b * x + c
-        raise ValueError(self.name)
+        return self.f(np.asarray(x, dtype=float), *p)
 
 
-LAWS = {
-    "linear": Law("linear", ("a", "b"), False),                 # t = a n + b
-    "power": Law("power", ("a", "b", "c"), True),              # t = a n^b + c
-    "logarithmic": Law("logarithmic", ("a", "b"), True),       # t = a ln(n) + b
-    "quadratic": Law("quadratic", ("a", "b", "c"), False),     # t = a n^2 + b n + c
-}
+LAWS = {law.name: law for law in (
+    Law("linear", ("a", "b"), False, lambda x, a, b: a * x + b,
+        "{a}*{x} {sb}", "{a}\\,{x} {sb}"),
+    Law("power", ("a", "b", "c"), True, lambda x, a, b, c: a * np.power(x, b) + c,
+        "{a}*{x}^{b} {sc}", "{a}\\,{x}^{{{b}}} {sc}"),
+    Law("logarithmic", ("a", "b"), True, lambda x, a, b: a * np.log(x) + b,
+        "{a}*ln({x}) {sb}", "{a}\\,\\ln {x} {sb}"),
+    Law("quadratic", ("a", "b", "c"), False, lambda x, a, b, c: a * x ** 2 + b * x + c,
+        "{a}*{x}^2 {sb}*{x} {sc}", "{a}\\,{x}^{{2}} {sb}\\,{x} {sc}"),
+)}
 POWER_EXPONENT_BOUNDS = (-4.0, 4.0)
 
 
@@ -212,27 +198,11 @@ def _signed(v: float) -> str:
 
 def formula(name: str, params: dict, x: str = "n", y: str = "t", math_text: bool = False) -> str:
     """The fitted law as text, e.g. ``t = 2.1*n^0.7 + 40`` (or matplotlib mathtext)."""
-    p = params
-    if math_text:
-        if name == "linear":
-            body = f"{_num(p['a'])}\\,{x} {_signed(p['b'])}"
-        elif name == "power":
-            body = f"{_num(p['a'])}\\,{x}^{{{_num(p['b'])}}} {_signed(p['c'])}"
-        elif name == "logarithmic":
-            body = f"{_num(p['a'])}\\,\\ln {x} {_signed(p['b'])}"
-        else:
-            body = (f"{_num(p['a'])}\\,{x}^{{2}} {_signed(p['b'])}\\,{x} "
-                    f"{_signed(p['c'])}")
-        return f"${y} = {body}$"
-    if name == "linear":
-        body = f"{_num(p['a'])}*{x} {_signed(p['b'])}"
-    elif name == "power":
-        body = f"{_num(p['a'])}*{x}^{_num(p['b'])} {_signed(p['c'])}"
-    elif name == "logarithmic":
-        body = f"{_num(p['a'])}*ln({x}) {_signed(p['b'])}"
-    else:
-        body = f"{_num(p['a'])}*{x}^2 {_signed(p['b'])}*{x} {_signed(p['c'])}"
-    return f"{y} = {body}"
+    law = LAWS[name]
+    values = {k: _num(v) for k, v in params.items()}
+    values.update({f"s{k}": _signed(v) for k, v in params.items()})
+    body = (law.math_text if math_text else law.text).format(x=x, **values)
+    return f"${y} = {body}$" if math_text else f"{y} = {body}"
 
 
 def _initial_guess(law: Law, x, y):
@@ -363,11 +333,7 @@ def fit_sweep(rows, vary_names) -> dict:
                  "logarithmic": "t = a*ln(n) + b", "quadratic": "t = a*n^2 + b*n + c"},
         "series": [],
     }
-    groups: dict = {}
-    for r in rows:
-        groups.setdefault(tuple(str(r[s]) for s in series_names), []).append(r)
-    for key in sorted(groups, key=_sort_key):
-        members = groups[key]
+    for key, members in _groups(rows, lambda r: _texts(r, series_names)):
         ok = [r for r in members if r["success"]]
         entry = {"group": dict(zip(series_names, key)), "runs": len(members),
                  "censored": len(members) - len(ok)}
@@ -423,8 +389,8 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
     where = dict(zip(x_texts, xs))
     gaps = np.diff(xs) if len(xs) > 1 else np.array([max(abs(xs[0]), 1.0)])
     slot = 0.7 * float(np.min(gaps))
-    series_keys = sorted({tuple(str(r[s]) for s in series_names) for r in rows}, key=_sort_key)
-    k = len(series_keys)
+    series = _groups(rows, lambda r: _texts(r, series_names))
+    k = len(series)
     width = slot / k * (0.85 if k > 1 else 1.0)
     any_capped = any(not r["success"] for r in rows)
 
@@ -438,18 +404,17 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
     handles = []
     top, bottom = 0.0, math.inf
     max_capped = 1
-    for si, skey in enumerate(series_keys):
+    for si, (skey, members) in enumerate(series):
         colour = SERIES_COLOURS[si % len(SERIES_COLOURS)] if k > 1 else "#4c72b0"
-        members = [r for r in rows if tuple(str(r[s]) for s in series_names) == skey]
         stats, positions = [], []
         for t in x_texts:
             at = [r for r in members if str(r[x_name]) == t]
             if not at:
                 continue
             pos = where[t] + (si - (k - 1) / 2) * (slot / k)
-            max_capped = max(max_capped, sum(1 for r in at if not r["success"]))
             times = [r["time_to_target_s"] for r in at if r["success"]]
-            n_capped = sum(1 for r in at if not r["success"])
+            n_capped = len(at) - len(times)
+            max_capped = max(max_capped, n_capped)
             if ax_cap is not None:
                 ax_cap.bar(pos, n_capped, width=width, color="#c0392b" if k == 1 else colour,
                            alpha=0.75, hatch=None if k == 1 else "//", edgecolor="white")
@@ -484,7 +449,7 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
             handles.append(Patch(facecolor=colour, alpha=0.35, edgecolor=colour, label=label))
         # The fitted law of this series, drawn over the boxes.
         entry = next((e for e in fit.get("series", [])
-                      if tuple(str(e["group"].get(s)) for s in series_names) == skey), None)
+                      if _texts(e["group"], series_names) == skey), None)
         if numeric and entry and entry.get("chosen"):
             law = LAWS[entry["chosen"]]
             grid = np.linspace(min(xs), max(xs), 200)
@@ -509,13 +474,11 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
         Line2D([], [], color=part, marker="o", markerfacecolor="none", linestyle="none",
                label="outliers"),
     ]
+    ax.set_xticks(xs)
+    ax.set_xticklabels([f"{x:g}" for x in xs] if numeric else x_texts)
     if numeric:
-        ax.set_xticks(xs)
-        ax.set_xticklabels([f"{x:g}" for x in xs])
         ax.set_xlim(min(xs) - slot, max(xs) + slot)
     else:
-        ax.set_xticks(xs)
-        ax.set_xticklabels(x_texts)
         ax.set_xlim(-0.6, len(xs) - 0.4)
     ax.set_xlabel("population size (robots)" if x_name == "population" else x_name)
     ax.set_ylabel("time to reach the target [s]")

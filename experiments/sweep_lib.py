@@ -29,13 +29,8 @@ cannot be written (a full disk) ends the sweep with an :class:`OutputError`
 naming it; the rows already in ``results.csv`` stay whole and the same command
 resumes.
 
-Memory
-------
-:meth:`Plan.check_memory` refuses, before anything starts, a sweep whose
-bookkeeping (about :data:`BOOKKEEPING_BYTES_PER_RUN` per planned run) or whose
-tasks (``resources.run_bytes`` per worker) cannot fit the machine.
-
-Executors: in-process (``workers == 1``), a process pool (``spawn`` start,
+:meth:`Plan.check_memory` refuses, before anything starts, a sweep that cannot fit
+in memory. Executors: in-process (``workers == 1``), a process pool (``spawn`` start,
 one BLAS thread per worker, restarted if a worker dies), or a Dask
 distributed cluster (:class:`DaskCluster`) with task retries.
 """
@@ -45,6 +40,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import ctypes
+import functools
 import io
 import itertools
 import json
@@ -56,7 +52,7 @@ import subprocess
 import sys
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -77,19 +73,32 @@ FORMAT = "flocking-sweep-1"
 PAPER_POPULATIONS = (5, 10, 20, 30, 40, 50, 60, 70, 80, 90, 100)
 PAPER_RUNS = 100
 DEFAULT_GROUP_SIZE = 0      # runs per task (0 = auto_group_size); batched, written per group
-METRICS_EVERY = 100         # record flocking metrics every 100 steps (1 s at dt 0.01): one
-                            # sample costs ~0.2 ms, more than a batched step of a small flock
-BOOKKEEPING_BYTES_PER_RUN = 2048    # [bytes] per planned run in the sweep's own process: its
-                                    # key, the done set, its task entry and seed, and its typed
-                                    # row when the folder is analysed (~1 KiB), with a margin
+METRICS_EVERY = 100         # record flocking metrics every 100 steps (1 s at dt 0.01)
+BOOKKEEPING_BYTES_PER_RUN = 2048    # [bytes] per planned run in the sweep's own process (its
+                                    # key, task entry, seed and typed row), with a margin
 WORKERS_PER_CORE = 4        # --workers above this many per CPU core is refused
+SEEDING = ("numpy.random.SeedSequence(master_seed, spawn_key=(population, run))"
+           ".generate_state(1, uint64) >> 1; the same for every --vary value")
+KEY_COLUMNS = ("population", "run")
+RESULT_COLUMNS = (
+    "seed", "success", "censored", "time_to_target_s", "first_arrival_s",
+    "centroid_arrival_s", "fraction_arrival_s", "all_arrived_s", "sim_time_s", "steps",
+    "min_separation_m", "min_clearance_m", "violations", "mean_order", "final_order",
+    "max_fragments", "final_fragments", "max_cohesion_radius_m", "wall_s",
+)
+FLOCK_COLUMNS = ("mean_order", "final_order", "max_fragments", "final_fragments",
+                 "max_cohesion_radius_m")     # from the metrics recorder, not the run summary
+INT_COLUMNS = {"population", "run", "seed", "steps", "violations", "max_fragments",
+               "final_fragments"}
+BOOL_COLUMNS = {"success", "censored"}
+# Variables that must stay at one thread in each worker process.
+ONE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                  "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
 
 
 def auto_group_size(population: int) -> int:
-    """Runs per task when --group-size is 0: about 2,000 robots per batch, at most 100
-    runs, at least 4. Measured: at 70 robots 28 runs step 9 % faster per run than 14,
-    and beyond 2,000 robots the gain stops; at 5 robots 100 runs take 5 us per
-    run-step against 7.5 for 50."""
+    """Runs per task when --group-size is 0: about 2,000 robots per batch (bigger
+    batches step no faster per run), at most 100 runs, at least 4."""
     return max(4, min(100, 2000 // max(1, population)))
 
 
@@ -115,22 +124,6 @@ def even_groups(runs: list, size: int) -> list:
         out.append(runs[start:end])
         start = end
     return out
-SEEDING = ("numpy.random.SeedSequence(master_seed, spawn_key=(population, run))"
-           ".generate_state(1, uint64) >> 1; the same for every --vary value")
-
-KEY_COLUMNS = ("population", "run")
-RESULT_COLUMNS = (
-    "seed", "success", "censored", "time_to_target_s", "first_arrival_s",
-    "centroid_arrival_s", "fraction_arrival_s", "all_arrived_s", "sim_time_s", "steps",
-    "min_separation_m", "min_clearance_m", "violations", "mean_order", "final_order",
-    "max_fragments", "final_fragments", "max_cohesion_radius_m", "wall_s",
-)
-INT_COLUMNS = {"population", "run", "seed", "steps", "violations", "max_fragments",
-               "final_fragments"}
-BOOL_COLUMNS = {"success", "censored"}
-# Variables that must stay at one thread in each worker process.
-ONE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                  "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
 
 
 class SweepError(ConfigError):
@@ -216,10 +209,6 @@ def split_values(text: str) -> list[str]:
     return [item.strip() for item in items]
 
 
-def _field_value(cfg: Config, name: str):
-    return getattr(cfg, name) if hasattr(cfg, name) else cfg.extras[name]
-
-
 def parse_vary(assignment: str, base: Config) -> tuple[str, tuple]:
     """Parse ``--vary NAME=v1,v2,...`` into ``(field name, coerced values)``.
 
@@ -243,7 +232,7 @@ def parse_vary(assignment: str, base: Config) -> tuple[str, tuple]:
             cfg = base.replace(**{key: value})
         except ConfigError as exc:
             raise SweepError(f"--vary {raw_name}: {exc}") from None
-        values.append(_field_value(cfg, name))
+        values.append(getattr(cfg, name) if hasattr(cfg, name) else cfg.extras[name])
     texts = [value_text(v) for v in values]
     if len(set(texts)) != len(texts):
         raise SweepError(f"--vary {raw_name}: repeated value in {text}")
@@ -255,43 +244,24 @@ def parse_vary(assignment: str, base: Config) -> tuple[str, tuple]:
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Task:
-    """A group of runs of one cell (vary values, population): the unit of work.
+    """A group of runs of one cell (vary values, population): the unit of work."""
 
-    Attributes
-    ----------
-    group : tuple of (column name, value text) pairs, the ``--vary`` values
-    cfg : Config with the group's values applied (robots is set by run_group)
-    population : int
-    runs : tuple of int, run indices
-    seeds : tuple of int, one seed per run
-    """
-
-    group: tuple
-    cfg: Config
+    group: tuple            # (column name, value text) pairs, the --vary values
+    cfg: Config             # with the group's values applied (run_group sets robots)
     population: int
-    runs: tuple
-    seeds: tuple
+    runs: tuple             # run indices
+    seeds: tuple            # one seed per run
 
 
 @dataclass(frozen=True)
 class Plan:
-    """What a sweep runs.
+    """What a sweep runs."""
 
-    Attributes
-    ----------
-    base : Config with the scenario, ``--set`` values, strategy, time cap and the
-        master seed (``base.seed``) applied
-    populations : tuple of int
-    runs : int, runs per cell
-    vary : tuple of (name, values) pairs
-    group_size : int, runs per task
-    """
-
-    base: Config
+    base: Config            # scenario, --set values, strategy, time cap, master seed
     populations: tuple
-    runs: int
-    vary: tuple = ()
-    group_size: int = DEFAULT_GROUP_SIZE
+    runs: int               # runs per cell
+    vary: tuple = ()        # (name, values) pairs
+    group_size: int = DEFAULT_GROUP_SIZE    # runs per task
 
     @property
     def master_seed(self) -> int:
@@ -365,18 +335,12 @@ class Plan:
         return min(self.runs, self.group_size or auto_group_size(population))
 
     def check_memory(self, workers: int = 1, available: int | None = None) -> None:
-        """Refuse, before anything starts, a sweep that cannot fit in memory.
-
-        Parameters
-        ----------
-        workers : int, tasks stepped at once on this machine (0: on other machines,
-            a remote Dask cluster, so only the bookkeeping is checked)
-        available : bytes, default ``resources.available_memory()``
-
-        This process holds ``BOOKKEEPING_BYTES_PER_RUN`` per planned run; each
-        worker steps one task, ``resources.run_bytes(population, sparse, runs in
-        the task)``. Raises SweepError naming the option and what would fit (a ConfigError).
-        """
+        """Refuse, before anything starts, a sweep that cannot fit in ``available``
+        bytes (default ``resources.available_memory()``): this process holds
+        ``BOOKKEEPING_BYTES_PER_RUN`` per planned run, and each of ``workers`` (0: a
+        remote Dask cluster, only the bookkeeping is checked) steps one task,
+        ``resources.run_bytes(population, sparse, runs in the task)``. Raises
+        SweepError naming the option and what would fit."""
         have = resources.available_memory() if available is None else available
         cells = math.prod(len(values) for _, values in self.vary) * len(self.populations)
         planned = cells * self.runs
@@ -456,12 +420,9 @@ def make_plan(base: Config, populations=PAPER_POPULATIONS, runs: int = PAPER_RUN
 # --------------------------------------------------------------------------------------
 def batch_engine(cfg: Config):
     """The batched engine's ``run_batch`` if it can run ``cfg``, else None."""
-    try:
-        import batch
-    except ImportError:
-        return None
-    supported = getattr(batch, "batch_supported", lambda cfg: True)
-    return batch.run_batch if supported(cfg) else None
+    import batch
+
+    return batch.run_batch if batch.batch_supported(cfg) else None
 
 
 def engine_name(cfg: Config, group_size: int) -> str:
@@ -470,24 +431,12 @@ def engine_name(cfg: Config, group_size: int) -> str:
 
 
 def run_group(cfg: Config, population: int, run_indices, seeds) -> list[dict]:
-    """Simulate a group of runs of one population; one result row per run.
+    """Simulate runs ``run_indices`` (with ``seeds``, one each) of ``cfg`` with
+    ``population`` robots; one row per run, keyed by ``KEY_COLUMNS + RESULT_COLUMNS``.
 
-    Parameters
-    ----------
-    cfg : Config (its ``robots`` is replaced by ``population``)
-    population : int
-    run_indices : sequence of int
-    seeds : sequence of int, one per run
-
-    Returns
-    -------
-    list of dict keyed by ``KEY_COLUMNS + RESULT_COLUMNS``
-
-    A group of more than one run goes to the batched engine (``batch.run_batch``,
-    all runs stepped as one array) when it supports the scenario, else the runs
-    go one by one through ``flocking_sim.run``. Both give the same rows for the
-    same seeds; only ``wall_s`` differs (in a batch it is the batch's wall time
-    shared out over its runs).
+    More than one run go to the batched engine when it supports the scenario, else
+    one by one through ``flocking_sim.run``: the same rows for the same seeds, but
+    for ``wall_s`` (in a batch, the batch's wall time shared out over its runs).
     """
     cfg = cfg.replace(robots=int(population))
     seeds = [int(s) for s in seeds]
@@ -512,40 +461,18 @@ def result_row(population, run, seed, summary: dict, flock: dict) -> dict:
     ``time_to_target_s`` is the cap (the time it ran) and ``censored`` is true.
     """
     success = bool(summary["success"])
-    return {
-        "population": int(population),
-        "run": int(run),
-        "seed": int(seed),
-        "success": success,
-        "censored": not success,
-        "time_to_target_s": summary["time_to_target_s"] if success else summary["sim_time_s"],
-        "first_arrival_s": summary["first_arrival_s"],
-        "centroid_arrival_s": summary["centroid_arrival_s"],
-        "fraction_arrival_s": summary["fraction_arrival_s"],
-        "all_arrived_s": summary["all_arrived_s"],
-        "sim_time_s": summary["sim_time_s"],
-        "steps": summary["steps"],
-        "min_separation_m": summary["min_separation_m"],
-        "min_clearance_m": summary["min_clearance_m"],
-        "violations": summary["violations"],
-        "mean_order": flock["mean_order"],
-        "final_order": flock["final_order"],
-        "max_fragments": flock["max_fragments"],
-        "final_fragments": flock["final_fragments"],
-        "max_cohesion_radius_m": flock["max_cohesion_radius_m"],
-        "wall_s": summary["wall_s"],
-    }
+    row = {"population": int(population), "run": int(run), "seed": int(seed),
+           "success": success, "censored": not success,
+           "time_to_target_s": summary["time_to_target_s"] if success else summary["sim_time_s"]}
+    for name in RESULT_COLUMNS:
+        if name not in row:
+            row[name] = (flock if name in FLOCK_COLUMNS else summary)[name]
+    return row
 
 
-_BLAS_LIMITED = False
-
-
+@functools.cache
 def _limit_blas_threads() -> None:
     """One BLAS/OpenMP thread in this process (threadpoolctl if installed)."""
-    global _BLAS_LIMITED
-    if _BLAS_LIMITED:
-        return
-    _BLAS_LIMITED = True
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:  # the environment variables set before spawning still apply
@@ -1180,8 +1107,8 @@ class DaskCluster:
                                  f"({exc})") from None
 
     def results(self, tasks, retries: int = 2, task_fn=run_task):
-        """Submit every task to ``task_fn`` (Task -> rows, picklable; retried ``retries``
-        times on failure); yield as they finish."""
+        """Submit every task to ``task_fn`` (retried ``retries`` times on failure);
+        yield as they finish."""
         from distributed import as_completed
 
         futures = {}
@@ -1224,8 +1151,6 @@ class Outcome:
     finished: int               # runs finished by this invocation
     wall_s: float
     executor: str
-    rows_in_folder: int = 0
-    extra: dict = field(default_factory=dict)
 
 
 def _progress(total, initial, quiet):
@@ -1242,26 +1167,16 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
 
     Parameters
     ----------
-    plan : Plan
-    out : path of the results folder
     workers : int, processes (1 = in this process); with ``dask="local"``, workers
     dask : None, ``"local"`` or a scheduler address such as ``tcp://host:8786``
-    quiet : bool, no progress bar
     retries : int, retries of failed tasks (Dask) or pool restarts (local)
     command : list of str, recorded in meta.json
-    task_fn : callable(Task) -> list of row dicts, what runs each task (default
-        :func:`run_task`); with a pool or Dask it must be picklable, a module-level
-        function or a ``functools.partial`` of one
+    task_fn : what runs each task (Task -> rows, default :func:`run_task`); with a
+        pool or Dask it must be picklable (see :func:`pool_results`)
 
-    Returns
-    -------
-    Outcome; a Ctrl-C (KeyboardInterrupt) ends with status ``"interrupted"``
-    after keeping every finished run.
-
-    Raises
-    ------
-    SweepError (a ConfigError) for a sweep that cannot start as asked; OutputError
-    when a file of the folder cannot be written, the message naming it and saying
+    Returns an Outcome; a Ctrl-C ends with status ``"interrupted"`` after keeping
+    every finished run. Raises SweepError (a ConfigError) for a sweep that cannot
+    start as asked; OutputError when a file of the folder cannot be written, saying
     that the finished runs are kept; TaskFailed when a task raised.
     """
     check_path_options([("--out", out)])
@@ -1343,4 +1258,4 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
     if failure is not None:
         raise failure
     return Outcome(status, len(planned), done_before, folder.runs_finished,
-                   time.perf_counter() - t0, executor, len(folder.done))
+                   time.perf_counter() - t0, executor)
