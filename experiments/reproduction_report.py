@@ -46,6 +46,10 @@ SUMMARY_COLUMNS = ("population", "runs", "successes", "median_s", "q1_s", "q3_s"
 CONFIG_KEYS = ("strategy", "max_time", "completion", "target_tolerance", "radius")
 
 
+def _unreadable(what, exc) -> SweepError:
+    return SweepError(f"{what}: cannot read: {getattr(exc, 'strerror', None) or exc}")
+
+
 def read_csv(path: Path, columns=()) -> list[dict]:
     """Rows of a CSV file as dicts of text; SweepError naming the file if it cannot be
     read or lacks one of ``columns``."""
@@ -55,8 +59,7 @@ def read_csv(path: Path, columns=()) -> list[dict]:
             rows = list(reader)
             header = reader.fieldnames or []
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise SweepError(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") \
-            from None
+        raise _unreadable(path, exc) from None
     missing = [c for c in columns if c not in header]
     if missing:
         raise SweepError(f"{path}: missing column {', '.join(missing)}")
@@ -67,8 +70,7 @@ def read_json(path: Path):
     try:
         return json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as exc:
-        raise SweepError(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") \
-            from None
+        raise _unreadable(path, exc) from None
     except ValueError as exc:
         raise SweepError(f"{path}: not valid JSON ({exc})") from None
 
@@ -223,8 +225,7 @@ def report(sweep: Path, strategies, notes) -> str:
         try:
             notes_text = Path(notes).read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
-            raise SweepError(f"--notes {notes}: cannot read: "
-                             f"{getattr(exc, 'strerror', None) or exc}") from None
+            raise _unreadable(f"--notes {notes}", exc) from None
     runs = len(results)
     successes = sum(bool(r["success"]) for r in results)
     violations = sum(int(r["violations"]) for r in results)
@@ -233,10 +234,10 @@ def report(sweep: Path, strategies, notes) -> str:
     max_frag = max(int(r["max_fragments"]) for r in results)
     outliers = sum(int(row["outliers"]) for row in summary)
     sessions = [s for s in meta.get("sessions", []) if isinstance(s, dict)]
+    first, last = (sessions[0], sessions[-1]) if sessions else ({}, {})
     wall = wall_time(meta)
-    commit = (sessions[-1].get("git_commit") or "?") if sessions else "?"
-    command = " ".join(sessions[0].get("command") or ["?"]) if sessions else "?"
-    executor = sessions[-1].get("executor", "?") if sessions else "?"
+    commit = last.get("git_commit") or "?"
+    command = " ".join(first.get("command") or ["?"])
     versions = meta.get("versions") if isinstance(meta.get("versions"), dict) else {}
     medians = {int(row["population"]): num(row["median_s"]) for row in summary}
     absent = sorted({int(r["population"]) for r in results} - set(medians))
@@ -250,8 +251,8 @@ def report(sweep: Path, strategies, notes) -> str:
     add("# Reproduction of the paper's population sweep")
     add("")
     add(f"Made by `python experiments/reproduction_report.py` from `{command}` "
-        f"(commit `{commit[:12]}`, {executor}, engine "
-        f"{sessions[-1].get('engine', '?') if sessions else '?'}). The paper ran 11 "
+        f"(commit `{commit[:12]}`, {last.get('executor', '?')}, engine "
+        f"{last.get('engine', '?')}). The paper ran 11 "
         f"populations x 100 runs of its navigation task (Section IV, Fig. 6); so did this "
         f"sweep: {runs} runs, default scenario (`config.py`), strategy `{cfg['strategy']}`, "
         f"a random start per run, master seed {meta['master_seed']}, time cap "

@@ -329,8 +329,8 @@ def fit_sweep(rows, vary_names) -> dict:
                 "and left out",
         "criterion": "smallest AIC = m ln(RSS/m) + 2 (k + 1), least squares by "
                      "scipy.optimize.curve_fit",
-        "laws": {"linear": "t = a*n + b", "power": "t = a*n^b + c",
-                 "logarithmic": "t = a*ln(n) + b", "quadratic": "t = a*n^2 + b*n + c"},
+        "laws": {name: "t = " + law.text.format(x="n", a="a", b="b", sb="+ b", sc="+ c")
+                 for name, law in LAWS.items()},
         "series": [],
     }
     for key, members in _groups(rows, lambda r: _texts(r, series_names)):

@@ -3,10 +3,7 @@
 A sweep is a :class:`Plan`: a base config, population sizes, runs per population,
 and optional ``--vary`` values of other config constants. It expands into
 :class:`Task` objects, each a group of runs of one (vary values, population)
-cell, executed by :func:`run_group` -- the one place that simulates. A group
-goes to the batched engine (``batch.run_batch``: all its runs stepped as one
-array) when that supports the scenario, else run by run; a task's result is
-just its list of rows, the same either way.
+cell, executed by :func:`run_group` -- the one place that simulates.
 
 Seeds
 -----
