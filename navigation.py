@@ -16,28 +16,16 @@ axis (or every field's first axis) is the robot.
 
 Strategies
 ----------
-``waypoints``
-    An explicit ordered route of coordinates known to every robot.
-``reactive``
-    The paper's experiment: the route points are intensity landmarks. A robot
-    senses only landmarks within its sensing range, with an intensity that falls
-    with distance, and steers by what it senses. Only comparisons of intensities
-    enter its rule (stronger = nearer), so the rule is written with distances and
-    needs no decay constant.
+``waypoints``, ``reactive``
+    Follow the route (:class:`RouteStrategy`): coordinates known to every robot, or
+    the paper's intensity landmarks, sensed only within the sensing range.
 ``potential_field``
-    Attraction to the target plus repulsion from obstacles and walls within
-    ``pf_influence``, evaluated where each robot is. A robot that makes no
-    progress for ``pf_stall_time`` (a local minimum) escapes towards a random
-    temporary sub-goal, farther each time it stalls again.
+    Attraction to the target, repulsion from obstacles and walls, escapes from
+    local minima (:class:`PotentialFieldStrategy`).
 ``dijkstra``, ``astar``
-    A global plan over an 8-connected occupancy grid (cell ``grid_resolution``,
-    obstacles and walls inflated by ``radius + planner_margin``), computed once
-    when the strategy is built, by one shared heapq search: A* is the same search
-    with the admissible octile heuristic, so both return paths of the same cost.
-    The grid path is pruned by line of sight into a few waypoints, which the
-    flock follows; a robot moves on to the next waypoint as soon as it sees it
-    (in line of sight, within sensing range). A robot that cannot see its
-    waypoint follows a cost-to-go field (the same search run from the target).
+    One global plan on an inflated occupancy grid, computed when the strategy is
+    built (:func:`plan_route`), followed from waypoint to visible waypoint
+    (:class:`PlannedRouteStrategy`).
 
 Run ``python navigation.py --help`` for a demo that plans a scenario, prints the
 plan and optionally draws it.
@@ -87,6 +75,10 @@ class RouteStrategy:
     neither its point nor the next heads for the first later point it senses, and
     has no attractor (NaN) only when it senses none.
 
+    For ``reactive`` the points are the paper's intensity landmarks, whose intensity
+    falls with distance. Only comparisons of intensities enter the rule (stronger =
+    nearer), so it is written with distances and needs no decay constant.
+
     Attributes
     ----------
     points : (m, 2) float, metres; the last one is the target
@@ -98,8 +90,6 @@ class RouteStrategy:
     points: np.ndarray
     reach: float
     sensing_range: float
-    # Each robot's attractor depends on that robot alone, so the robots of several
-    # replicates may be stacked into one call.
     robots_independent: ClassVar[bool] = True
 
     def __post_init__(self):
@@ -123,9 +113,6 @@ class RouteStrategy:
         d_cur = _distance(pos, np.take(self.points, cur, axis=0))
         d_nxt = _distance(pos, np.take(self.points, nxt, axis=0))
         sensed_nxt = d_nxt <= self.sensing_range
-        # Move on when the current point is reached, or when the next point is
-        # nearer than it is from the current one (the robot is already past the
-        # current one); and only towards a point it can sense.
         ahead = d_nxt < np.take(self.spacing, cur)
         passed = sensed_nxt & ((d_cur < self.reach) | (d_nxt < d_cur) | ahead)
         moved = (cur < last) & passed
@@ -134,9 +121,6 @@ class RouteStrategy:
         sensed = np.where(moved, sensed_nxt, d_cur <= self.sensing_range)
         lost = ~sensed & (nav < last)
         if lost.any():
-            # A robot that senses neither its point nor the next (it started far from
-            # the route, or was pushed off it) takes up the route at the first later
-            # point it senses; the rule above then moves it on if it is past that one.
             rows = np.flatnonzero(lost)
             first = self._first_sensed_after(pos[rows], nav[rows])
             rows, first = rows[first <= last], first[first <= last]
@@ -349,10 +333,11 @@ class SearchResult:
         return len(self.cells) > 0
 
 
-def octile(dr: int, dc: int) -> float:
-    """Length in cells of the shortest 8-connected move sequence over (dr, dc) free cells."""
-    dr, dc = abs(dr), abs(dc)
-    return (dr + dc) + (_SQRT2 - 2.0) * min(dr, dc)
+def octile(dr, dc):
+    """Length in cells of the shortest 8-connected move sequence over (dr, dc) free cells
+    (ints or int arrays, broadcast)."""
+    dr, dc = np.abs(dr), np.abs(dc)
+    return (dr + dc) + (_SQRT2 - 2.0) * np.minimum(dr, dc)
 
 
 def grid_search(free: np.ndarray, start, goal, resolution: float = 1.0,
@@ -386,9 +371,8 @@ def grid_search(free: np.ndarray, start, goal, resolution: float = 1.0,
             raise ValueError(f"{name} cell {(r, c)} is not a free cell of the grid")
     h = None
     if heuristic == "octile":
-        dr = np.abs(np.arange(rows) - gr)[:, None]
-        dc = np.abs(np.arange(cols) - gc)[None, :]
-        h = (resolution * ((dr + dc) + (_SQRT2 - 2.0) * np.minimum(dr, dc))).ravel().tolist()
+        h = (resolution * octile((np.arange(rows) - gr)[:, None],
+                                 np.arange(cols) - gc)).ravel().tolist()
     s, t = sr * cols + sc, gr * cols + gc
     g, parent, expanded = _best_first(free, s, t, resolution, h)
     if math.isinf(g[t]):
@@ -631,23 +615,27 @@ def segments_clear(a: np.ndarray, b: np.ndarray, obstacles: ObstacleSet, arena,
     return np.all(clear >= threshold, axis=1)
 
 
-def prune_path(path: np.ndarray, obstacles: ObstacleSet, arena, threshold: float,
-               spacing: float) -> np.ndarray:
-    """Keep only the points of ``path`` (k, 2) needed to stay in line of sight.
+def prune_path(grid: OccupancyGrid, cells: np.ndarray, a: np.ndarray, b: np.ndarray,
+               obstacles: ObstacleSet, arena, threshold: float):
+    """The grid path ``cells`` (k, 2) through cell centres, but from exactly ``a`` to
+    exactly ``b``, and only the points of it needed to stay in line of sight:
+    (path (k, 2), pruned (m, 2)), metres, m <= k, with the same first and last points.
 
     Greedy string pulling: from each kept point jump to the farthest later point
-    whose straight segment keeps ``threshold`` clearance (the next point when
-    none does). Returns (m, 2), m <= k, with the same first and last points.
+    whose straight segment keeps ``threshold`` clearance, sampled every quarter cell
+    (the next point when none does).
     """
-    path = np.asarray(path, dtype=float)
+    path = grid.centres(cells)
+    path[0], path[-1] = a, b
     keep = [0]
     i, last = 0, len(path) - 1
     while i < last:
         cand = np.arange(last, i, -1)                                   # far to near
-        ok = segments_clear(path[i], path[cand], obstacles, arena, threshold, spacing)
+        ok = segments_clear(path[i], path[cand], obstacles, arena, threshold,
+                            grid.resolution / 4)
         i = int(cand[np.argmax(ok)]) if ok.any() else i + 1
         keep.append(i)
-    return path[keep]
+    return path, path[keep]
 
 
 def plan_route(cfg, obstacles: ObstacleSet | None = None, algorithm: str = "astar") -> Plan:
@@ -690,9 +678,8 @@ def plan_route(cfg, obstacles: ObstacleSet | None = None, algorithm: str = "asta
         raise NavigationError(f"target: {_describe(target)} is unreachable from the start "
                               f"{_describe(start)}: the obstacles {why} leave no 8-connected "
                               f"path on the {grid.resolution:g} m grid")
-    path = grid.centres(result.cells)
-    path[0], path[-1] = start, target
-    waypoints = prune_path(path, obstacles, arena, grid.path_clearance, grid.resolution / 4)
+    path, waypoints = prune_path(grid, result.cells, start, target, obstacles, arena,
+                                 grid.path_clearance)
     return Plan(algorithm, grid, start, target, result.cells, _frozen(path),
                 _frozen(waypoints), result.cost, result.expanded)
 
@@ -751,12 +738,8 @@ def clear_route(points, obstacles: ObstacleSet, arena, clearance: float, max_gap
     obstacle and wall, pruned by line of sight (so each of its segments keeps
     ``clearance``); a point other than the last (the target) that lacks ``clearance``
     first moves to the nearest such cell. Finally consecutive points are brought to at
-    most ``max_gap`` apart (:func:`subdivide`).
-
-    Straight subdivision alone is not enough where a leg crosses an obstacle: a robot
-    at one landmark slides round a small obstacle to the next, but the same leg grown
-    with the arena crosses an obstacle many times the sensing range across, and the
-    points it gains lie inside the obstacle or behind its long edges.
+    most ``max_gap`` apart (:func:`subdivide`): subdividing a leg that crosses an
+    obstacle would only add points inside it or behind its long edges.
 
     Parameters
     ----------
@@ -777,7 +760,6 @@ def clear_route(points, obstacles: ObstacleSet, arena, clearance: float, max_gap
     """
     points = np.array(points, dtype=float).reshape(-1, 2)
     grid = occupancy_grid(obstacles, arena, resolution, clearance + resolution / _SQRT2)
-    spacing = resolution / 4.0
 
     def cell(i):
         found = _goal_cell(grid, points[i])
@@ -793,7 +775,7 @@ def clear_route(points, obstacles: ObstacleSet, arena, clearance: float, max_gap
     out = [points[:1]]
     for i in range(len(points) - 1):
         a, b = points[i], points[i + 1]
-        if segments_clear(a, b[None, :], obstacles, arena, clearance, spacing)[0]:
+        if segments_clear(a, b[None, :], obstacles, arena, clearance, resolution / 4.0)[0]:
             out.append(b[None, :])
             continue
         result = grid_search(grid.free, cell(i), cell(i + 1), resolution, "octile")
@@ -801,9 +783,7 @@ def clear_route(points, obstacles: ObstacleSet, arena, clearance: float, max_gap
             raise NavigationError(f"route[{i + 1}]: {_describe(b)} is unreachable from "
                                   f"{_describe(a)} keeping {clearance:g} m from the obstacles "
                                   f"and walls on the {resolution:g} m grid")
-        path = grid.centres(result.cells)
-        path[0], path[-1] = a, b
-        out.append(prune_path(path, obstacles, arena, clearance, spacing)[1:])
+        out.append(prune_path(grid, result.cells, a, b, obstacles, arena, clearance)[1][1:])
     return subdivide(np.concatenate(out), max_gap)
 
 
@@ -918,9 +898,7 @@ class PlannedRouteStrategy:
         return cls(plan.algorithm, plan, points, visibility_maps(plan.grid, points, look),
                    flow_field(plan.grid, plan.cells[-1], radius))
 
-    def init(self, pos: np.ndarray) -> np.ndarray:
-        """Every robot starts heading for the plan's start: (n,) int."""
-        return np.zeros(len(pos), dtype=np.int64)
+    init = RouteStrategy.init       # every robot starts heading for the plan's start
 
     def attractors(self, pos: np.ndarray, nav: np.ndarray):
         grid = self.plan.grid
@@ -1187,42 +1165,17 @@ def strategy_names():
     return STRATEGIES.names()
 
 
-def _plan_key(cfg, obstacles: ObstacleSet, algorithm: str):
-    shapes = tuple(p.shape[0] for p in obstacles.polygons)
-    data = b"".join(np.ascontiguousarray(p, dtype=float).tobytes() for p in obstacles.polygons)
-    return (algorithm, tuple(cfg.arena), tuple(cfg.start_region), tuple(cfg.target),
-            float(cfg.radius), float(cfg.planner_margin), float(cfg.grid_resolution),
-            float(cfg.sensing_range), shapes, data)
-
-
-_PLANNED: dict = {}        # memo of immutable planned strategies; sweeps rebuild worlds
-
-
-def _planned_strategy(cfg, obstacles: ObstacleSet, algorithm: str) -> PlannedRouteStrategy:
-    key = _plan_key(cfg, obstacles, algorithm)
-    strategy = _PLANNED.get(key)
-    if strategy is None:
-        strategy = PlannedRouteStrategy.from_plan(plan_route(cfg, obstacles, algorithm),
-                                                  cfg.sensing_range, cfg.radius)
-        if len(_PLANNED) >= 16:
-            _PLANNED.pop(next(iter(_PLANNED)))
-        _PLANNED[key] = strategy
-    return strategy
-
-
+@STRATEGIES.register("waypoints", robots_independent=True,
+                     reads=("route", "target", "waypoint_reach"),
+                     help="explicit route coordinates known to every robot")
 @STRATEGIES.register("reactive", robots_independent=True,
                      reads=("route", "target", "waypoint_reach", "sensing_range"),
                      help="intensity landmarks along the route, sensed within sensing range "
                           "(paper)")
-def _reactive(cfg, obstacles: ObstacleSet) -> RouteStrategy:
-    return _route_strategy(cfg, obstacles, cfg.sensing_range)
-
-
-@STRATEGIES.register("waypoints", robots_independent=True,
-                     reads=("route", "target", "waypoint_reach"),
-                     help="explicit route coordinates known to every robot")
-def _waypoints(cfg, obstacles: ObstacleSet) -> RouteStrategy:
-    return _route_strategy(cfg, obstacles, np.inf)
+def _route_strategy(cfg, obstacles: ObstacleSet) -> RouteStrategy:
+    points = check_route(cfg, obstacles)
+    sensing_range = cfg.sensing_range if cfg.strategy == "reactive" else np.inf
+    return RouteStrategy(cfg.strategy, points, cfg.waypoint_reach, sensing_range)
 
 
 @STRATEGIES.register("potential_field", robots_independent=False,
@@ -1234,30 +1187,36 @@ def _potential_field(cfg, obstacles: ObstacleSet) -> PotentialFieldStrategy:
     return PotentialFieldStrategy.from_config(cfg, obstacles)
 
 
-@STRATEGIES.register("dijkstra", robots_independent=True,
-                     reads=("target", "start_region", "grid_resolution", "planner_margin"),
-                     help="global plan on an occupancy grid (obstacles inflated by radius + "
-                          "planner_margin), pruned to waypoints by line of sight")
-def _dijkstra(cfg, obstacles: ObstacleSet) -> PlannedRouteStrategy:
-    return _planned_strategy(cfg, obstacles, "dijkstra")
+_PLANNED: dict = {}        # memo of immutable planned strategies; sweeps rebuild worlds
 
 
 @STRATEGIES.register("astar", robots_independent=True,
                      reads=("target", "start_region", "grid_resolution", "planner_margin"),
                      help="the same plan as dijkstra, found with the octile heuristic (fewer "
                           "nodes expanded, same path cost)")
-def _astar(cfg, obstacles: ObstacleSet) -> PlannedRouteStrategy:
-    return _planned_strategy(cfg, obstacles, "astar")
+@STRATEGIES.register("dijkstra", robots_independent=True,
+                     reads=("target", "start_region", "grid_resolution", "planner_margin"),
+                     help="global plan on an occupancy grid (obstacles inflated by radius + "
+                          "planner_margin), pruned to waypoints by line of sight")
+def _planned_strategy(cfg, obstacles: ObstacleSet) -> PlannedRouteStrategy:
+    """The plan of ``cfg.strategy`` (dijkstra or astar), built once per geometry."""
+    key = (cfg.strategy, tuple(cfg.arena), tuple(cfg.start_region), tuple(cfg.target),
+           float(cfg.radius), float(cfg.planner_margin), float(cfg.grid_resolution),
+           float(cfg.sensing_range), tuple(p.shape[0] for p in obstacles.polygons),
+           b"".join(np.ascontiguousarray(p, dtype=float).tobytes() for p in obstacles.polygons))
+    strategy = _PLANNED.get(key)
+    if strategy is None:
+        strategy = PlannedRouteStrategy.from_plan(plan_route(cfg, obstacles, cfg.strategy),
+                                                  cfg.sensing_range, cfg.radius)
+        if len(_PLANNED) >= 16:
+            _PLANNED.pop(next(iter(_PLANNED)))
+        _PLANNED[key] = strategy
+    return strategy
 
 
-def _route_strategy(cfg, obstacles: ObstacleSet, sensing_range: float) -> RouteStrategy:
-    check_route(cfg, obstacles)
-    points = np.array(list(cfg.route) + [cfg.target], dtype=float).reshape(-1, 2)
-    return RouteStrategy(cfg.strategy, points, cfg.waypoint_reach, sensing_range)
-
-
-def check_route(cfg, obstacles: ObstacleSet) -> None:
-    """Refuse a route a robot cannot follow; warn where the reactive one is too sparse.
+def check_route(cfg, obstacles: ObstacleSet) -> np.ndarray:
+    """The route's points, the target last, (m, 2) metres; refuse a route a robot cannot
+    follow, and warn where the reactive one is too sparse.
 
     Raises :class:`NavigationError` naming the first route point closer than the robot
     radius to an obstacle or wall (inside one included): no robot can stand there, so
@@ -1281,6 +1240,7 @@ def check_route(cfg, obstacles: ObstacleSet) -> None:
                           f"{cfg.sensing_range:g} m: a reactive robot at the landmark cannot "
                           f"sense the next one; add a point between them", RouteWarning,
                           stacklevel=2)
+    return points
 
 
 def make_strategy(cfg, world=None):
