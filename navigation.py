@@ -33,6 +33,7 @@ plan and optionally draws it.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
 import warnings
@@ -92,14 +93,10 @@ class RouteStrategy:
     sensing_range: float
     robots_independent: ClassVar[bool] = True
 
-    def __post_init__(self):
-        gaps = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
-        object.__setattr__(self, "_spacing", np.append(gaps, np.inf))
-
-    @property
+    @functools.cached_property
     def spacing(self) -> np.ndarray:
         """Distance from each route point to the next, (m,) metres (inf for the last)."""
-        return self._spacing
+        return np.append(np.linalg.norm(np.diff(self.points, axis=0), axis=1), np.inf)
 
     def init(self, pos: np.ndarray) -> np.ndarray:
         """Every robot starts heading for the first route point: (n,) int."""
@@ -140,7 +137,7 @@ class RouteStrategy:
         distances are then computed as everywhere else here.
         """
         m = len(self.points)
-        tree, most, origin, near = self._route_lookup()
+        tree, most, origin, near = self._route_lookup
         first = np.full(len(pos), m)
         cell = np.floor((pos - origin) / self.sensing_range)
         rows = np.flatnonzero(((cell >= 0) & (cell < near.shape)).all(axis=1))
@@ -155,31 +152,28 @@ class RouteStrategy:
         first[rows] = np.where(ok, index, m).min(axis=1)
         return first
 
+    @functools.cached_property
     def _route_lookup(self):
         """(k-d tree of the points, most points one robot can sense, grid origin, cells
         near the route), built on first use (only reactive robots that lose the route
         need it)."""
-        lookup = getattr(self, "_lookup", None)
-        if lookup is None:
-            from scipy.spatial import cKDTree
+        from scipy.spatial import cKDTree
 
-            side = self.sensing_range
-            tree = cKDTree(self.points)
-            # Points a robot senses are at most 2 x range apart: so at most as many as
-            # any point has within 2 x range (a little more, for rounding).
-            most = int(np.max(tree.query_ball_point(self.points, 2.0 * side * (1 + 1e-8),
-                                                    return_length=True)))
-            # Cells of side sensing_range that some point's sensing disc touches (its
-            # bounding square is 2 cells wide; one cell more for rounding).
-            origin = self.points.min(axis=0) - 2.0 * side
-            shape = np.floor((self.points.max(axis=0) + 2.0 * side - origin) / side)
-            near = np.zeros(tuple(shape.astype(int) + 1), dtype=bool)
-            low = np.floor((self.points - side * (1 + 1e-9) - 1e-12 - origin) / side)
-            for i0, j0 in low.astype(int):
-                near[i0:i0 + 4, j0:j0 + 4] = True
-            lookup = (tree, min(max(most, 1), len(self.points)), origin, near)
-            object.__setattr__(self, "_lookup", lookup)
-        return lookup
+        side = self.sensing_range
+        tree = cKDTree(self.points)
+        # Points a robot senses are at most 2 x range apart: so at most as many as
+        # any point has within 2 x range (a little more, for rounding).
+        most = int(np.max(tree.query_ball_point(self.points, 2.0 * side * (1 + 1e-8),
+                                                return_length=True)))
+        # Cells of side sensing_range that some point's sensing disc touches (its
+        # bounding square is 2 cells wide; one cell more for rounding).
+        origin = self.points.min(axis=0) - 2.0 * side
+        shape = np.floor((self.points.max(axis=0) + 2.0 * side - origin) / side)
+        near = np.zeros(tuple(shape.astype(int) + 1), dtype=bool)
+        low = np.floor((self.points - side * (1 + 1e-9) - 1e-12 - origin) / side)
+        for i0, j0 in low.astype(int):
+            near[i0:i0 + 4, j0:j0 + 4] = True
+        return tree, min(max(most, 1), len(self.points)), origin, near
 
 
 def _distance(pos: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -454,13 +448,12 @@ class FlowField:
     ----------
     cost : (rows, cols) float, metres (weighted), inf where the target is unreachable
     ahead : (rows * cols,) int, flat index of the cell about ``lookahead`` metres
-        further along the shortest path to the target, -1 where there is none
-    lookahead : float, metres
+        (:func:`flow_field`) further along the shortest path to the target, -1 where
+        there is none
     """
 
     cost: np.ndarray
     ahead: np.ndarray
-    lookahead: float
 
 
 def flow_field(grid: OccupancyGrid, goal, radius: float, lookahead: float = 0.5,
@@ -502,7 +495,7 @@ def flow_field(grid: OccupancyGrid, goal, radius: float, lookahead: float = 0.5,
     ahead = step[:-1].copy()
     for _ in range(max(1, int(math.ceil(lookahead / grid.resolution))) - 1):
         ahead = step[ahead]
-    return FlowField(_frozen(cost), _frozen(ahead), float(lookahead))
+    return FlowField(_frozen(cost), _frozen(ahead))
 
 
 # --------------------------------------------------------------------------------------

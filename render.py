@@ -131,9 +131,6 @@ def check_backend() -> None:
 def pyplot(backend: str | None = None):
     """``matplotlib.pyplot`` with its backend loaded; a bad backend is a ConfigError.
 
-    Every command line that draws calls this before making figures, so a bad
-    ``MPLBACKEND`` ends in one ``error:`` line instead of a traceback.
-
     Parameters
     ----------
     backend : str, optional, a backend to use instead of ``MPLBACKEND``'s or
@@ -752,10 +749,9 @@ class _Frames:
 class LiveFrames(_Frames):
     """FuncAnimation callbacks for a run in progress.
 
-    ``init()`` draws the background once; ``update(frame)`` advances the runner by
-    ``k`` steps (none for frame 0, the initial state) and moves the robots.
-    ``frames()`` yields frame numbers until the runner is done, so the frame count
-    is not known in advance.
+    ``update(frame)`` advances the runner by ``k`` steps (none for frame 0, the
+    initial state) and moves the robots. ``frames()`` yields frame numbers until the
+    runner is done, so the frame count is not known in advance.
     """
 
     def __init__(self, runner, k: int, *args):
@@ -930,8 +926,9 @@ def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=Fals
     ``traj`` is a trajectory dict (``flocking_sim.load_trajectory`` or
     ``RunResult.trajectory``); frames show the samples nearest to every
     ``speed / fps`` simulated seconds, and the last sample. ``output`` may be None
-    to write only the ``snapshot``: the recorded sample nearest ``snapshot_at``. A trajectory with ``obstacle_vertices_t``
-    (T, V, 2) shows its obstacles moving. Other parameters as :func:`render_run`.
+    to write only the ``snapshot``: the recorded sample nearest ``snapshot_at``. A
+    trajectory with ``obstacle_vertices_t`` (T, V, 2) shows its obstacles moving.
+    Other parameters as :func:`render_run`.
     """
     output, speed, fps, snapshot, size = _prepare(output, speed, fps, snapshot, size, ffmpeg)
     if output is None and snapshot is None:
