@@ -26,7 +26,6 @@ import sys
 import time
 import warnings
 from dataclasses import dataclass, field
-
 from typing import NamedTuple
 
 import numpy as np
@@ -38,11 +37,10 @@ import resources
 from behaviors import Surroundings, norms, surroundings
 from controllers import CONTROLLERS, Sensed, desired_velocity
 from layouts import DenseLayout, SparseLayout, SparsePairs, single_layout, uses_sparse
-from cli import sigterm_as_interrupt
-from outputs import atomic_write, check_writable
-from parameters import Config, ConfigError
 from navigation import make_strategy, print_strategy_help, strategy_names
 from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clearance
+from outputs import atomic_write, check_writable
+from parameters import Config, ConfigError
 
 TRAJECTORY_FORMAT = "flocking-sim-trajectory-1"
 
@@ -1121,9 +1119,8 @@ def config_from_args(args) -> Config:
         _check_run_fits(small.replace(robots=robots), record=False,
                         metrics=bool(args.save_metrics))
         overrides.update(config_module.scaled_overrides(robots))
-    for name in ("robots", "seed", "strategy", "max_time", "record_every", "controller"):
-        if getattr(args, name) is not None:                 # options named as constants
-            overrides[name] = getattr(args, name)
+    overrides.update(cli.options_given(args, "robots", "seed", "strategy", "max_time",
+                                       "record_every", "controller"))
     return config_module.load_config(args.scenario, args.sets, overrides, plugins=args.plugins)
 
 
@@ -1304,7 +1301,7 @@ def main(argv=None) -> int:
                     print(CONTROLLERS.help_text())
             return 0
         resources.tune_allocator_if_asked()
-        with sigterm_as_interrupt(), warnings.catch_warnings():
+        with cli.sigterm_as_interrupt(), warnings.catch_warnings():
             warnings.showwarning = cli.show_warning
             return _main(args)
     except ConfigError as exc:

@@ -36,12 +36,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import csr_matrix
-
-from outputs import atomic_write
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial.distance import pdist
 
 from obstacles import ObstacleSet, wall_clearance
+from outputs import atomic_write
 
 # A robot slower than this has no heading: its (cancelled or zero) move says
 # nothing about alignment, so it is left out of the order parameter.
