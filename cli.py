@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import signal
 import sys
 
@@ -37,6 +38,33 @@ def sigterm_as_interrupt():
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def writing_stdout():
+    """A block that prints on stdout, flushed at its end. A failed write (a full disk)
+    is a ConfigError naming stdout; a closed pipe raises BrokenPipeError, for the
+    caller to end quietly (see :func:`discard_stdout`)."""
+    try:
+        yield
+        sys.stdout.flush()
+    except BrokenPipeError:
+        raise
+    except OSError as exc:
+        discard_stdout()
+        raise ConfigError(f"stdout: cannot write: {exc.strerror or exc}") from None
+
+
+def discard_stdout() -> None:
+    """Point stdout at the null device, so what is still buffered (and the flush at
+    exit) goes nowhere instead of failing again (the Python docs' note on SIGPIPE)."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, ValueError, OSError):   # not a real file (a test's capture)
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fd)
+    os.close(devnull)
 
 
 def options_given(args, *names) -> dict:

@@ -18,7 +18,6 @@ Run ``python flocking_sim.py --help`` for the command line.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
 import os
@@ -26,6 +25,7 @@ import sys
 import time
 import warnings
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
@@ -570,10 +570,6 @@ class Runner:
         self._retire()
 
     @property
-    def seed(self) -> int:
-        return self.seeds[0]
-
-    @property
     def arrivals(self) -> dict:
         """Arrival times of the first run, seconds, NaN where not reached yet."""
         return dict(zip(ARRIVALS, self._arrivals[0].tolist()))
@@ -755,8 +751,7 @@ TRAJECTORY_MAX_TEXT = 64        # [characters] of the strategy name
 
 def save_trajectory(path: str, trajectory: dict) -> None:
     """Save a recorded trajectory as ``.npz`` (plain arrays, no pickles)."""
-    if not str(path).endswith(".npz"):
-        raise ConfigError(f"--save-trajectory {path}: the file name must end in .npz")
+    _check_suffix("--save-trajectory", path, ".npz")
     atomic_write(str(path), lambda tmp: np.savez_compressed(tmp, **trajectory), "trajectory")
 
 
@@ -827,21 +822,10 @@ def _trajectory_members(path: str, zf, available: int | None) -> dict:
     return members
 
 
-@dataclass(frozen=True)
-class _NpyHeader:
-    """What a ``.npy`` header says of its array, which is not read yet."""
-
-    shape: tuple
-    dtype: np.dtype
-
-    @property
-    def ndim(self) -> int:
-        return len(self.shape)
-
-
-def _npy_header(path: str, key: str, zf, info) -> _NpyHeader:
-    """The header of member ``info``: plain numbers whose size (shape x itemsize) is
-    what the member holds, or a ConfigError. Unpacks only the header's few bytes."""
+def _npy_header(path: str, key: str, zf, info) -> SimpleNamespace:
+    """What the header of member ``info`` says of its array (``shape``, ``dtype``,
+    ``ndim``): plain numbers whose size (shape x itemsize) is what the member holds,
+    or a ConfigError. Unpacks only the header's few bytes."""
     fmt = np.lib.format
     with zf.open(info) as fh:
         try:
@@ -862,7 +846,7 @@ def _npy_header(path: str, key: str, zf, info) -> _NpyHeader:
     if any(s < 0 for s in shape) or need != data:
         raise ConfigError(f"{path}: {key}: damaged: its header says shape {shape} of {dtype} "
                           f"({need} bytes), the archive holds {data} bytes")
-    return _NpyHeader(tuple(shape), dtype)
+    return SimpleNamespace(shape=tuple(shape), dtype=dtype, ndim=len(shape))
 
 
 # dtype kinds of each key and its shape ("T": recorded steps, "n": robots, "V":
@@ -879,14 +863,14 @@ _TRAJECTORY_LAYOUT = {
 _KIND_NAMES = {"iuf": "real numbers", "iu": "integers", "b": "a boolean", "U": "text"}
 
 
-def _check_layout(path: str, arrays: dict) -> None:
-    """Raise ConfigError naming ``path`` and the key unless the dtypes and shapes of
-    ``arrays`` (arrays, or ``_NpyHeader`` of arrays not read yet) are a trajectory's."""
+def _check_layout(path: str, headers: dict) -> None:
+    """Raise ConfigError naming ``path`` and the key unless the dtypes and shapes in
+    ``headers`` (:func:`_npy_header`'s, by key) are a trajectory's."""
     sizes = {}      # T, n, V as the first key with each gives them
     for key, (kinds, shape) in _TRAJECTORY_LAYOUT.items():
-        if key not in arrays:
+        if key not in headers:
             continue
-        a = arrays[key]
+        a = headers[key]
         if a.dtype.kind not in kinds:
             raise ConfigError(f"{path}: {key}: expected {_KIND_NAMES[kinds]}, got dtype "
                               f"{a.dtype}")
@@ -906,8 +890,8 @@ def _check_layout(path: str, arrays: dict) -> None:
         if kinds == "U" and a.dtype.itemsize > 4 * TRAJECTORY_MAX_TEXT:
             raise ConfigError(f"{path}: {key}: expected at most {TRAJECTORY_MAX_TEXT} "
                               f"characters, got dtype {a.dtype}")
-    if 3 * arrays["obstacle_sizes"].shape[0] > sizes["V"]:
-        raise ConfigError(f"{path}: obstacle_sizes: {arrays['obstacle_sizes'].shape[0]} "
+    if 3 * headers["obstacle_sizes"].shape[0] > sizes["V"]:
+        raise ConfigError(f"{path}: obstacle_sizes: {headers['obstacle_sizes'].shape[0]} "
                           f"polygons cannot have 3 or more of the {sizes['V']} vertices each")
 
 
@@ -922,14 +906,6 @@ def _check_values(path: str, traj: dict) -> None:
             bad = np.isinf(a) if key == "time_to_target" else ~np.isfinite(a)
             if bad.any():
                 fail(key, "holds NaN or infinite values")
-
-    def inside(key):
-        """Points (..., 2) within the arena grown by one robot radius."""
-        p = traj[key]
-        if p.size and not (p[..., 0].min() >= xmin - radius and p[..., 0].max() <= xmax + radius
-                           and p[..., 1].min() >= ymin - radius
-                           and p[..., 1].max() <= ymax + radius):
-            fail(key, f"holds points outside the arena {tuple(bounds.tolist())}")
 
     bounds = traj["bounds"].astype(float)
     if np.abs(bounds).max() > TRAJECTORY_MAX_COORD or not (
@@ -946,8 +922,11 @@ def _check_values(path: str, traj: dict) -> None:
     if not (t[0] >= 0 and t[-1] <= TRAJECTORY_MAX_TIME and np.all(np.diff(t) > 0)):
         fail("t", f"expected strictly increasing times from 0 to {TRAJECTORY_MAX_TIME:g} s")
     for key in ("positions", "obstacle_vertices", "obstacle_vertices_t", "target", "route"):
-        if key in traj:
-            inside(key)
+        p = traj.get(key)       # points (..., 2) within the arena grown by one robot radius
+        if p is not None and p.size and not (
+                p[..., 0].min() >= xmin - radius and p[..., 0].max() <= xmax + radius
+                and p[..., 1].min() >= ymin - radius and p[..., 1].max() <= ymax + radius):
+            fail(key, f"holds points outside the arena {tuple(bounds.tolist())}")
     sizes, vertices = traj["obstacle_sizes"], len(traj["obstacle_vertices"])
     if np.any(sizes < 3) or np.any(sizes > vertices) or int(sizes.sum()) != vertices:
         fail("obstacle_sizes", f"{sizes.tolist()[:10]} do not split the {vertices} obstacle "
@@ -1142,37 +1121,16 @@ def summary_text(s: dict) -> str:
 
 
 def _print_summary(summary: dict, args) -> None:
-    with _writing_stdout():
+    with cli.writing_stdout():
         if args.json:
             print(json.dumps({k: _json_value(v) for k, v in summary.items()}, allow_nan=False))
         elif not args.quiet:
             print(summary_text(summary))
 
 
-@contextlib.contextmanager
-def _writing_stdout():
-    """A block that prints on stdout, flushed at its end. A failed write (a full disk)
-    is a ConfigError naming stdout; a closed pipe raises BrokenPipeError (see main)."""
-    try:
-        yield
-        sys.stdout.flush()
-    except BrokenPipeError:
-        raise
-    except OSError as exc:
-        _discard_stdout()
-        raise ConfigError(f"stdout: cannot write: {exc.strerror or exc}") from None
-
-
-def _discard_stdout() -> None:
-    """Point stdout at the null device, so what is still buffered (and the flush at
-    exit) goes nowhere instead of failing again (the Python docs' note on SIGPIPE)."""
-    try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, ValueError, OSError):   # not a real file (a test's capture)
-        return
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, fd)
-    os.close(devnull)
+def _check_suffix(flag: str, path, suffix: str) -> None:
+    if not str(path).endswith(suffix):
+        raise ConfigError(f"{flag} {path}: the file name must end in {suffix}")
 
 
 _PATH_OPTIONS = (("--output", "output"), ("--replay", "replay"), ("--snapshot", "snapshot"),
@@ -1212,35 +1170,21 @@ def _main(args) -> int:
     _check_video_options(args)
     check_options(args)
     if args.replay:
-        import render
-
         traj = load_trajectory(args.replay)
-        output = None if args.no_video else (args.output or "replay.mp4")
-        if output is not None:
-            render.check_output(output)
-        if args.snapshot:
-            render.check_snapshot(args.snapshot)
-        render.render_replay(traj, output, **_video_options(args))
-        _print_wrote(args, output, args.snapshot)
-        return 0
+    else:
+        cfg = config_from_args(args)
+        if args.save_trajectory:
+            _check_suffix("--save-trajectory", args.save_trajectory, ".npz")
+            check_writable(args.save_trajectory, "trajectory")
+        recorder = None
+        if args.save_metrics:
+            import metrics
 
-    cfg = config_from_args(args)
-    if args.save_trajectory:
-        if not args.save_trajectory.endswith(".npz"):
-            raise ConfigError(f"--save-trajectory {args.save_trajectory}: the file name must "
-                              f"end in .npz")
-        check_writable(args.save_trajectory, "trajectory")
-    if args.save_metrics:
-        check_writable(args.save_metrics, "metrics")
-    recorder = None
-    if args.save_metrics:
-        import metrics
-
-        if not args.save_metrics.endswith(".csv"):
-            raise ConfigError(f"--save-metrics {args.save_metrics}: the file name must end "
-                              f"in .csv")
-        recorder = metrics.MetricsRecorder(cfg)
-    output = None if args.no_video else (args.output or "flocking.mp4")
+            check_writable(args.save_metrics, "metrics")
+            _check_suffix("--save-metrics", args.save_metrics, ".csv")
+            recorder = metrics.MetricsRecorder(cfg)
+    default = "replay.mp4" if args.replay else "flocking.mp4"
+    output = None if args.no_video else (args.output or default)
     if output is not None or args.snapshot:
         import render
 
@@ -1248,6 +1192,11 @@ def _main(args) -> int:
             render.check_output(output)
         if args.snapshot:
             render.check_snapshot(args.snapshot)
+    if args.replay:
+        render.render_replay(traj, output, **_video_options(args))
+        _print_wrote(args, output, args.snapshot)
+        return 0
+
     record = bool(args.save_trajectory) or (args.snapshot is not None and output is None)
     _check_run_fits(cfg, record, recorder is not None)
     runner = Runner(cfg, record=record, on_step=recorder)
@@ -1258,8 +1207,6 @@ def _main(args) -> int:
             runner.advance(1000)
     result = runner.result()
     if args.snapshot and output is None:
-        import render
-
         render.render_replay(result.trajectory, None, **_video_options(args))
     if args.save_trajectory:
         save_trajectory(args.save_trajectory, result.trajectory)
@@ -1286,38 +1233,36 @@ def main(argv=None) -> int:
     (``| head -c1``) ends quietly with 141, as a Unix tool killed by SIGPIPE does.
     """
     try:
-        try:
-            args = build_parser().parse_args(argv)
-        except SystemExit as exc:       # --help was printed, or an option error
-            with _writing_stdout():
-                pass
-            return int(exc.code or 0)
-        if "help" in (args.strategy, args.controller):
-            plugins.load_plugins(args.plugins)          # their entries are listed too
-            with _writing_stdout():
-                if args.strategy == "help":
-                    print_strategy_help()
-                if args.controller == "help":
-                    print(CONTROLLERS.help_text())
-            return 0
-        resources.tune_allocator_if_asked()
-        with cli.sigterm_as_interrupt(), warnings.catch_warnings():
-            warnings.showwarning = cli.show_warning
-            return _main(args)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return cli.run_main(_command, argv)
     except MemoryError:
         print("error: out of memory: the run needs more memory than this process can get; "
               "use fewer robots, a shorter --max-time or a larger --record-every",
               file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
     except BrokenPipeError:
-        _discard_stdout()
+        cli.discard_stdout()
         return 141
+
+
+def _command(argv) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:       # --help was printed, or an option error
+        with cli.writing_stdout():
+            pass
+        return int(exc.code or 0)
+    if "help" in (args.strategy, args.controller):
+        plugins.load_plugins(args.plugins)          # their entries are listed too
+        with cli.writing_stdout():
+            if args.strategy == "help":
+                print_strategy_help()
+            if args.controller == "help":
+                print(CONTROLLERS.help_text())
+        return 0
+    resources.tune_allocator_if_asked()
+    with cli.sigterm_as_interrupt(), warnings.catch_warnings():
+        warnings.showwarning = cli.show_warning
+        return _main(args)
 
 
 def main_entry() -> None:

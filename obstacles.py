@@ -806,28 +806,19 @@ def draw_main(path: str, snap: float = 0.01) -> int:
 
 
 def _main(argv=None) -> int:
-    import sys
+    import cli
 
-    from cli import ArgumentParser
-
-    parser = ArgumentParser(prog="obstacles.py",
-                                     description="Obstacle geometry; --draw edits a scenario "
-                                                 "file's obstacles with the mouse.")
+    parser = cli.ArgumentParser(prog="obstacles.py",
+                                description="Obstacle geometry; --draw edits a scenario "
+                                            "file's obstacles with the mouse.")
     parser.add_argument("--draw", metavar="SCENARIO.toml", required=True,
                         help="open the arena with the file's obstacles and draw more")
     parser.add_argument("--snap", type=float, default=0.01, metavar="METRES",
                         help="round clicked coordinates to multiples of this (default 0.01)")
     args = parser.parse_args(argv)
-    try:
-        if not (math.isfinite(args.snap) and args.snap > 0):
-            raise ConfigError(f"--snap: must be a positive number of metres, got {args.snap}")
-        return draw_main(args.draw, args.snap)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:   # Ctrl-C in the terminal while the window is open
-        print("error: interrupted", file=sys.stderr)
-        return 130
+    if not (math.isfinite(args.snap) and args.snap > 0):
+        parser.error(f"--snap: must be a positive number of metres, got {args.snap}")
+    return cli.run_main(draw_main, args.draw, args.snap)
 
 
 if __name__ == "__main__":
