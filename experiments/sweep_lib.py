@@ -692,17 +692,17 @@ class ResultsFolder:
         self._session: dict = {}
 
     # -- opening ---------------------------------------------------------------------
-    def check(self) -> None:
-        """Refuse a folder this plan must not write to; reads only, creates nothing."""
+    def check(self, meta: bool = True) -> None:
+        """Refuse a folder this plan must not write to (with ``meta``, also one whose
+        meta.json or files do not fit the plan); reads only, creates nothing."""
         if self.path.exists() and not self.path.is_dir():
             raise SweepError(f"--out {self.path}: exists and is not a folder")
-        if self.path.is_dir():
+        if meta and self.path.is_dir():
             self._check_meta()
 
-    def open(self, command=None, executor: str = "", extra_versions=()) -> set:
-        """Create or resume the folder; return the keys of runs already finished."""
-        if self.path.exists() and not self.path.is_dir():
-            raise SweepError(f"--out {self.path}: exists and is not a folder")
+    def open(self, command=None, executor: str = "", extra_versions=()) -> None:
+        """Create or resume the folder; ``done`` then holds the keys of finished runs."""
+        self.check(meta=False)
         try:
             self.path.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -727,7 +727,6 @@ class ResultsFolder:
         except OSError as exc:
             raise OutputError(f"{exc.filename or self.path}: cannot write: "
                               f"{exc.strerror or exc}") from None
-        return set(self.done)
 
     def _acquire_lock(self) -> None:
         try:
@@ -944,7 +943,8 @@ class ResultsFolder:
 
 
 # --------------------------------------------------------------------------------------
-# Executors: each yields (task, rows) as tasks finish
+# Executors: each yields (task, get) as tasks finish; get() returns the task's rows or
+# raises what the task raised
 # --------------------------------------------------------------------------------------
 @contextlib.contextmanager
 def one_blas_thread_env():
@@ -964,11 +964,7 @@ def one_blas_thread_env():
 def serial_results(tasks, task_fn=run_task):
     """Run the tasks in this process, in order, each through ``task_fn`` (Task -> rows)."""
     for task in tasks:
-        try:
-            rows = task_fn(task)
-        except Exception as exc:
-            raise TaskFailed(task, exc) from exc
-        yield task, rows
+        yield task, functools.partial(task_fn, task)
 
 
 def _init_pool_worker(parent_pid: int | None = None) -> None:
@@ -1019,22 +1015,17 @@ def pool_results(tasks, workers: int, retries: int = 2, task_fn=run_task):
                 futures = {executor.submit(task_fn, t): t for t in pending.values()}
                 broken = None
                 for fut in as_completed(futures):
-                    task = futures[fut]
-                    try:
-                        rows = fut.result()
-                    except BrokenProcessPool as exc:
-                        broken = exc
+                    if isinstance(fut.exception(), BrokenProcessPool):
+                        broken = fut.exception()
                         break
-                    except Exception as exc:
-                        raise TaskFailed(task, exc) from exc
-                    del pending[id(task)]
-                    yield task, rows
+                    del pending[id(futures[fut])]
+                    yield futures[fut], fut.result
                 if broken is not None:
                     for fut, task in futures.items():  # keep what finished before the crash
                         if (id(task) in pending and fut.done() and not fut.cancelled()
                                 and fut.exception() is None):
                             del pending[id(task)]
-                            yield task, fut.result()
+                            yield task, fut.result
                     restarts += 1
                     if restarts > retries:
                         raise SweepError(f"worker processes died {restarts} times "
@@ -1115,11 +1106,7 @@ class DaskCluster:
                 futures[self.client.submit(task_fn, task, key=key, retries=retries,
                                            pure=False)] = task
             for fut in as_completed(futures):
-                try:
-                    rows = fut.result()
-                except Exception as exc:
-                    raise TaskFailed(futures[fut], exc) from exc
-                yield futures[fut], rows
+                yield futures[fut], fut.result
         finally:
             with contextlib.suppress(Exception):
                 self.client.cancel(list(futures))
@@ -1148,13 +1135,6 @@ class Outcome:
     finished: int               # runs finished by this invocation
     wall_s: float
     executor: str
-
-
-def _progress(total, initial, quiet):
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=initial, unit="run", file=sys.stderr, disable=quiet,
-                dynamic_ncols=True, smoothing=0.1, desc="sweep")
 
 
 def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
@@ -1191,19 +1171,17 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
     plan.check_memory(workers if local else 0)
     if dask:
         require_dask()
-    plan.preflight()
-    if dask:
         executor = f"dask {dask}" + (f" ({workers} workers)" if dask == "local" else "")
     elif workers > 1:
         executor = f"process pool ({workers} workers)"
     else:
         executor = "in-process"
+    plan.preflight()
     folder = ResultsFolder(out, plan)
     folder.check()                          # refuse a wrong folder before starting anything
     cluster = DaskCluster(dask, workers) if dask else None
     try:
-        extra = ("dask", "distributed") if dask else ()
-        folder.open(command, executor, extra)
+        folder.open(command, executor, ("dask", "distributed") if dask else ())
     except BaseException:
         if cluster is not None:
             cluster.close()
@@ -1215,7 +1193,10 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
         planned = plan.keys()
         done_before = sum(key in folder.done for key in planned)
         tasks = plan.tasks(folder.done)
-        bar = _progress(len(planned), done_before, quiet)
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(planned), initial=done_before, unit="run", file=sys.stderr,
+                   disable=quiet, dynamic_ncols=True, smoothing=0.1, desc="sweep")
         if not tasks:
             results = iter(())
         elif cluster is not None:
@@ -1225,7 +1206,11 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
         else:
             results = serial_results(tasks, task_fn)
         try:
-            for task, rows in results:
+            for task, get in results:
+                try:
+                    rows = get()
+                except Exception as exc:
+                    raise TaskFailed(task, exc) from exc
                 folder.append(rows)
                 successes += sum(bool(r["success"]) for r in rows)
                 finished = folder.runs_finished
