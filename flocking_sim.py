@@ -24,7 +24,7 @@ import os
 import sys
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import SimpleNamespace
 from typing import NamedTuple
 
@@ -126,9 +126,8 @@ def make_world(cfg: Config) -> World:
     obstacles = ObstacleSet.from_vertices(cfg.obstacles,
                                           None if cfg.moving_obstacles else cfg.arena)
     world = World(cfg, obstacles, None, np.asarray(cfg.target, dtype=float), cfg.arena)
-    strategy = make_strategy(cfg, world)
-    controller = CONTROLLERS.entry(cfg.controller)
-    return World(cfg, obstacles, strategy, world.target, cfg.arena, controller)
+    return replace(world, strategy=make_strategy(cfg, world),
+                   controller=CONTROLLERS.entry(cfg.controller))
 
 
 def _clearances(pos: np.ndarray, world: World, radius: float) -> np.ndarray:
@@ -168,10 +167,14 @@ def place_robots(cfg: Config, world: World, rng: np.random.Generator) -> np.ndar
             if count == n:
                 break
     if count < n:
-        raise SimulationError(f"robots: could only place {count} of {n} robots without "
-                              f"overlap in the start region {cfg.start_region}; enlarge "
-                              f"start_region or use fewer robots")
+        raise _unplaced(count, cfg)
     return placed
+
+
+def _unplaced(count: int, cfg: Config) -> SimulationError:
+    return SimulationError(f"robots: could only place {count} of {cfg.robots} robots without "
+                           f"overlap in the start region {cfg.start_region}; enlarge "
+                           f"start_region or use fewer robots")
 
 
 LATTICE_ABOVE = 2000
@@ -195,9 +198,7 @@ def _place_on_lattice(cfg: Config, world: World, rng: np.random.Generator) -> np
     sites = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
     sites = sites[_clearances(sites, world, r + jitter) >= 0.0]
     if len(sites) < n:
-        raise SimulationError(f"robots: could only place {len(sites)} of {n} robots without "
-                              f"overlap in the start region {cfg.start_region}; enlarge "
-                              f"start_region or use fewer robots")
+        raise _unplaced(len(sites), cfg)
     chosen = sites[rng.choice(len(sites), size=n, replace=False)]
     return chosen + rng.uniform(-jitter, jitter, size=(n, 2))
 
@@ -293,12 +294,6 @@ def sim_time(steps: int, dt: float) -> float:
     return round(steps * dt, 9)
 
 
-def _layout_of(state: State, cfg: Config):
-    """The single-run layout whose pairs ``state`` holds."""
-    return SparseLayout(2.0 * cfg.radius) if isinstance(state.pair_dist, SparsePairs) \
-        else DenseLayout()
-
-
 def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     """Advance the swarm by one time step ``cfg.dt``: ``step(state) -> state``.
 
@@ -308,8 +303,9 @@ def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     ``state`` when not given) or a batch of runs (:class:`batch.BatchLayout`,
     with one Generator per run in ``rng``).
     """
-    if layout is None:
-        layout = _layout_of(state, cfg)
+    if layout is None:          # the single-run layout whose pairs state holds
+        sparse = isinstance(state.pair_dist, SparsePairs)
+        layout = SparseLayout(2.0 * cfg.radius) if sparse else DenseLayout()
     obstacles, obstacle_vel = state.obstacles, state.obstacle_vel
     if cfg.moving_obstacles:
         obstacles, obstacle_vel = move_obstacles(state, cfg, world, rng)
@@ -476,22 +472,6 @@ class RunView(NamedTuple):
     min_clearance: float
 
 
-def run_options(cfg: Config, record_every: int | None = None,
-                max_time: float | None = None) -> tuple[int, int]:
-    """The run options checked once for every run: ``(record_every, max_steps)``.
-
-    ``record_every`` defaults to ``cfg.record_every`` and must be >= 1; ``max_time``
-    (seconds) to ``cfg.max_time`` and must be > 0.
-    """
-    record_every = cfg.record_every if record_every is None else int(record_every)
-    if record_every < 1:
-        raise ConfigError(f"record_every: must be >= 1, got {record_every}")
-    max_time = cfg.max_time if max_time is None else float(max_time)
-    if not max_time > 0:
-        raise ConfigError(f"max_time: must be > 0, got {max_time}")
-    return record_every, int(round(max_time / cfg.dt))
-
-
 class Runner:
     """Runs of one scenario in progress: one run, or a batch of replicates as one array.
 
@@ -509,8 +489,10 @@ class Runner:
         sparse (:func:`layouts.single_layout`).
     record : bool
         Keep each run's trajectory (every ``record_every`` steps, and the last state).
+    record_every : int, optional
+        Default ``cfg.record_every``; must be >= 1.
     max_time : float, optional
-        Simulated-time cap in seconds (default ``cfg.max_time``).
+        Simulated-time cap in seconds (default ``cfg.max_time``); must be > 0.
     on_step : callable, or a sequence of callables with ``seeds``
         Called at the start and after every ``on_step_every``-th step (and at each
         run's last step): with the :class:`State` of a single run, or with a
@@ -526,7 +508,13 @@ class Runner:
                  on_step=None, *, seeds=None, on_step_every: int = 1):
         self.cfg = cfg
         self.record = record
-        self.record_every, self.max_steps = run_options(cfg, record_every, max_time)
+        self.record_every = cfg.record_every if record_every is None else int(record_every)
+        if self.record_every < 1:
+            raise ConfigError(f"record_every: must be >= 1, got {self.record_every}")
+        max_time = cfg.max_time if max_time is None else float(max_time)
+        if not max_time > 0:
+            raise ConfigError(f"max_time: must be > 0, got {max_time}")
+        self.max_steps = int(round(max_time / cfg.dt))
         self.on_step_every = int(on_step_every)
         if self.on_step_every < 1:
             raise ValueError(f"on_step_every: must be >= 1, got {on_step_every}")
@@ -535,13 +523,10 @@ class Runner:
         self.seeds = [int(s) for s in seeds] if batched else [
             cfg.seed if seed is None else int(seed)]
         B = len(self.seeds)
-        if batched:
-            self.on_step = list(on_step) if on_step is not None else None
-            if self.on_step is not None and len(self.on_step) != B:
-                raise ValueError(f"on_step: need one callable per seed ({B}), "
-                                 f"got {len(self.on_step)}")
-        else:
-            self.on_step = None if on_step is None else [on_step]
+        self.on_step = None if on_step is None else list(on_step) if batched else [on_step]
+        if batched and self.on_step is not None and len(self.on_step) != B:
+            raise ValueError(f"on_step: need one callable per seed ({B}), "
+                             f"got {len(self.on_step)}")
         self.world = make_world(cfg)
         rngs = [np.random.default_rng(s) for s in self.seeds]
         if batched:
@@ -1019,11 +1004,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _json_value(v):
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
     if isinstance(v, (np.floating, np.integer, np.bool_)):
-        return _json_value(v.item())
-    return v
+        v = v.item()
+    return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
 # Options that shape a simulation, not the picture: meaningless with --replay.
@@ -1037,16 +1020,8 @@ _SIMULATION_OPTIONS = (("--robots", "robots"), ("--seed", "seed"), ("--scenario"
 
 
 def check_options(args) -> None:
-    """Refuse options that contradict each other or shape an output that is not made.
-
-    The one place for these rules: ``--replay`` simulates nothing, so options of a
-    simulation do not apply; ``--no-video`` makes no video, so ``--output``,
-    ``--speed`` and ``--fps`` do not apply; ``--snapshot-at`` needs ``--snapshot``;
-    ``--record-every`` needs a recorded trajectory (``--save-trajectory``, or a
-    ``--snapshot`` with ``--no-video``); ``--scaled`` sets the layout itself, so
-    ``--scenario`` and a ``--set`` of what it grows do not apply; a command must
-    show or write something.
-    """
+    """Refuse options that contradict each other or shape an output that is not made
+    (the one place for these rules; each message says why)."""
     if args.replay:
         for flag, name in _SIMULATION_OPTIONS:
             if getattr(args, name) not in (None, False, []):
@@ -1159,7 +1134,6 @@ def _check_run_fits(cfg: Config, record: bool, metrics: bool,
     """Refuse a run of ``cfg`` that cannot fit in memory (``available`` bytes, default
     what the machine has): its neighbourhoods, the trajectory if ``record`` (up to
     ``max_time / dt / record_every`` states) and the flocking metrics if ``metrics``."""
-
     steps = int(round(cfg.max_time / cfg.dt))
     recorded = steps // cfg.record_every + 2 if record else 0
     resources.check_run_fits(cfg, uses_sparse(cfg), recorded_steps=recorded,

@@ -64,9 +64,8 @@ def is_simple(vertices) -> bool:
     v = [tuple(p) for p in np.asarray(vertices, dtype=float)]
     k = len(v)
     edges = [(v[i], v[(i + 1) % k]) for i in range(k)]
-    for a, b in edges:
-        if a == b:
-            return False
+    if any(a == b for a, b in edges):
+        return False
     for i in range(k):
         for j in range(i + 1, k):
             if j == i + 1 or (i == 0 and j == k - 1):
@@ -76,11 +75,8 @@ def is_simple(vertices) -> bool:
     # Adjacent edges that fold back onto each other overlap along a stretch.
     for i in range(k):
         a, b, c = v[i - 1], v[i], v[(i + 1) % k]
-        if _orient(a, b, c) == 0:
-            d1 = np.subtract(b, a)
-            d2 = np.subtract(c, b)
-            if np.dot(d1, d2) < 0:
-                return False
+        if _orient(a, b, c) == 0 and np.dot(np.subtract(b, a), np.subtract(c, b)) < 0:
+            return False
     return True
 
 
@@ -312,8 +308,7 @@ class EdgeGrid:
         self.ny = max(1, math.ceil((ymax - ymin + 2 * pad) / h))
         self.inv_h = 1.0 / h
         self.edges = obstacles._edges
-        a, b = obstacles.seg_a, obstacles.seg_b
-        E = len(a)
+        E = len(obstacles.seg_a)
         cx = self.x0 + (np.arange(self.nx) + 0.5) * h
         cy = self.y0 + (np.arange(self.ny) + 0.5) * h
         centres = np.stack(np.meshgrid(cx, cy, indexing="ij"), axis=-1).reshape(-1, 2)
@@ -322,8 +317,7 @@ class EdgeGrid:
         keep = np.empty((len(centres), E), dtype=bool)
         chunk = max(1, 2 ** 18 // E)
         for s in range(0, len(centres), chunk):
-            d, _, _ = _segment_distance_xy(centres[s:s + chunk], a[:, 0], a[:, 1],
-                                           b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])
+            d, _, _ = _segment_distance_xy(centres[s:s + chunk], *self.edges[:4])
             keep[s:s + chunk] = d <= d.min(axis=1, keepdims=True) + (h * math.sqrt(2) + slack)
         count = keep.sum(axis=1)
         self.width = int(count.max())
@@ -621,15 +615,10 @@ class ObstacleEditor:
             self.remove_vertex()
 
     def on_key(self, event) -> None:
-        key = (event.key or "").lower()
-        if key == "enter":
-            self.close_polygon()
-        elif key == "r":
-            self.toggle_rect_mode()
-        elif key == "w":
-            self.save()
-        elif key == "escape":
-            self.quit()
+        action = {"enter": self.close_polygon, "r": self.toggle_rect_mode, "w": self.save,
+                  "escape": self.quit}.get((event.key or "").lower())
+        if action is not None:
+            action()
 
     # ----- actions ---------------------------------------------------------------------
     def add_vertex(self, x: float, y: float) -> None:
