@@ -235,22 +235,7 @@ def _coerce(name: str, value, where: str | None):
         if not isinstance(value, str):
             raise ConfigError(f"{label}: expected a string, got {value!r}")
         return value
-    if kind == "point":
-        return _point(value, label)
-    if kind == "box":
-        return _numbers(value, 4, label, "(xmin, xmax, ymin, ymax)")
-    if kind == "points":
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{label}: expected a list of (x, y) points, got {value!r}")
-        return tuple(_point(p, f"{label}[{i}]") for i, p in enumerate(value))
-    if kind == "obstacles":
-        return _obstacles(value, label)
-    if kind == "moving obstacles":
-        return _moving(value, label)
-    if isinstance(value, str) or not isinstance(value, (list, tuple)) or not all(
-            isinstance(v, str) for v in value):                     # kind "paths"
-        raise ConfigError(f"{label}: expected a list of .py file paths, got {value!r}")
-    return tuple(value)
+    return _SHAPED[kind](value, label)
 
 
 def _number(value, label) -> float:
@@ -260,44 +245,6 @@ def _number(value, label) -> float:
         raise ConfigError(f"{label}: expected a finite number of magnitude at most "
                           f"{MAX_MAGNITUDE:g}, got {value!r}")
     return float(value)
-
-
-MOVING_RULES = ("bounce", "jump")
-_MOVING_KEYS = ("index", "rule", "velocity", "period")
-
-
-def _moving(value, label):
-    """Moving-obstacle entries in canonical form: dicts with index, rule, velocity, period."""
-    if isinstance(value, Mapping) or not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{label}: expected a list of tables, got {value!r}")
-    out = []
-    for i, entry in enumerate(value):
-        where = f"{label}[{i}]"
-        if not isinstance(entry, Mapping):
-            raise ConfigError(f"{_at(where)}expected a table like {{index = 0, rule = 'bounce', "
-                              f"velocity = [0.05, 0.0]}}, got {entry!r}")
-        unknown = sorted(set(entry) - set(_MOVING_KEYS))
-        if unknown:
-            raise ConfigError(f"{_at(where)}unknown key(s) "
-                              f"{', '.join(repr(k) + suggest(k, _MOVING_KEYS) for k in unknown)}")
-        index = entry.get("index")
-        if not isinstance(index, int) or isinstance(index, bool) or index < 0:
-            raise ConfigError(f"{_at(where)}index: expected an obstacle index >= 0, got {index!r}")
-        rule = entry.get("rule")
-        if rule not in MOVING_RULES:
-            raise ConfigError(f"{_at(where)}rule: expected one of {', '.join(MOVING_RULES)}, "
-                              f"got {rule!r}{suggest(rule, MOVING_RULES)}")
-        item = {"index": index, "rule": rule}
-        if rule == "bounce":
-            item["velocity"] = _point(entry.get("velocity"), f"{_at(where)}velocity")
-        else:
-            period = entry.get("period")
-            if not _finite(period) or period <= 0:
-                raise ConfigError(f"{_at(where)}period: expected a number of seconds > 0 of "
-                                  f"magnitude at most {MAX_MAGNITUDE:g}, got {period!r}")
-            item["period"] = float(period)
-        out.append(item)
-    return tuple(out)
 
 
 def _numbers(value, count, label, shape):
@@ -313,22 +260,69 @@ def _point(value, label):
     return _numbers(value, 2, label, "(x, y)")
 
 
+def _items(value, label, what):
+    """``(label[i], item)`` for each item of the list (or tuple) ``value``; else ConfigError."""
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{label}: expected a list of {what}, got {value!r}")
+    return [(f"{label}[{i}]", item) for i, item in enumerate(value)]
+
+
+MOVING_RULES = ("bounce", "jump")
+_MOVING_KEYS = ("index", "rule", "velocity", "period")
+
+
+def _moving(value, label):
+    """Moving-obstacle entries in canonical form: dicts with index, rule, velocity, period."""
+    out = []
+    for where, entry in _items(value, label, "tables"):
+        if not isinstance(entry, Mapping):
+            raise ConfigError(f"{where}: expected a table like {{index = 0, rule = 'bounce', "
+                              f"velocity = [0.05, 0.0]}}, got {entry!r}")
+        unknown = sorted(set(entry) - set(_MOVING_KEYS))
+        if unknown:
+            raise ConfigError(f"{where}: unknown key(s) "
+                              f"{', '.join(repr(k) + suggest(k, _MOVING_KEYS) for k in unknown)}")
+        index = entry.get("index")
+        if not isinstance(index, int) or isinstance(index, bool) or index < 0:
+            raise ConfigError(f"{where}: index: expected an obstacle index >= 0, got {index!r}")
+        rule = entry.get("rule")
+        if rule not in MOVING_RULES:
+            raise ConfigError(f"{where}: rule: expected one of {', '.join(MOVING_RULES)}, "
+                              f"got {rule!r}{suggest(rule, MOVING_RULES)}")
+        item = {"index": index, "rule": rule}
+        if rule == "bounce":
+            item["velocity"] = _point(entry.get("velocity"), f"{where}: velocity")
+        else:
+            period = entry.get("period")
+            if not _finite(period) or period <= 0:
+                raise ConfigError(f"{where}: period: expected a number of seconds > 0 of "
+                                  f"magnitude at most {MAX_MAGNITUDE:g}, got {period!r}")
+            item["period"] = float(period)
+        out.append(item)
+    return tuple(out)
+
+
+_OBSTACLE_TABLE_KEYS = ("rect", "polygon")
+
+
 def _obstacles(value, label):
     """Obstacles in canonical form: each a tuple of (x, y) vertex tuples."""
-    if isinstance(value, Mapping) or not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{label}: expected a list of obstacles, got {value!r}")
     out = []
-    for i, ob in enumerate(value):
-        where = f"{label}[{i}]"
-        if isinstance(ob, Mapping):
-            ob = _obstacle_from_table(ob, where)
+    for where, ob in _items(value, label, "obstacles"):
+        if isinstance(ob, Mapping):     # a scenario file's {rect = [...]} or {polygon = [...]}
+            keys = list(ob)
+            if len(keys) != 1 or keys[0] not in _OBSTACLE_TABLE_KEYS:
+                hint = suggest(keys[0], _OBSTACLE_TABLE_KEYS) if len(keys) == 1 else ""
+                raise ConfigError(f"{where}: an obstacle table needs exactly one key, 'rect' "
+                                  f"or 'polygon', got {sorted(keys)}{hint}")
+            ob = ob[keys[0]]
         if not isinstance(ob, (list, tuple)) or len(ob) == 0:
-            raise ConfigError(f"{_at(where)}expected a rectangle (x, y, width, height) "
+            raise ConfigError(f"{where}: expected a rectangle (x, y, width, height) "
                               f"or a list of (x, y) vertices, got {ob!r}")
         if all(_is_number(v) for v in ob):
             x, y, w, h = _numbers(ob, 4, where, "(x, y, width, height)")
             if w <= 0 or h <= 0:
-                raise ConfigError(f"{_at(where)}rectangle width and height must be > 0, "
+                raise ConfigError(f"{where}: rectangle width and height must be > 0, "
                                   f"got {w} x {h}")
             out.append(((x, y), (x + w, y), (x + w, y + h), (x, y + h)))
         else:
@@ -336,17 +330,21 @@ def _obstacles(value, label):
     return tuple(out)
 
 
-_OBSTACLE_TABLE_KEYS = ("rect", "polygon")
+def _paths(value, label):
+    if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+        raise ConfigError(f"{label}: expected a list of .py file paths, got {value!r}")
+    return tuple(value)
 
 
-def _obstacle_from_table(ob: Mapping, where: str):
-    """Scenario files may write ``{rect = [x, y, w, h]}`` or ``{polygon = [[x, y], ...]}``."""
-    keys = list(ob)
-    if len(keys) == 1 and keys[0] in _OBSTACLE_TABLE_KEYS:
-        return ob[keys[0]]
-    hint = suggest(keys[0], _OBSTACLE_TABLE_KEYS) if len(keys) == 1 else ""
-    raise ConfigError(f"{_at(where)}an obstacle table needs exactly one key, 'rect' or "
-                      f"'polygon', got {sorted(keys)}{hint}")
+_SHAPED = {     # kind -> function(value, label) returning the canonical value
+    "point": _point,
+    "box": lambda value, label: _numbers(value, 4, label, "(xmin, xmax, ymin, ymax)"),
+    "points": lambda value, label: tuple(
+        _point(p, where) for where, p in _items(value, label, "(x, y) points")),
+    "obstacles": _obstacles,
+    "moving obstacles": _moving,
+    "paths": _paths,
+}
 
 
 # --------------------------------------------------------------------------------------
