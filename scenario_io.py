@@ -10,6 +10,7 @@ comments) or creates it, which tomllib cannot do as it only reads.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import re
@@ -97,6 +98,11 @@ def read_scenario(path) -> dict:
 # --------------------------------------------------------------------------------------
 # Writing
 # --------------------------------------------------------------------------------------
+# A basic string's escapes: quote, backslash, \n, \t, other control characters as \uXXXX.
+_ESCAPES = {c: f"\\u{c:04x}" for c in [*range(0x20), 0x7F]} | {
+    ord('"'): '\\"', ord("\\"): "\\\\", ord("\n"): "\\n", ord("\t"): "\\t"}
+
+
 def toml_value(value) -> str:
     """One TOML value: bool, int, float, str, list or (inline) table of those.
 
@@ -116,20 +122,7 @@ def toml_value(value) -> str:
             return "inf" if value > 0 else "-inf"
         return repr(value)                      # shortest text that reads back exactly
     if isinstance(value, str):
-        out = ['"']
-        for ch in value:
-            if ch in '"\\':
-                out.append("\\" + ch)
-            elif ch == "\n":
-                out.append("\\n")
-            elif ch == "\t":
-                out.append("\\t")
-            elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-                out.append(f"\\u{ord(ch):04x}")
-            else:
-                out.append(ch)
-        out.append('"')
-        return "".join(out)
+        return f'"{value.translate(_ESCAPES)}"'
     if isinstance(value, dict):
         return "{" + ", ".join(f"{_key(k)} = {toml_value(v)}" for k, v in value.items()) + "}"
     if isinstance(value, (list, tuple, np.ndarray)):
@@ -203,10 +196,7 @@ def replace_toml_key(text: str, key: str, value, table: str | None = None) -> st
     end of its table (a top-level one before the first table).
     """
     lines = text.splitlines(keepends=True)
-    offsets, total = [], 0
-    for line in lines:
-        offsets.append(total)
-        total += len(line)
+    offsets = [0, *itertools.accumulate(map(len, lines))]
     current = None                                   # the table the line belongs to
     section_end = None
     key_re = re.compile(rf"\s*{re.escape(key)}\s*=")
