@@ -1015,17 +1015,13 @@ def pool_results(tasks, workers: int, retries: int = 2, task_fn=run_task):
                 futures = {executor.submit(task_fn, t): t for t in pending.values()}
                 broken = None
                 for fut in as_completed(futures):
-                    if isinstance(fut.exception(), BrokenProcessPool):
-                        broken = fut.exception()
-                        break
-                    del pending[id(futures[fut])]
-                    yield futures[fut], fut.result
+                    error = fut.exception()
+                    if isinstance(error, BrokenProcessPool):
+                        broken = broken or error
+                    elif broken is None or error is None:   # after a crash, failures retry
+                        del pending[id(futures[fut])]
+                        yield futures[fut], fut.result
                 if broken is not None:
-                    for fut, task in futures.items():  # keep what finished before the crash
-                        if (id(task) in pending and fut.done() and not fut.cancelled()
-                                and fut.exception() is None):
-                            del pending[id(task)]
-                            yield task, fut.result
                     restarts += 1
                     if restarts > retries:
                         raise SweepError(f"worker processes died {restarts} times "
