@@ -726,9 +726,6 @@ def run(cfg: Config, seed: int | None = None, record: bool = True, record_every:
 # --------------------------------------------------------------------------------------
 TRAJECTORY_KEYS = ("t", "positions", "velocities", "radius", "bounds", "obstacle_vertices",
                    "obstacle_sizes", "target", "seed", "success", "time_to_target")
-# Keys a trajectory may hold besides those; a replay reads them when present.
-TRAJECTORY_OPTIONAL_KEYS = ("route", "strategy", "sensing_range", "target_tolerance", "format",
-                            "obstacle_vertices_t")
 TRAJECTORY_MAX_COORD = 1e6      # [m] largest |coordinate| of an arena a replay draws
 TRAJECTORY_MAX_TIME = 1e9       # [s] latest recorded time
 TRAJECTORY_MAX_TEXT = 64        # [characters] of the strategy name
@@ -752,8 +749,8 @@ def load_trajectory(path: str, available: int | None = None) -> dict:
     radius that fits in it, strictly increasing times. Anything wrong is a
     ConfigError naming the file and the key.
 
-    Returns the arrays by key: ``TRAJECTORY_KEYS`` and those of
-    ``TRAJECTORY_OPTIONAL_KEYS`` the file holds (other members are never read).
+    Returns the arrays by key: ``TRAJECTORY_KEYS`` and the optional keys of
+    ``_TRAJECTORY_LAYOUT`` the file holds (other members are never read).
     """
     import zipfile
 
@@ -790,11 +787,10 @@ def load_trajectory(path: str, available: int | None = None) -> dict:
 def _trajectory_members(path: str, zf, available: int | None) -> dict:
     """The zip members (``ZipInfo``) of the trajectory keys, by key, after checking
     in the zip directory that what they unpack to fits in memory."""
-    wanted = set(TRAJECTORY_KEYS) | set(TRAJECTORY_OPTIONAL_KEYS)
     members = {}
     for info in zf.infolist():
         key = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
-        if key in wanted:
+        if key in _TRAJECTORY_LAYOUT:
             if key in members:
                 raise ConfigError(f"{path}: {key}: the archive holds it twice")
             members[key] = info
@@ -834,8 +830,9 @@ def _npy_header(path: str, key: str, zf, info) -> SimpleNamespace:
     return SimpleNamespace(shape=tuple(shape), dtype=dtype, ndim=len(shape))
 
 
-# dtype kinds of each key and its shape ("T": recorded steps, "n": robots, "V":
-# obstacle vertices, None: any length); "iuf" is real numbers.
+# dtype kinds and shape of each key a trajectory holds (TRAJECTORY_KEYS) or may hold
+# ("T": recorded steps, "n": robots, "V": obstacle vertices, None: any length); "iuf"
+# is real numbers.
 _TRAJECTORY_LAYOUT = {
     "bounds": ("iuf", (4,)), "radius": ("iuf", ()), "t": ("iuf", ("T",)),
     "positions": ("iuf", ("T", "n", 2)), "velocities": ("iuf", ("T", "n", 2)),

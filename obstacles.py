@@ -522,11 +522,10 @@ EDITOR_HELP = ("left click: add vertex   right click: remove last vertex   Enter
 class ObstacleEditor:
     """Draw obstacles with the mouse on a matplotlib axes showing the arena.
 
-    Left click adds a vertex, right click removes the last one, Enter closes the
-    polygon, ``r`` toggles rectangle mode (two clicks give opposite corners),
-    ``w`` saves to the scenario file, Escape quits. A new obstacle is kept only
-    if :func:`validate_obstacles` accepts it together with the others; otherwise
-    its message is shown and the vertices stay, to be fixed with right clicks.
+    The clicks and keys are ``EDITOR_HELP``'s (rectangle mode: two clicks give
+    opposite corners). A new obstacle is kept only if :func:`validate_obstacles`
+    accepts it together with the others; otherwise its message is shown and the
+    vertices stay, to be fixed with right clicks.
     Built on ``mpl_connect`` callbacks, so it works with synthetic events
     headless (``plt.ginput`` hangs without a display).
 
