@@ -658,10 +658,9 @@ def _differences(old: dict, new: dict, limit: int = 3) -> str:
     a, b = _flatten(old), _flatten(new)
     diffs = []
     for key in sorted(set(a) | set(b)):
-        if a.get(key, "<unset>") != b.get(key, "<unset>"):
-            name = key.removeprefix("config.")
-            diffs.append(f"{name} {json.dumps(a.get(key, '<unset>'))} -> "
-                         f"{json.dumps(b.get(key, '<unset>'))}")
+        was, now = a.get(key, "<unset>"), b.get(key, "<unset>")
+        if was != now:
+            diffs.append(f"{key.removeprefix('config.')} {json.dumps(was)} -> {json.dumps(now)}")
     more = f" and {len(diffs) - limit} more" if len(diffs) > limit else ""
     return "; ".join(diffs[:limit]) + more
 
