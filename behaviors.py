@@ -41,6 +41,7 @@ from kernels import (  # noqa: F401  (re-exported: layouts, batch, benchmarks im
     nearest_by_squares, norms, pair_distances, pair_squares, pdist, row_counts, rows_at,
     scatter_add, square_distances, square_threshold, unit, wall_distances)
 from obstacles import ObstacleSet
+from parameters import Config
 from registry import Registry
 
 
@@ -328,20 +329,43 @@ def flocking(sensed, cfg, rng, behaviours: Registry = BEHAVIOURS) -> np.ndarray:
     round obstacles instead of stalling against them.
     """
     total = None
-    plugins = getattr(cfg, "plugins", ())
-    for entry in behaviours.entries():
-        source = entry.meta.get("plugin")
-        if source is not None and source not in plugins:
-            continue
-        term = weight(cfg, entry.name, behaviours) * entry.obj(sensed, cfg, rng)
+    for w, fn, fresh in _terms(cfg, behaviours):
+        term = fn(sensed, cfg, rng)
         if total is None:
-            total = term
+            # 1 x v is v: a behaviour known to return a new array starts the sum as it is.
+            total = term if fresh and w == 1.0 else w * term
         else:
-            total += term
+            total += term if w == 1.0 else w * term
     if total is None:
         total = np.zeros(sensed.pos.shape)
     total = slide_along_boundary(total, sensed.env, cfg.avoidance_distance, sensed.vel)
     return clip_norm(total, 1.0) * sensed.speeds[..., None]
+
+
+# The built-in behaviours, whose results are new arrays the sum may add into.
+_FRESH = frozenset((homing, aggregation, dispersion, following, safe_wandering))
+_TERMS: dict = {}       # id(registry) -> (registry, cfg, entries, terms) of the last Config
+
+
+def _terms(cfg, behaviours: Registry) -> list:
+    """(weight, function, fresh) of each behaviour of ``behaviours`` that ``cfg`` sums,
+    in registration order: built in, or from one of ``cfg.plugins``.
+
+    A frozen :class:`parameters.Config` cannot change, so its list is kept until the
+    next Config or a change of the registry; any other ``cfg`` is read afresh.
+    """
+    entries = behaviours.entries()
+    frozen = type(cfg) is Config
+    if frozen:
+        hit = _TERMS.get(id(behaviours))
+        if hit is not None and hit[1] is cfg and hit[0] is behaviours and hit[2] == entries:
+            return hit[3]
+    plugins = getattr(cfg, "plugins", ())
+    terms = [(weight(cfg, e.name, behaviours), e.obj, e.obj in _FRESH) for e in entries
+             if e.meta.get("plugin") is None or e.meta.get("plugin") in plugins]
+    if frozen:
+        _TERMS[id(behaviours)] = (behaviours, cfg, entries, terms)
+    return terms
 
 
 def flocking_velocity(vel: np.ndarray, attractor: np.ndarray, speeds: np.ndarray,

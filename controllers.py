@@ -24,7 +24,7 @@ A plugin file registers more::
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -34,9 +34,9 @@ from registry import Registry
 CONTROLLERS = Registry("controller")
 
 
-@dataclass(frozen=True)
-class Sensed:
-    """What every robot senses and knows of itself at one step.
+class Sensed(NamedTuple):
+    """What every robot senses and knows of itself at one step (immutable, and
+    cheap to build every step).
 
     Shapes are for one run of n robots; a batch of B runs adds a leading axis B.
 

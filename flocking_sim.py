@@ -270,7 +270,7 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
     pairs : the layout's pairs of ``new`` (the next step's neighbourhood reuses them)
     env : behaviors.Surroundings of ``new``
     """
-    layout = DenseLayout() if layout is None else layout
+    layout = _DENSE if layout is None else layout
     scale = None
     diameter = 2.0 * radius
     move = vel * dt
@@ -286,6 +286,9 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
         scale = back_off(scale, bad)
         if scale is None:
             return new, pairs, env
+
+
+_DENSE = DenseLayout()      # the layout of a single dense run stepped without one
 
 
 def sim_time(steps: int, dt: float) -> float:
@@ -305,7 +308,7 @@ def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     """
     if layout is None:          # the single-run layout whose pairs state holds
         sparse = isinstance(state.pair_dist, SparsePairs)
-        layout = SparseLayout(2.0 * cfg.radius) if sparse else DenseLayout()
+        layout = SparseLayout(2.0 * cfg.radius) if sparse else _DENSE
     obstacles, obstacle_vel = state.obstacles, state.obstacle_vel
     if cfg.moving_obstacles:
         obstacles, obstacle_vel = move_obstacles(state, cfg, world, rng)

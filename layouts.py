@@ -40,20 +40,32 @@ class DenseLayout:
 
     batched = False
 
+    def __init__(self):
+        # The pairs mark_overlaps last checked and their smallest distance: the
+        # separation of the positions the safe move keeps, without a second pass.
+        self._checked = (None, math.inf)
+
     def measure(self, pos: np.ndarray) -> np.ndarray:
         return pdist(pos)
 
     def mark_overlaps(self, pairs: np.ndarray, pos: np.ndarray, diameter: float,
                       bad: np.ndarray) -> None:
         n = len(pos)
-        if n > 1 and pairs.min() < diameter:
+        if n < 2:
+            return
+        smallest = pairs.min()
+        self._checked = (pairs, smallest)
+        if smallest < diameter:
             close = pairs < diameter
             i, j = np.triu_indices(n, 1)
             bad[i[close]] = True
             bad[j[close]] = True
 
     def separation(self, pairs: np.ndarray, pos: np.ndarray) -> float:
-        return float(pairs.min()) if len(pos) > 1 else math.inf
+        if len(pos) < 2:
+            return math.inf
+        checked, smallest = self._checked
+        return float(smallest if checked is pairs else pairs.min())
 
     def neighbourhood(self, pos: np.ndarray, pairs: np.ndarray, cfg):
         return neighbourhood(pos, cfg.sensing_range, cfg.avoidance_distance, pairs)
