@@ -229,6 +229,28 @@ def safe_wandering_velocity(nb: NeighbourhoodProtocol, env: Surroundings, radius
     return push
 
 
+def wandering_velocity(nb: NeighbourhoodProtocol, vel: np.ndarray, attractor: np.ndarray,
+                       drift: float, rng) -> np.ndarray:
+    """Exploration by the robots with nothing to steer by: (n, 2), dimensionless.
+
+    A robot that has no attractor (its navigation strategy gives it no landmark to
+    steer by) keeps its heading, the direction of its last move, turned by a random
+    angle uniform in [-``drift``, ``drift``] radians: a persistent random walk,
+    whose turns come from walls and obstacles (safe wandering) and from that drift.
+    A robot at rest sets off in a random direction. Robots with an attractor get 0.
+    Lost robots that sense each other explore together (following keeps them
+    aligned), so a group with no landmark in sight does not stall. One uniform draw
+    per robot per step from ``rng``, as :func:`safe_wandering_velocity`.
+    """
+    u = _uniform(rng, vel.shape[:-1])
+    lost = ~(np.isfinite(attractor[..., 0]) & np.isfinite(attractor[..., 1]))
+    moving = norms(vel) >= 1e-3
+    heading = np.where(moving, np.arctan2(vel[..., 1], vel[..., 0]) + drift * (2.0 * u - 1.0),
+                       2.0 * np.pi * u)
+    out = np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+    return np.where(lost[..., None], out, 0.0)
+
+
 def _uniform(rng, shape) -> np.ndarray:
     """Uniform [0, 1) draws of ``shape``: one Generator for one run, one per run in a
     sequence for a batch, or an object with ``draw(shape)`` (batch.BlockRandom)."""
@@ -302,6 +324,15 @@ def safe_wandering(sensed, cfg, rng) -> np.ndarray:
                                    cfg.avoidance_distance, rng)
 
 
+@BEHAVIOURS.register("wandering", weight=config.WEIGHT_WANDERING,
+                     help="a robot with no landmark to steer by explores: its heading "
+                          "persists, drifting at random")
+def wandering(sensed, cfg, rng) -> np.ndarray:
+    """:func:`wandering_velocity` of what the robots sense: (n, 2), dimensionless."""
+    return wandering_velocity(sensed.nb, sensed.vel, sensed.attractor,
+                              cfg.wander_drift * cfg.dt, rng)
+
+
 # --------------------------------------------------------------------------------------
 # Flocking = weighted sum
 # --------------------------------------------------------------------------------------
@@ -333,7 +364,10 @@ def flocking(sensed, cfg, rng, behaviours: Registry = BEHAVIOURS) -> np.ndarray:
         source = entry.meta.get("plugin")
         if source is not None and source not in plugins:
             continue
-        term = weight(cfg, entry.name, behaviours) * entry.obj(sensed, cfg, rng)
+        w = weight(cfg, entry.name, behaviours)
+        if w == 0:                      # a behaviour switched off costs nothing, draws nothing
+            continue
+        term = w * entry.obj(sensed, cfg, rng)
         if total is None:
             total = term
         else:

@@ -24,8 +24,8 @@ given as ``(xmin, xmax, ymin, ymax)``.
 # Robot profiles (ROBOTIS specifications; the paper models both as holonomic discs)
 # --------------------------------------------------------------------------------------
 PROFILES = {
-    "burger": {"radius": 0.105, "max_speed": 0.22},  # [m], [m/s]
-    "waffle_pi": {"radius": 0.17, "max_speed": 0.26},
+    "burger": {"radius": 0.105, "max_speed": 0.22, "max_turn_rate": 2.84},  # [m], [m/s], [rad/s]
+    "waffle_pi": {"radius": 0.17, "max_speed": 0.26, "max_turn_rate": 1.82},
 }
 
 # --------------------------------------------------------------------------------------
@@ -35,12 +35,20 @@ ROBOTS: "int > 0 | population size n" = 30
 ROBOT_PROFILE: "profile | burger (0.105 m, 0.22 m/s) or waffle_pi (0.17 m, 0.26 m/s); sets RADIUS and MAX_SPEED" = "burger"
 RADIUS: "m > 0 | body disc, centre at the LiDAR" = PROFILES[ROBOT_PROFILE]["radius"]
 MAX_SPEED: "m/s > 0 | maximum forward speed" = PROFILES[ROBOT_PROFILE]["max_speed"]
+# Inertia (motion.py): each step a robot's velocity moves towards the desired one by at
+# most MAX_ACCELERATION x DT and its heading turns by at most MAX_TURN_RATE x DT; 0 = no
+# limit (the paper's robots, whose velocity is the desired one at once). 0.5 m/s^2 is a
+# fifth of the acceleration ROBOTIS's navigation stack allows a Burger (acc_lim_x
+# 2.5 m/s^2, turtlebot3_navigation2 burger.yaml): enough to reach full speed in under
+# half a second, and it keeps the flock from vibrating between switching rules.
+MAX_ACCELERATION: "m/s^2 >= 0 | largest change of velocity per second (0: none)" = 0.5
+MAX_TURN_RATE: "rad/s >= 0 | fastest turn of the heading (0: none)" = PROFILES[ROBOT_PROFILE]["max_turn_rate"]
 SENSING_RANGE: "m > 0 | 360 degree LiDAR range" = 3.5
 AVOIDANCE_DISTANCE: "m > 0 | distance that starts the avoidance policy" = 0.5
 TARGET_TOLERANCE: "m > 0 | final distance to the target" = 0.5
 DT: "s > 0 | simulation time step" = 0.01
 MAX_TIME: "s > 0 | simulated-time cap: every run ends" = 600.0
-SEED: "int >= 0 | master seed of the run's one numpy.random.Generator" = 0
+SEED: "seed >= 0 | master seed of the run's one numpy.random.Generator; \"time\": from the clock" = 0
 
 # Per-robot speed = multiplier x MAX_SPEED. "constant": every robot uses
 # SPEED_MULTIPLIER; "random": each robot draws its multiplier uniformly in
@@ -62,12 +70,16 @@ WEIGHT_FOLLOWING: "float >= 0 | match neighbours' velocity" = 0.5
 WEIGHT_AGGREGATION: "float >= 0 | towards neighbours' centroid" = 0.5
 WEIGHT_DISPERSION: "float >= 0 | away from robots closer than AVOIDANCE_DISTANCE" = 3.0
 WEIGHT_HOMING: "float >= 0 | towards the navigation attractor" = 1.0
+WEIGHT_WANDERING: "float >= 0 | explore while no landmark is in sight" = 1.0
+WANDER_DRIFT: "rad/s >= 0 | how fast a wandering robot's heading drifts at random" = 2.0
 
 # --------------------------------------------------------------------------------------
 # The environment W and the obstacles O (disjoint, inside the arena)
 # --------------------------------------------------------------------------------------
 ARENA: "box | the arena: xmin, xmax, ymin, ymax" = (0.0, 10.0, 0.0, 10.0)
-START_REGION: "box | where robots start (upper-left quarter)" = (0.4, 4.4, 6.4, 9.6)
+# The paper's tests start "Random in E": anywhere in the free space of the arena.
+# experiments/scenarios/quarter_start.toml starts in the upper-left quarter instead.
+START_REGION: "box | robots start uniformly in its free space (the whole arena: random in E)" = (0.0, 10.0, 0.0, 10.0)
 # Each obstacle is a rectangle (x, y, width, height) with (x, y) its lower-left
 # corner, or a simple polygon given as a list of at least three (x, y) vertices.
 OBSTACLES: "obstacles | rectangles (x, y, w, h) or polygons ((x, y), ...), disjoint" = (

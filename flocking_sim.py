@@ -37,6 +37,7 @@ import resources
 from behaviors import Surroundings, norms, surroundings
 from controllers import CONTROLLERS, Sensed, desired_velocity
 from layouts import DenseLayout, SparseLayout, SparsePairs, single_layout, uses_sparse
+from motion import inertia
 from navigation import make_strategy, print_strategy_help, strategy_names
 from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clearance
 from outputs import atomic_write, check_writable
@@ -316,7 +317,7 @@ def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     attractor, nav = layout.attractors(world.strategy, state.pos, state.nav)
     nb = layout.neighbourhood(state.pos, state.pair_dist, cfg)
     sensed = Sensed(state.pos, state.vel, state.speeds, attractor, nb, state.env)
-    desired = desired_velocity(world.controller, sensed, cfg, rng)
+    desired = inertia(state.vel, desired_velocity(world.controller, sensed, cfg, rng), cfg)
     new, pairs, env = safe_move(state.pos, desired, cfg.dt, world, cfg.radius, obstacles,
                                 layout)
     vel = (new - state.pos) / cfg.dt
@@ -434,8 +435,10 @@ def arrival_flags(pos: np.ndarray, cfg: Config, target: np.ndarray) -> dict:
 
 def run_summary(cfg: Config, seed: int, arrivals: dict, t: float, steps: int,
                 min_separation: float, min_clearance: float, violations: int,
-                wall_s: float) -> dict:
-    """The summary dict of one run (the ``--json`` line)."""
+                wall_s: float, in_target_region: int) -> dict:
+    """The summary dict of one run (the ``--json`` line); ``in_target_region`` robots
+    are within TARGET_REGION_RADIUS of the target when the run ends (the stragglers
+    are the others)."""
     success = not math.isnan(arrivals[cfg.completion])
     return {
         "robots": cfg.robots,
@@ -448,6 +451,7 @@ def run_summary(cfg: Config, seed: int, arrivals: dict, t: float, steps: int,
         "centroid_arrival_s": arrivals["centroid"],
         "fraction_arrival_s": arrivals["fraction"],
         "all_arrived_s": arrivals["all"],
+        "robots_in_target_region": in_target_region,
         "sim_time_s": t,
         "steps": steps,
         "min_separation_m": min_separation,
@@ -659,9 +663,12 @@ class Runner:
         s = self.state
         run = int(self.active[i])
         arrivals = dict(zip(ARRIVALS, self._arrivals[run].tolist()))
+        pos = s.pos[i] if self.layout.batched else s.pos
+        in_region = int(np.count_nonzero(norms(pos - self.world.target)
+                                         <= self.cfg.target_region_radius))
         summary = run_summary(self.cfg, self.seeds[run], arrivals, s.t, s.steps,
                               float(self.min_separation[run]), float(self.min_clearance[run]),
-                              int(self.violations[run]), wall)
+                              int(self.violations[run]), wall, in_region)
         trajectory = None
         if self.record:
             times, positions, velocities, vertices = self._traj[run]

@@ -39,8 +39,8 @@ class ConfigError(ValueError):
 # --------------------------------------------------------------------------------------
 # The schema: one Parameter per annotated constant of config.py
 # --------------------------------------------------------------------------------------
-UNITS = {"m": "m", "s": "s", "m/s": "m/s"}        # kinds that are floats in a unit
-NUMBER_KINDS = ("int", "float") + tuple(UNITS)
+UNITS = {"m": "m", "s": "s", "m/s": "m/s", "m/s^2": "m/s^2", "rad/s": "rad/s"}        # kinds that are floats in a unit
+NUMBER_KINDS = ("int", "seed", "float") + tuple(UNITS)
 # Kinds whose values are names: checked against these choices (None: checked by the
 # module that uses the name, as navigation.make checks the strategy).
 NAMED_KINDS = ("profile", "strategy", "controller")
@@ -139,7 +139,7 @@ def _replace(self, **changes) -> "Config":
     return apply_overrides(self, changes, where=None)
 
 
-_TYPES = {"int": int, "choice": str, "profile": str, "strategy": str, "controller": str}
+_TYPES = {"int": int, "seed": int, "choice": str, "profile": str, "strategy": str, "controller": str}
 
 Config = dataclasses.make_dataclass(
     "Config",
@@ -223,7 +223,12 @@ def _coerce(name: str, value, where: str | None):
     """Check one value's kind and return it in the field's canonical form."""
     label = f"{_at(where)}{name}"
     kind = SCHEMA[name].kind
-    if kind == "int":
+    if kind == "seed" and value == "time":
+        # The paper's seed from the clock, recorded as the run's seed so it can be repeated.
+        import time
+
+        return time.time_ns() % 2 ** 32
+    if kind in ("int", "seed"):
         if isinstance(value, float) and value.is_integer():
             value = int(value)
         if not isinstance(value, int) or isinstance(value, bool):
@@ -635,12 +640,19 @@ def load_config(scenario=None, sets=(), overrides: Mapping[str, Any] | None = No
 # --------------------------------------------------------------------------------------
 # Scenarios derived from the defaults
 # --------------------------------------------------------------------------------------
+# The start region of the grown task: the default layout's upper-left quarter (a big
+# swarm spread over a grown arena would be another task: most robots far from any
+# landmark). experiments/scenarios/quarter_start.toml starts the default task there.
+QUARTER_START = (0.4, 4.4, 6.4, 9.6)
+
+
 def scaled_overrides(robots: int, density: float | None = None) -> dict:
     """Overrides for the default scenario grown to start ``robots`` at ``density``.
 
     The layout (arena, obstacles, start region, route landmarks, target) scales by
-    one factor k, chosen so that the start region holds ``density`` robots per square
-    metre (default: as densely as the default scenario's ROBOTS, 30 in 12.8 m^2, so
+    one factor k, chosen so that the start region (the upper-left quarter,
+    :data:`QUARTER_START`) holds ``density`` robots per square metre (default: as densely
+    as the quarter start holds the default's ROBOTS, 30 in 12.8 m^2, so
     k = sqrt(robots / ROBOTS)), never below 1 (the default 10 m arena). 10,000 robots
     get a 183 m x 183 m arena. The robots, their sensing range and speed do not grow,
     so the task stays the same task only if the rest follows:
@@ -662,7 +674,7 @@ def scaled_overrides(robots: int, density: float | None = None) -> dict:
     """
     c = config
     xmin, xmax, ymin, ymax = c.ARENA
-    sx0, sx1, sy0, sy1 = c.START_REGION
+    sx0, sx1, sy0, sy1 = QUARTER_START
     start_area = (sx1 - sx0) * (sy1 - sy0)
     if density is None:
         density = c.ROBOTS / start_area

@@ -26,6 +26,9 @@ The rules, per robot i (units: metres, seconds, m/s; behaviours dimensionless):
   threat (robot gap d - 2r, or boundary gap b - r) is under half the avoidance
   margin, add a random unit direction (angle 2 pi u, one uniform draw u per robot
   per step) reflected so it does not close that gap;
+* wandering: a robot with no attractor heads where it last moved, turned by
+  wander_drift x dt x (2 w - 1) (one more draw w per robot per step); at rest
+  (speed < 1e-3 m/s), at angle 2 pi w. A behaviour of weight 0 draws nothing;
 * weighted sum; the part pointing into a boundary nearer than the avoidance
   distance is turned along it (a quarter turn clockwise head on; where the part along
   it is under a quarter of the total, a robot whose velocity went the other way along
@@ -36,8 +39,11 @@ and "nearest" picks the first of equals (as ``argmin``), so the threshold tests
 (sensed, close, danger, near a boundary) decide exactly as the fast path does;
 everything else agrees to rounding (rtol 1e-9).
 
+Then inertia (:func:`inertia`): the velocity moves towards the desired one by at
+most max_acceleration x dt and its heading turns by at most max_turn_rate x dt.
+
 Random numbers: the fast path draws ``rng.random(n)`` once per step inside
-safe wandering. Give the reference the same draws ``u`` (e.g. from a
+safe wandering, then once more in wandering. Give the reference the same draws ``u`` (e.g. from a
 :func:`clone_rng` copy of the generator), or give the fast path fixed draws with
 :class:`FixedDraws`.
 """
@@ -61,21 +67,33 @@ def clone_rng(rng: np.random.Generator) -> np.random.Generator:
     return copy.deepcopy(rng)
 
 
+def draws(rng: np.random.Generator, n: int, cfg):
+    """The draws one fast step takes from ``rng``: (u, w), safe wandering's and
+    wandering's, each drawn only when its behaviour's weight is not 0 (else zeros)."""
+    u = rng.random(n) if cfg.weight_safe_wandering else np.zeros(n)
+    return u, (rng.random(n) if cfg.weight_wandering else np.zeros(n))
+
+
 class FixedDraws(np.random.Generator):
-    """A Generator whose ``random(shape)`` returns the given draws ``u`` (reshaped).
+    """A Generator whose ``random(shape)`` calls return the given draws in turn (call k
+    gets ``draws[k % len(draws)]``, reshaped): one array for every call, or safe
+    wandering's and wandering's of one step.
 
     ``behaviors`` dispatches on ``isinstance(rng, np.random.Generator)``, so this
     passes for one run's generator; every other method is an ordinary PCG64.
     """
 
-    def __init__(self, u):
+    def __init__(self, *draws):
         super().__init__(np.random.PCG64(0))
-        self._u = np.asarray(u, dtype=float)
+        self._draws = [np.asarray(u, dtype=float) for u in draws]
+        self._calls = 0
 
     def random(self, size=None, dtype=np.float64, out=None):  # noqa: D102
         if size is None:
             raise TypeError("FixedDraws.random needs a shape")
-        return self._u.reshape(size).copy()
+        u = self._draws[self._calls % len(self._draws)]
+        self._calls += 1
+        return u.reshape(size).copy()
 
 
 # --------------------------------------------------------------------------------------
@@ -161,10 +179,11 @@ def sense(px: float, py: float, edges, arena) -> Sensed:
 # --------------------------------------------------------------------------------------
 # The behaviours, one robot at a time
 # --------------------------------------------------------------------------------------
-def robot_velocity(i: int, P, V, attractor_i, speed: float, sensed: Sensed, u: float, cfg):
+def robot_velocity(i: int, P, V, attractor_i, speed: float, sensed: Sensed, u: float, cfg,
+                   w: float = 0.0):
     """Desired velocity (vx, vy) in m/s of robot ``i`` given all positions ``P`` and
     velocities ``V`` (lists of (x, y)), its attractor (x, y) or NaNs, its speed, what it
-    senses and its uniform draw ``u``."""
+    senses and its uniform draws ``u`` (safe wandering) and ``w`` (wandering)."""
     R, A, r = cfg.sensing_range, cfg.avoidance_distance, cfg.radius
     px, py = P[i]
     n = len(P)
@@ -236,13 +255,23 @@ def robot_velocity(i: int, P, V, attractor_i, speed: float, sensed: Sensed, u: f
         safe_x += ex
         safe_y += ey
 
+    # Wandering: a robot with no attractor keeps its heading, drifting at random.
+    wander = (0.0, 0.0)
+    if not (math.isfinite(ax) and math.isfinite(ay)):
+        vx, vy = V[i]
+        if math.sqrt(vx * vx + vy * vy) >= 1e-3:
+            heading = math.atan2(vy, vx) + cfg.wander_drift * cfg.dt * (2.0 * w - 1.0)
+        else:
+            heading = _TWO_PI * w
+        wander = (math.cos(heading), math.sin(heading))
+
     # Weighted sum.
     tx = (cfg.weight_homing * home[0] + cfg.weight_aggregation * agg[0]
           + cfg.weight_dispersion * disp_x + cfg.weight_following * follow[0]
-          + cfg.weight_safe_wandering * safe_x)
+          + cfg.weight_safe_wandering * safe_x + cfg.weight_wandering * wander[0])
     ty = (cfg.weight_homing * home[1] + cfg.weight_aggregation * agg[1]
           + cfg.weight_dispersion * disp_y + cfg.weight_following * follow[1]
-          + cfg.weight_safe_wandering * safe_y)
+          + cfg.weight_safe_wandering * safe_y + cfg.weight_wandering * wander[1])
 
     # Slide along a near boundary instead of pushing into it.
     nx, ny = sensed.boundary_normal
@@ -269,7 +298,8 @@ def robot_velocity(i: int, P, V, attractor_i, speed: float, sensed: Sensed, u: f
     return tx * speed, ty * speed
 
 
-def flocking_velocity(pos, vel, attractor, speeds, obstacles, arena, cfg, u) -> np.ndarray:
+def flocking_velocity(pos, vel, attractor, speeds, obstacles, arena, cfg, u,
+                      w=None) -> np.ndarray:
     """Desired velocity of every robot, (n, 2) m/s: the reference of
     :func:`behaviors.flocking_velocity`.
 
@@ -281,17 +311,42 @@ def flocking_velocity(pos, vel, attractor, speeds, obstacles, arena, cfg, u) -> 
     arena : (xmin, xmax, ymin, ymax)
     cfg : Config (radius, max_speed, sensing_range, avoidance_distance, weight_*)
     u : (n,) uniform draws in [0, 1), the ones the fast path's ``rng.random(n)`` gives
+    w : (n,) the next n draws, wandering's (drawn only when its weight is not 0)
     """
     P = [tuple(p) for p in np.asarray(pos, dtype=float).tolist()]
     V = [tuple(v) for v in np.asarray(vel, dtype=float).tolist()]
     att = np.asarray(attractor, dtype=float).tolist()
     speeds = np.asarray(speeds, dtype=float).tolist()
     u = np.asarray(u, dtype=float).reshape(-1).tolist()
+    w = [0.0] * len(u) if w is None else np.asarray(w, dtype=float).reshape(-1).tolist()
     edges = _edges(_polygons(obstacles))
     out = np.empty((len(P), 2))
     for i, (px, py) in enumerate(P):
         sensed = sense(px, py, edges, arena)
-        out[i] = robot_velocity(i, P, V, att[i], speeds[i], sensed, u[i], cfg)
+        out[i] = robot_velocity(i, P, V, att[i], speeds[i], sensed, u[i], cfg, w[i])
+    return out
+
+
+def inertia(vel, desired, cfg) -> np.ndarray:
+    """Reference of :func:`motion.inertia`, one robot at a time."""
+    out = np.empty((len(vel), 2))
+    for i, ((vx, vy), (tx, ty)) in enumerate(zip(np.asarray(vel).tolist(),
+                                                 np.asarray(desired).tolist())):
+        if cfg.max_acceleration > 0:
+            cx, cy = tx - vx, ty - vy
+            size = math.hypot(cx, cy)
+            cap = cfg.max_acceleration * cfg.dt
+            if size > cap:
+                tx, ty = vx + cx * (cap / size), vy + cy * (cap / size)
+        if cfg.max_turn_rate > 0 and math.hypot(vx, vy) >= 1e-3:
+            before = math.atan2(vy, vx)
+            turn = (math.atan2(ty, tx) - before + math.pi) % _TWO_PI - math.pi
+            limit = cfg.max_turn_rate * cfg.dt
+            if abs(turn) > limit:
+                heading = before + max(-limit, min(limit, turn))
+                speed = math.hypot(tx, ty)
+                tx, ty = math.cos(heading) * speed, math.sin(heading) * speed
+        out[i] = tx, ty
     return out
 
 
@@ -372,9 +427,10 @@ def step(state, cfg, world, rng: np.random.Generator) -> RefState:
 
         obstacles, obstacle_vel = flocking_sim.move_obstacles(state, cfg, world, rng)
     attractor, nav = world.strategy.attractors(state.pos, state.nav)
-    u = rng.random(len(state.pos))
+    u, w = draws(rng, len(state.pos), cfg)
     desired = flocking_velocity(state.pos, state.vel, attractor, state.speeds,
-                                state.obstacles, world.arena, cfg, u)
+                                state.obstacles, world.arena, cfg, u, w)
+    desired = inertia(state.vel, desired, cfg)
     new, _ = safe_move(state.pos, desired, cfg.dt, obstacles, world.arena, cfg.radius)
     vel = (new - state.pos) / cfg.dt
     steps = state.steps + 1

@@ -353,10 +353,10 @@ def _scene(n=30, seed=3):
     return cfg, Sensed(pos, vel, speeds, attractor, nb, env)
 
 
-def test_the_five_behaviours_are_registered_in_the_order_of_summation_with_their_weights():
+def test_the_built_in_behaviours_are_registered_in_the_order_of_summation_with_their_weights():
     built_in = [e for e in b.BEHAVIOURS.entries() if e.meta["plugin"] is None]  # not plugins'
     assert tuple(e.name for e in built_in) == ("homing", "aggregation", "dispersion",
-                                               "following", "safe_wandering")
+                                               "following", "safe_wandering", "wandering")
     cfg = config.default_config()
     for entry in built_in:
         assert entry.meta["weight"] == getattr(config, f"WEIGHT_{entry.name.upper()}")
@@ -374,6 +374,8 @@ def test_registered_behaviours_are_the_velocity_functions_on_what_robots_sense()
         "safe_wandering": b.safe_wandering_velocity(s.nb, s.env, cfg.radius,
                                                     cfg.avoidance_distance,
                                                     np.random.default_rng(9)),
+        "wandering": b.wandering_velocity(s.nb, s.vel, s.attractor,
+                                          cfg.wander_drift * cfg.dt, np.random.default_rng(9)),
     }
     for entry in [e for e in b.BEHAVIOURS.entries() if e.meta["plugin"] is None]:
         rng = np.random.default_rng(9)

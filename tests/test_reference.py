@@ -23,7 +23,7 @@ POPULATIONS = (1, 2, 3, 5, 8, 13, 20, 30, 45, 60)
 
 BASE = config.default_config()
 WEIGHTS = ("weight_safe_wandering", "weight_following", "weight_aggregation",
-           "weight_dispersion", "weight_homing")
+           "weight_dispersion", "weight_homing", "weight_wandering")
 
 
 def _configs():
@@ -124,9 +124,10 @@ def test_velocities_agree_on_random_states(name, cfg, n):
     for _ in range(6):
         pos, vel, attractor, speeds = random_state(rng, n, cfg, obstacles)
         draws = np.random.default_rng(rng.integers(2 ** 32))
-        u = ref.clone_rng(draws).random(n)
+        u, w = ref.draws(ref.clone_rng(draws), n, cfg)
         fast = fast_velocity(pos, vel, attractor, speeds, obstacles, cfg, draws)
-        slow = ref.flocking_velocity(pos, vel, attractor, speeds, obstacles, cfg.arena, cfg, u)
+        slow = ref.flocking_velocity(pos, vel, attractor, speeds, obstacles, cfg.arena, cfg, u,
+                                     w)
         assert fast.shape == slow.shape == (n, 2)
         assert np.allclose(slow, fast, rtol=RTOL, atol=ATOL), (
             f"{name}, n={n}: max |diff| {np.abs(slow - fast).max():.3g}\npos={pos.tolist()}")
@@ -163,9 +164,9 @@ def test_fixed_draws_and_cloned_generator_give_the_same_fast_velocities():
     rng = np.random.default_rng(3)
     pos, vel, attractor, speeds = random_state(rng, 30, cfg, obstacles)
     g = np.random.default_rng(99)
-    u = ref.clone_rng(g).random(30)
+    u, w = ref.draws(ref.clone_rng(g), 30, cfg)
     a = fast_velocity(pos, vel, attractor, speeds, obstacles, cfg, g)
-    c = fast_velocity(pos, vel, attractor, speeds, obstacles, cfg, ref.FixedDraws(u))
+    c = fast_velocity(pos, vel, attractor, speeds, obstacles, cfg, ref.FixedDraws(u, w))
     assert np.array_equal(a, c)
 
 
@@ -190,7 +191,7 @@ def test_special_states():
             speeds = np.full(n, cfg.max_speed)
             u = rng.random(n)
             fast = fast_velocity(pos, vel, attractor, speeds, obstacles, cfg, ref.FixedDraws(u))
-            slow = ref.flocking_velocity(pos, vel, attractor, speeds, None, cfg.arena, cfg, u)
+            slow = ref.flocking_velocity(pos, vel, attractor, speeds, None, cfg.arena, cfg, u, u)
             assert np.allclose(slow, fast, rtol=RTOL, atol=ATOL), pos.tolist()
 
 
@@ -204,11 +205,11 @@ def test_batched_velocities_agree(n):
     states = [random_state(rng, n, cfg, obstacles) for _ in range(B)]
     pos, vel, attractor, speeds = (np.stack(x) for x in zip(*states))
     gens = [np.random.default_rng(100 + k) for k in range(B)]
-    draws = [ref.clone_rng(g).random(n) for g in gens]
+    draws = [ref.draws(ref.clone_rng(g), n, cfg) for g in gens]
     fast = fast_velocity(pos, vel, attractor, speeds, obstacles, cfg, gens)
     for k in range(B):
         slow = ref.flocking_velocity(pos[k], vel[k], attractor[k], speeds[k], obstacles,
-                                     cfg.arena, cfg, draws[k])
+                                     cfg.arena, cfg, *draws[k])
         assert np.allclose(slow, fast[k], rtol=RTOL, atol=ATOL)
 
 
@@ -226,7 +227,7 @@ def test_sparse_neighbourhood_velocities_agree(n):
             env = b.surroundings(pos, obstacles, cfg.arena)
             fast = b.flocking_velocity(vel, attractor, speeds, nb, env, cfg, ref.FixedDraws(u))
             slow = ref.flocking_velocity(pos, vel, attractor, speeds, obstacles, cfg.arena,
-                                         cfg, u)
+                                         cfg, u, u)
             assert np.allclose(slow, fast, rtol=RTOL, atol=ATOL), (name, pos.tolist())
 
 
