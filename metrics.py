@@ -12,6 +12,8 @@ min separation     smallest centre-to-centre distance, metres (collision < 2 x r
 clearance          smallest gap between a robot's edge and a wall or obstacle, metres
                    (collision < 0)
 lattice deviation  mean ``(d_ij - d)^2`` over neighbour pairs for a target spacing ``d``
+turn rate          how fast each moving robot's heading turned over one step, rad/s
+                   (:func:`turn_rates`); a TurtleBot3 Burger turns at most 2.84 rad/s
 =================  =====================================================================
 
 :class:`MetricsRecorder` is an ``on_step`` callable for :func:`flocking_sim.run`: it
@@ -49,7 +51,13 @@ STOPPED_SPEED = 1e-9    # [m/s]
 # Columns of a metrics time series, in file order.
 COLUMNS = ("t_s", "step", "order", "cohesion_radius_m", "fragments", "min_separation_m",
            "min_clearance_m", "mean_speed_mps", "moving_fraction", "centroid_x_m",
-           "centroid_y_m", "centroid_to_target_m")
+           "centroid_y_m", "centroid_to_target_m", "median_turn_rate_radps",
+           "turning_within_limit")
+# The turn rate a TurtleBot3 Burger can reach (ROBOTIS specification), rad/s: the
+# yardstick of ``turning_within_limit``.
+TURN_LIMIT = 2.84
+# Speeds below this (m/s) have no heading to turn (motion.AT_REST).
+TURNING_SPEED = 1e-3
 
 
 # --------------------------------------------------------------------------------------
@@ -201,6 +209,17 @@ def lattice_deviation(pos: np.ndarray, spacing: float, sensing_range: float) -> 
     return float(np.mean((dist[pairs] - spacing) ** 2))
 
 
+def turn_rates(before: np.ndarray, after: np.ndarray, dt: float) -> np.ndarray:
+    """|heading change| / ``dt`` of each robot moving (at least TURNING_SPEED m/s) in
+    both velocities ``before`` and ``after`` (n, 2), m/s, one step ``dt`` s apart:
+    (m,) rad/s, for the m robots moving in both."""
+    moving = ((np.hypot(before[:, 0], before[:, 1]) >= TURNING_SPEED)
+              & (np.hypot(after[:, 0], after[:, 1]) >= TURNING_SPEED))
+    a = np.arctan2(before[moving, 1], before[moving, 0])
+    b = np.arctan2(after[moving, 1], after[moving, 0])
+    return np.abs(np.mod(b - a + np.pi, 2.0 * np.pi) - np.pi) / dt
+
+
 def flock_metrics(pos: np.ndarray, vel: np.ndarray, sensing_range: float,
                   geometry=None, radius: float = 0.0, target=None,
                   min_clearance: float | None = None) -> dict:
@@ -279,21 +298,30 @@ class MetricsRecorder:
         self.radius = float(cfg.radius)
         self.target = np.asarray(cfg.target, dtype=float)
         self.geometry = Geometry.from_config(cfg)
+        self.dt = float(cfg.dt)
+        self._previous_vel = None   # velocities of the state before the latest
         self._rows: list[dict] = []
-        self._last = None           # (t, steps, pos, vel) of the latest state seen
+        self._last = None           # (t, steps, pos, vel, clearance, previous vel) of the latest state
         self._last_recorded = None  # steps of the latest recorded row
 
     def __call__(self, state) -> None:
         # The simulator's state already carries its clearance; reuse it when present.
+        previous = self._last[3] if self._last is not None else None
         self._last = (state.t, state.steps, state.pos, state.vel,
-                      getattr(state, "min_clearance", None))
+                      getattr(state, "min_clearance", None), previous)
         if self._last_recorded is None or state.steps % self.every == 0:
             self._record(*self._last)
 
-    def _record(self, t, steps, pos, vel, min_clearance=None) -> None:
+    def _record(self, t, steps, pos, vel, min_clearance=None, previous_vel=None) -> None:
         row = {"t_s": float(t), "step": int(steps)}
         row.update(flock_metrics(pos, vel, self.sensing_range, self.geometry, self.radius,
                                  self.target, min_clearance))
+        rates = (turn_rates(np.asarray(previous_vel).reshape(-1, 2),
+                            np.asarray(vel).reshape(-1, 2), self.dt)
+                 if previous_vel is not None else np.empty(0))
+        row["median_turn_rate_radps"] = float(np.median(rates)) if len(rates) else math.nan
+        row["turning_within_limit"] = (float(np.mean(rates <= TURN_LIMIT)) if len(rates)
+                                       else math.nan)
         self._rows.append(row)
         self._last_recorded = steps
 
@@ -311,18 +339,27 @@ class MetricsRecorder:
         headings are left out) up to the end of the run: the flock in transit.
         ``final_order`` is the order at the end. Fragments, cohesion, separation
         and clearance extremes are over the recorded samples only (the run
-        summary has exact per-step separation and clearance).
+        summary has exact per-step separation and clearance). ``transit_order``,
+        ``transit_median_turn_rate_radps`` and ``transit_turning_within_limit`` are
+        means over the samples of the last 70 % of the run, the flock in transit.
         """
         rows = self.rows
         if not rows:
             nan = math.nan
             return {"mean_order": nan, "final_order": nan, "max_fragments": 0,
                     "final_fragments": 0, "mean_cohesion_radius_m": nan,
-                    "max_cohesion_radius_m": nan, "samples": 0}
+                    "max_cohesion_radius_m": nan, "transit_order": nan,
+                    "transit_median_turn_rate_radps": nan,
+                    "transit_turning_within_limit": nan, "samples": 0}
         orders = np.array([r["order"] for r in rows], dtype=float)
         transit = orders[1:] if len(orders) > 1 else orders
         cohesion = np.array([r["cohesion_radius_m"] for r in rows], dtype=float)
         frags = [r["fragments"] for r in rows]
+        late = [r for r in rows if r["t_s"] >= 0.3 * rows[-1]["t_s"]]
+
+        def late_mean(key):
+            return _nanmean(np.array([r[key] for r in late], dtype=float))
+
         return {
             "mean_order": _nanmean(transit),
             "final_order": float(orders[-1]),
@@ -331,6 +368,9 @@ class MetricsRecorder:
             "mean_cohesion_radius_m": _nanmean(cohesion),
             "max_cohesion_radius_m": float(np.nanmax(cohesion)) if np.isfinite(cohesion).any()
             else math.nan,
+            "transit_order": late_mean("order"),
+            "transit_median_turn_rate_radps": late_mean("median_turn_rate_radps"),
+            "transit_turning_within_limit": late_mean("turning_within_limit"),
             "samples": len(rows),
         }
 

@@ -188,3 +188,11 @@ def test_plot_metrics_rejects_a_file_that_is_not_a_metrics_csv(tmp_path, capsys)
     assert plot_metrics.main([str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:")
+
+
+def test_turn_rates_on_constructed_velocities():
+    before = np.array([[0.2, 0.0], [0.2, 0.0], [0.0, 0.0], [0.1, 0.1]])
+    after = np.array([[0.0, 0.2], [0.2, 0.0], [0.1, 0.0], [-0.1, -0.1]])
+    rates = metrics.turn_rates(before, after, 0.01)
+    # The robot at rest is left out; a quarter turn, none, a half turn.
+    assert np.allclose(rates, [np.pi / 2 / 0.01, 0.0, np.pi / 0.01])
