@@ -18,14 +18,14 @@ Run ``python flocking_sim.py --help`` for the command line.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
 import os
 import sys
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
@@ -127,9 +127,8 @@ def make_world(cfg: Config) -> World:
     obstacles = ObstacleSet.from_vertices(cfg.obstacles,
                                           None if cfg.moving_obstacles else cfg.arena)
     world = World(cfg, obstacles, None, np.asarray(cfg.target, dtype=float), cfg.arena)
-    strategy = make_strategy(cfg, world)
-    controller = CONTROLLERS.entry(cfg.controller)
-    return World(cfg, obstacles, strategy, world.target, cfg.arena, controller)
+    return replace(world, strategy=make_strategy(cfg, world),
+                   controller=CONTROLLERS.entry(cfg.controller))
 
 
 def _clearances(pos: np.ndarray, world: World, radius: float) -> np.ndarray:
@@ -169,10 +168,14 @@ def place_robots(cfg: Config, world: World, rng: np.random.Generator) -> np.ndar
             if count == n:
                 break
     if count < n:
-        raise SimulationError(f"robots: could only place {count} of {n} robots without "
-                              f"overlap in the start region {cfg.start_region}; enlarge "
-                              f"start_region or use fewer robots")
+        raise _unplaced(count, cfg)
     return placed
+
+
+def _unplaced(count: int, cfg: Config) -> SimulationError:
+    return SimulationError(f"robots: could only place {count} of {cfg.robots} robots without "
+                           f"overlap in the start region {cfg.start_region}; enlarge "
+                           f"start_region or use fewer robots")
 
 
 LATTICE_ABOVE = 2000
@@ -196,9 +199,7 @@ def _place_on_lattice(cfg: Config, world: World, rng: np.random.Generator) -> np
     sites = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
     sites = sites[_clearances(sites, world, r + jitter) >= 0.0]
     if len(sites) < n:
-        raise SimulationError(f"robots: could only place {len(sites)} of {n} robots without "
-                              f"overlap in the start region {cfg.start_region}; enlarge "
-                              f"start_region or use fewer robots")
+        raise _unplaced(len(sites), cfg)
     chosen = sites[rng.choice(len(sites), size=n, replace=False)]
     return chosen + rng.uniform(-jitter, jitter, size=(n, 2))
 
@@ -294,12 +295,6 @@ def sim_time(steps: int, dt: float) -> float:
     return round(steps * dt, 9)
 
 
-def _layout_of(state: State, cfg: Config):
-    """The single-run layout whose pairs ``state`` holds."""
-    return SparseLayout(2.0 * cfg.radius) if isinstance(state.pair_dist, SparsePairs) \
-        else DenseLayout()
-
-
 def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     """Advance the swarm by one time step ``cfg.dt``: ``step(state) -> state``.
 
@@ -309,8 +304,9 @@ def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     ``state`` when not given) or a batch of runs (:class:`batch.BatchLayout`,
     with one Generator per run in ``rng``).
     """
-    if layout is None:
-        layout = _layout_of(state, cfg)
+    if layout is None:          # the single-run layout whose pairs state holds
+        sparse = isinstance(state.pair_dist, SparsePairs)
+        layout = SparseLayout(2.0 * cfg.radius) if sparse else DenseLayout()
     obstacles, obstacle_vel = state.obstacles, state.obstacle_vel
     if cfg.moving_obstacles:
         obstacles, obstacle_vel = move_obstacles(state, cfg, world, rng)
@@ -480,22 +476,6 @@ class RunView(NamedTuple):
     min_clearance: float
 
 
-def run_options(cfg: Config, record_every: int | None = None,
-                max_time: float | None = None) -> tuple[int, int]:
-    """The run options checked once for every run: ``(record_every, max_steps)``.
-
-    ``record_every`` defaults to ``cfg.record_every`` and must be >= 1; ``max_time``
-    (seconds) to ``cfg.max_time`` and must be > 0.
-    """
-    record_every = cfg.record_every if record_every is None else int(record_every)
-    if record_every < 1:
-        raise ConfigError(f"record_every: must be >= 1, got {record_every}")
-    max_time = cfg.max_time if max_time is None else float(max_time)
-    if not max_time > 0:
-        raise ConfigError(f"max_time: must be > 0, got {max_time}")
-    return record_every, int(round(max_time / cfg.dt))
-
-
 class Runner:
     """Runs of one scenario in progress: one run, or a batch of replicates as one array.
 
@@ -513,8 +493,10 @@ class Runner:
         sparse (:func:`layouts.single_layout`).
     record : bool
         Keep each run's trajectory (every ``record_every`` steps, and the last state).
+    record_every : int, optional
+        Default ``cfg.record_every``; must be >= 1.
     max_time : float, optional
-        Simulated-time cap in seconds (default ``cfg.max_time``).
+        Simulated-time cap in seconds (default ``cfg.max_time``); must be > 0.
     on_step : callable, or a sequence of callables with ``seeds``
         Called at the start and after every ``on_step_every``-th step (and at each
         run's last step): with the :class:`State` of a single run, or with a
@@ -530,7 +512,13 @@ class Runner:
                  on_step=None, *, seeds=None, on_step_every: int = 1):
         self.cfg = cfg
         self.record = record
-        self.record_every, self.max_steps = run_options(cfg, record_every, max_time)
+        self.record_every = cfg.record_every if record_every is None else int(record_every)
+        if self.record_every < 1:
+            raise ConfigError(f"record_every: must be >= 1, got {self.record_every}")
+        max_time = cfg.max_time if max_time is None else float(max_time)
+        if not max_time > 0:
+            raise ConfigError(f"max_time: must be > 0, got {max_time}")
+        self.max_steps = int(round(max_time / cfg.dt))
         self.on_step_every = int(on_step_every)
         if self.on_step_every < 1:
             raise ValueError(f"on_step_every: must be >= 1, got {on_step_every}")
@@ -539,13 +527,10 @@ class Runner:
         self.seeds = [int(s) for s in seeds] if batched else [
             cfg.seed if seed is None else int(seed)]
         B = len(self.seeds)
-        if batched:
-            self.on_step = list(on_step) if on_step is not None else None
-            if self.on_step is not None and len(self.on_step) != B:
-                raise ValueError(f"on_step: need one callable per seed ({B}), "
-                                 f"got {len(self.on_step)}")
-        else:
-            self.on_step = None if on_step is None else [on_step]
+        self.on_step = None if on_step is None else list(on_step) if batched else [on_step]
+        if batched and self.on_step is not None and len(self.on_step) != B:
+            raise ValueError(f"on_step: need one callable per seed ({B}), "
+                             f"got {len(self.on_step)}")
         self.world = make_world(cfg)
         rngs = [np.random.default_rng(s) for s in self.seeds]
         if batched:
@@ -572,10 +557,6 @@ class Runner:
         self._notified = True
         self._notify(self.state)
         self._retire()
-
-    @property
-    def seed(self) -> int:
-        return self.seeds[0]
 
     @property
     def arrivals(self) -> dict:
@@ -752,9 +733,6 @@ def run(cfg: Config, seed: int | None = None, record: bool = True, record_every:
 # --------------------------------------------------------------------------------------
 TRAJECTORY_KEYS = ("t", "positions", "velocities", "radius", "bounds", "obstacle_vertices",
                    "obstacle_sizes", "target", "seed", "success", "time_to_target")
-# Keys a trajectory may hold besides those; a replay reads them when present.
-TRAJECTORY_OPTIONAL_KEYS = ("route", "strategy", "sensing_range", "target_tolerance", "format",
-                            "obstacle_vertices_t")
 TRAJECTORY_MAX_COORD = 1e6      # [m] largest |coordinate| of an arena a replay draws
 TRAJECTORY_MAX_TIME = 1e9       # [s] latest recorded time
 TRAJECTORY_MAX_TEXT = 64        # [characters] of the strategy name
@@ -762,8 +740,7 @@ TRAJECTORY_MAX_TEXT = 64        # [characters] of the strategy name
 
 def save_trajectory(path: str, trajectory: dict) -> None:
     """Save a recorded trajectory as ``.npz`` (plain arrays, no pickles)."""
-    if not str(path).endswith(".npz"):
-        raise ConfigError(f"--save-trajectory {path}: the file name must end in .npz")
+    _check_suffix("--save-trajectory", path, ".npz")
     atomic_write(str(path), lambda tmp: np.savez_compressed(tmp, **trajectory), "trajectory")
 
 
@@ -779,8 +756,8 @@ def load_trajectory(path: str, available: int | None = None) -> dict:
     radius that fits in it, strictly increasing times. Anything wrong is a
     ConfigError naming the file and the key.
 
-    Returns the arrays by key: ``TRAJECTORY_KEYS`` and those of
-    ``TRAJECTORY_OPTIONAL_KEYS`` the file holds (other members are never read).
+    Returns the arrays by key: ``TRAJECTORY_KEYS`` and the optional keys of
+    ``_TRAJECTORY_LAYOUT`` the file holds (other members are never read).
     """
     import zipfile
 
@@ -817,11 +794,10 @@ def load_trajectory(path: str, available: int | None = None) -> dict:
 def _trajectory_members(path: str, zf, available: int | None) -> dict:
     """The zip members (``ZipInfo``) of the trajectory keys, by key, after checking
     in the zip directory that what they unpack to fits in memory."""
-    wanted = set(TRAJECTORY_KEYS) | set(TRAJECTORY_OPTIONAL_KEYS)
     members = {}
     for info in zf.infolist():
         key = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
-        if key in wanted:
+        if key in _TRAJECTORY_LAYOUT:
             if key in members:
                 raise ConfigError(f"{path}: {key}: the archive holds it twice")
             members[key] = info
@@ -834,21 +810,10 @@ def _trajectory_members(path: str, zf, available: int | None) -> dict:
     return members
 
 
-@dataclass(frozen=True)
-class _NpyHeader:
-    """What a ``.npy`` header says of its array, which is not read yet."""
-
-    shape: tuple
-    dtype: np.dtype
-
-    @property
-    def ndim(self) -> int:
-        return len(self.shape)
-
-
-def _npy_header(path: str, key: str, zf, info) -> _NpyHeader:
-    """The header of member ``info``: plain numbers whose size (shape x itemsize) is
-    what the member holds, or a ConfigError. Unpacks only the header's few bytes."""
+def _npy_header(path: str, key: str, zf, info) -> SimpleNamespace:
+    """What the header of member ``info`` says of its array (``shape``, ``dtype``,
+    ``ndim``): plain numbers whose size (shape x itemsize) is what the member holds,
+    or a ConfigError. Unpacks only the header's few bytes."""
     fmt = np.lib.format
     with zf.open(info) as fh:
         try:
@@ -869,11 +834,12 @@ def _npy_header(path: str, key: str, zf, info) -> _NpyHeader:
     if any(s < 0 for s in shape) or need != data:
         raise ConfigError(f"{path}: {key}: damaged: its header says shape {shape} of {dtype} "
                           f"({need} bytes), the archive holds {data} bytes")
-    return _NpyHeader(tuple(shape), dtype)
+    return SimpleNamespace(shape=tuple(shape), dtype=dtype, ndim=len(shape))
 
 
-# dtype kinds of each key and its shape ("T": recorded steps, "n": robots, "V":
-# obstacle vertices, None: any length); "iuf" is real numbers.
+# dtype kinds and shape of each key a trajectory holds (TRAJECTORY_KEYS) or may hold
+# ("T": recorded steps, "n": robots, "V": obstacle vertices, None: any length); "iuf"
+# is real numbers.
 _TRAJECTORY_LAYOUT = {
     "bounds": ("iuf", (4,)), "radius": ("iuf", ()), "t": ("iuf", ("T",)),
     "positions": ("iuf", ("T", "n", 2)), "velocities": ("iuf", ("T", "n", 2)),
@@ -886,14 +852,14 @@ _TRAJECTORY_LAYOUT = {
 _KIND_NAMES = {"iuf": "real numbers", "iu": "integers", "b": "a boolean", "U": "text"}
 
 
-def _check_layout(path: str, arrays: dict) -> None:
-    """Raise ConfigError naming ``path`` and the key unless the dtypes and shapes of
-    ``arrays`` (arrays, or ``_NpyHeader`` of arrays not read yet) are a trajectory's."""
+def _check_layout(path: str, headers: dict) -> None:
+    """Raise ConfigError naming ``path`` and the key unless the dtypes and shapes in
+    ``headers`` (:func:`_npy_header`'s, by key) are a trajectory's."""
     sizes = {}      # T, n, V as the first key with each gives them
     for key, (kinds, shape) in _TRAJECTORY_LAYOUT.items():
-        if key not in arrays:
+        if key not in headers:
             continue
-        a = arrays[key]
+        a = headers[key]
         if a.dtype.kind not in kinds:
             raise ConfigError(f"{path}: {key}: expected {_KIND_NAMES[kinds]}, got dtype "
                               f"{a.dtype}")
@@ -913,8 +879,8 @@ def _check_layout(path: str, arrays: dict) -> None:
         if kinds == "U" and a.dtype.itemsize > 4 * TRAJECTORY_MAX_TEXT:
             raise ConfigError(f"{path}: {key}: expected at most {TRAJECTORY_MAX_TEXT} "
                               f"characters, got dtype {a.dtype}")
-    if 3 * arrays["obstacle_sizes"].shape[0] > sizes["V"]:
-        raise ConfigError(f"{path}: obstacle_sizes: {arrays['obstacle_sizes'].shape[0]} "
+    if 3 * headers["obstacle_sizes"].shape[0] > sizes["V"]:
+        raise ConfigError(f"{path}: obstacle_sizes: {headers['obstacle_sizes'].shape[0]} "
                           f"polygons cannot have 3 or more of the {sizes['V']} vertices each")
 
 
@@ -929,14 +895,6 @@ def _check_values(path: str, traj: dict) -> None:
             bad = np.isinf(a) if key == "time_to_target" else ~np.isfinite(a)
             if bad.any():
                 fail(key, "holds NaN or infinite values")
-
-    def inside(key):
-        """Points (..., 2) within the arena grown by one robot radius."""
-        p = traj[key]
-        if p.size and not (p[..., 0].min() >= xmin - radius and p[..., 0].max() <= xmax + radius
-                           and p[..., 1].min() >= ymin - radius
-                           and p[..., 1].max() <= ymax + radius):
-            fail(key, f"holds points outside the arena {tuple(bounds.tolist())}")
 
     bounds = traj["bounds"].astype(float)
     if np.abs(bounds).max() > TRAJECTORY_MAX_COORD or not (
@@ -953,8 +911,11 @@ def _check_values(path: str, traj: dict) -> None:
     if not (t[0] >= 0 and t[-1] <= TRAJECTORY_MAX_TIME and np.all(np.diff(t) > 0)):
         fail("t", f"expected strictly increasing times from 0 to {TRAJECTORY_MAX_TIME:g} s")
     for key in ("positions", "obstacle_vertices", "obstacle_vertices_t", "target", "route"):
-        if key in traj:
-            inside(key)
+        p = traj.get(key)       # points (..., 2) within the arena grown by one robot radius
+        if p is not None and p.size and not (
+                p[..., 0].min() >= xmin - radius and p[..., 0].max() <= xmax + radius
+                and p[..., 1].min() >= ymin - radius and p[..., 1].max() <= ymax + radius):
+            fail(key, f"holds points outside the arena {tuple(bounds.tolist())}")
     sizes, vertices = traj["obstacle_sizes"], len(traj["obstacle_vertices"])
     if np.any(sizes < 3) or np.any(sizes > vertices) or int(sizes.sum()) != vertices:
         fail("obstacle_sizes", f"{sizes.tolist()[:10]} do not split the {vertices} obstacle "
@@ -1047,11 +1008,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _json_value(v):
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
     if isinstance(v, (np.floating, np.integer, np.bool_)):
-        return _json_value(v.item())
-    return v
+        v = v.item()
+    return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
 # Options that shape a simulation, not the picture: meaningless with --replay.
@@ -1065,16 +1024,8 @@ _SIMULATION_OPTIONS = (("--robots", "robots"), ("--seed", "seed"), ("--scenario"
 
 
 def check_options(args) -> None:
-    """Refuse options that contradict each other or shape an output that is not made.
-
-    The one place for these rules: ``--replay`` simulates nothing, so options of a
-    simulation do not apply; ``--no-video`` makes no video, so ``--output``,
-    ``--speed`` and ``--fps`` do not apply; ``--snapshot-at`` needs ``--snapshot``;
-    ``--record-every`` needs a recorded trajectory (``--save-trajectory``, or a
-    ``--snapshot`` with ``--no-video``); ``--scaled`` sets the layout itself, so
-    ``--scenario`` and a ``--set`` of what it grows do not apply; a command must
-    show or write something.
-    """
+    """Refuse options that contradict each other or shape an output that is not made
+    (the one place for these rules; each message says why)."""
     if args.replay:
         for flag, name in _SIMULATION_OPTIONS:
             if getattr(args, name) not in (None, False, []):
@@ -1149,37 +1100,16 @@ def summary_text(s: dict) -> str:
 
 
 def _print_summary(summary: dict, args) -> None:
-    with _writing_stdout():
+    with cli.writing_stdout():
         if args.json:
             print(json.dumps({k: _json_value(v) for k, v in summary.items()}, allow_nan=False))
         elif not args.quiet:
             print(summary_text(summary))
 
 
-@contextlib.contextmanager
-def _writing_stdout():
-    """A block that prints on stdout, flushed at its end. A failed write (a full disk)
-    is a ConfigError naming stdout; a closed pipe raises BrokenPipeError (see main)."""
-    try:
-        yield
-        sys.stdout.flush()
-    except BrokenPipeError:
-        raise
-    except OSError as exc:
-        _discard_stdout()
-        raise ConfigError(f"stdout: cannot write: {exc.strerror or exc}") from None
-
-
-def _discard_stdout() -> None:
-    """Point stdout at the null device, so what is still buffered (and the flush at
-    exit) goes nowhere instead of failing again (the Python docs' note on SIGPIPE)."""
-    try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, ValueError, OSError):   # not a real file (a test's capture)
-        return
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, fd)
-    os.close(devnull)
+def _check_suffix(flag: str, path, suffix: str) -> None:
+    if not str(path).endswith(suffix):
+        raise ConfigError(f"{flag} {path}: the file name must end in {suffix}")
 
 
 _PATH_OPTIONS = (("--output", "output"), ("--replay", "replay"), ("--snapshot", "snapshot"),
@@ -1208,7 +1138,6 @@ def _check_run_fits(cfg: Config, record: bool, metrics: bool,
     """Refuse a run of ``cfg`` that cannot fit in memory (``available`` bytes, default
     what the machine has): its neighbourhoods, the trajectory if ``record`` (up to
     ``max_time / dt / record_every`` states) and the flocking metrics if ``metrics``."""
-
     steps = int(round(cfg.max_time / cfg.dt))
     recorded = steps // cfg.record_every + 2 if record else 0
     resources.check_run_fits(cfg, uses_sparse(cfg), recorded_steps=recorded,
@@ -1219,35 +1148,21 @@ def _main(args) -> int:
     _check_video_options(args)
     check_options(args)
     if args.replay:
-        import render
-
         traj = load_trajectory(args.replay)
-        output = None if args.no_video else (args.output or "replay.mp4")
-        if output is not None:
-            render.check_output(output)
-        if args.snapshot:
-            render.check_snapshot(args.snapshot)
-        render.render_replay(traj, output, **_video_options(args))
-        _print_wrote(args, output, args.snapshot)
-        return 0
+    else:
+        cfg = config_from_args(args)
+        if args.save_trajectory:
+            _check_suffix("--save-trajectory", args.save_trajectory, ".npz")
+            check_writable(args.save_trajectory, "trajectory")
+        recorder = None
+        if args.save_metrics:
+            import metrics
 
-    cfg = config_from_args(args)
-    if args.save_trajectory:
-        if not args.save_trajectory.endswith(".npz"):
-            raise ConfigError(f"--save-trajectory {args.save_trajectory}: the file name must "
-                              f"end in .npz")
-        check_writable(args.save_trajectory, "trajectory")
-    if args.save_metrics:
-        check_writable(args.save_metrics, "metrics")
-    recorder = None
-    if args.save_metrics:
-        import metrics
-
-        if not args.save_metrics.endswith(".csv"):
-            raise ConfigError(f"--save-metrics {args.save_metrics}: the file name must end "
-                              f"in .csv")
-        recorder = metrics.MetricsRecorder(cfg)
-    output = None if args.no_video else (args.output or "flocking.mp4")
+            check_writable(args.save_metrics, "metrics")
+            _check_suffix("--save-metrics", args.save_metrics, ".csv")
+            recorder = metrics.MetricsRecorder(cfg)
+    default = "replay.mp4" if args.replay else "flocking.mp4"
+    output = None if args.no_video else (args.output or default)
     if output is not None or args.snapshot:
         import render
 
@@ -1255,6 +1170,11 @@ def _main(args) -> int:
             render.check_output(output)
         if args.snapshot:
             render.check_snapshot(args.snapshot)
+    if args.replay:
+        render.render_replay(traj, output, **_video_options(args))
+        _print_wrote(args, output, args.snapshot)
+        return 0
+
     record = bool(args.save_trajectory) or (args.snapshot is not None and output is None)
     _check_run_fits(cfg, record, recorder is not None)
     runner = Runner(cfg, record=record, on_step=recorder)
@@ -1265,8 +1185,6 @@ def _main(args) -> int:
             runner.advance(1000)
     result = runner.result()
     if args.snapshot and output is None:
-        import render
-
         render.render_replay(result.trajectory, None, **_video_options(args))
     if args.save_trajectory:
         save_trajectory(args.save_trajectory, result.trajectory)
@@ -1293,38 +1211,36 @@ def main(argv=None) -> int:
     (``| head -c1``) ends quietly with 141, as a Unix tool killed by SIGPIPE does.
     """
     try:
-        try:
-            args = build_parser().parse_args(argv)
-        except SystemExit as exc:       # --help was printed, or an option error
-            with _writing_stdout():
-                pass
-            return int(exc.code or 0)
-        if "help" in (args.strategy, args.controller):
-            plugins.load_plugins(args.plugins)          # their entries are listed too
-            with _writing_stdout():
-                if args.strategy == "help":
-                    print_strategy_help()
-                if args.controller == "help":
-                    print(CONTROLLERS.help_text())
-            return 0
-        resources.tune_allocator_if_asked()
-        with cli.sigterm_as_interrupt(), warnings.catch_warnings():
-            warnings.showwarning = cli.show_warning
-            return _main(args)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return cli.run_main(_command, argv)
     except MemoryError:
         print("error: out of memory: the run needs more memory than this process can get; "
               "use fewer robots, a shorter --max-time or a larger --record-every",
               file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
     except BrokenPipeError:
-        _discard_stdout()
+        cli.discard_stdout()
         return 141
+
+
+def _command(argv) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:       # --help was printed, or an option error
+        with cli.writing_stdout():
+            pass
+        return int(exc.code or 0)
+    if "help" in (args.strategy, args.controller):
+        plugins.load_plugins(args.plugins)          # their entries are listed too
+        with cli.writing_stdout():
+            if args.strategy == "help":
+                print_strategy_help()
+            if args.controller == "help":
+                print(CONTROLLERS.help_text())
+        return 0
+    resources.tune_allocator_if_asked()
+    with cli.sigterm_as_interrupt(), warnings.catch_warnings():
+        warnings.showwarning = cli.show_warning
+        return _main(args)
 
 
 def main_entry() -> None:
