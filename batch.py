@@ -167,7 +167,8 @@ class BatchLayout:
         pairs = BatchPairs(squares, state.pair_dist.nearest[keep],
                            state.pair_dist.nearest_dist[keep])
         nav = state.nav[keep] if self.flat_nav else [v for v, k in zip(state.nav, keep) if k]
-        return replace(state, pos=state.pos[keep], vel=state.vel[keep],
+        previous = None if state.previous_vel is None else state.previous_vel[keep]
+        return replace(state, pos=state.pos[keep], vel=state.vel[keep], previous_vel=previous,
                        speeds=state.speeds[keep], nav=nav, pair_dist=pairs,
                        env=_take_env(state.env, keep),
                        min_separation=state.min_separation[keep],

@@ -63,10 +63,12 @@ SPEED_MULTIPLIER_MIN: "float >= 0 | lower bound for SPEED_MODE random" = 0.5
 # limited to length 1 and scaled by the robot's speed. Homing alone moves a robot at
 # full speed, avoidance (dispersion, safe wandering) outweighs it three to one, and
 # aggregation at half of homing keeps the flock together without packing it (one
-# fragment throughout, higher order and shorter runs than at 1.0).
+# fragment throughout, higher order and shorter runs than at 1.0). Following at 1.5
+# aligns the flock (order in transit 0.84-0.87 against 0.78 at 0.5, 30 robots from the
+# quarter start) and shortens the runs; README.md, "The model", has the figures.
 # --------------------------------------------------------------------------------------
 WEIGHT_SAFE_WANDERING: "float >= 0 | walls, obstacles, random escape" = 3.0
-WEIGHT_FOLLOWING: "float >= 0 | match neighbours' velocity" = 0.5
+WEIGHT_FOLLOWING: "float >= 0 | match neighbours' velocity" = 1.5
 WEIGHT_AGGREGATION: "float >= 0 | towards neighbours' centroid" = 0.5
 WEIGHT_DISPERSION: "float >= 0 | away from robots closer than AVOIDANCE_DISTANCE" = 3.0
 WEIGHT_HOMING: "float >= 0 | towards the navigation attractor" = 1.0

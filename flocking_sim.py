@@ -86,6 +86,8 @@ class State:
     obstacle_vel : (k, 2) float, m/s, velocity of each bouncing obstacle (0 otherwise)
     min_separation : float, metres, smallest centre distance now
     min_clearance : float, metres, smallest gap from a robot's edge to a wall or obstacle
+    previous_vel : (n, 2) float, m/s, the velocity of the move before (None at the start;
+        the metrics' turn rates compare the two)
 
     A batch of B runs (:class:`batch.BatchLayout`) has the same fields with a
     leading axis B, and ``min_separation``, ``min_clearance`` of shape (B,).
@@ -105,6 +107,7 @@ class State:
     min_clearance: float
     obstacles: ObstacleSet
     obstacle_vel: np.ndarray
+    previous_vel: np.ndarray | None = None
 
 
 def make_world(cfg: Config) -> World:
@@ -323,7 +326,7 @@ def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     if not layout.batched:
         clear = float(clear)
     return State(sim_time(steps, cfg.dt), steps, new, vel, nav, state.speeds, pairs, env,
-                 sep, clear, obstacles, obstacle_vel)
+                 sep, clear, obstacles, obstacle_vel, state.vel)
 
 
 # --------------------------------------------------------------------------------------
@@ -474,6 +477,7 @@ class RunView(NamedTuple):
     pos: np.ndarray
     vel: np.ndarray
     min_clearance: float
+    previous_vel: np.ndarray | None = None
 
 
 class Runner:
@@ -614,8 +618,9 @@ class Runner:
             self.on_step[0](s)
             return
         for i in range(len(self.active)) if rows is None else rows:
-            self.on_step[self.active[i]](RunView(s.t, s.steps, s.pos[i], s.vel[i],
-                                                 float(s.min_clearance[i])))
+            self.on_step[self.active[i]](RunView(
+                s.t, s.steps, s.pos[i], s.vel[i], float(s.min_clearance[i]),
+                None if s.previous_vel is None else s.previous_vel[i]))
 
     def _retire(self) -> None:
         """Finish the runs whose completion rule holds or whose time is up."""

@@ -305,10 +305,11 @@ class MetricsRecorder:
         self._last_recorded = None  # steps of the latest recorded row
 
     def __call__(self, state) -> None:
-        # The simulator's state already carries its clearance; reuse it when present.
-        previous = self._last[3] if self._last is not None else None
+        # The simulator's state already carries its clearance and the velocity before
+        # (for turn rates over one step); reuse them when present.
         self._last = (state.t, state.steps, state.pos, state.vel,
-                      getattr(state, "min_clearance", None), previous)
+                      getattr(state, "min_clearance", None),
+                      getattr(state, "previous_vel", None))
         if self._last_recorded is None or state.steps % self.every == 0:
             self._record(*self._last)
 
@@ -320,7 +321,9 @@ class MetricsRecorder:
                             np.asarray(vel).reshape(-1, 2), self.dt)
                  if previous_vel is not None else np.empty(0))
         row["median_turn_rate_radps"] = float(np.median(rates)) if len(rates) else math.nan
-        row["turning_within_limit"] = (float(np.mean(rates <= TURN_LIMIT)) if len(rates)
+        # A robot turning at the limit turns at it up to rounding: 1e-9 relative slack.
+        row["turning_within_limit"] = (float(np.mean(rates <= TURN_LIMIT * (1 + 1e-9)))
+                                       if len(rates)
                                        else math.nan)
         self._rows.append(row)
         self._last_recorded = steps

@@ -127,6 +127,11 @@ def summarize(rows, vary_names) -> list[dict]:
                     "censored": runs - ok, "success_rate": ok / runs})
         row.update(stats)
         row["mean_order"] = float(np.mean(order)) if order else math.nan
+        row["median_in_target_region"] = float(np.median(
+            [r["robots_in_target_region"] for r in cell]))
+        turning = [r["transit_turning_within_limit"] for r in cell
+                   if not math.isnan(r["transit_turning_within_limit"])]
+        row["min_turning_within_limit"] = float(min(turning)) if turning else math.nan
         row["max_fragments"] = max(int(r["max_fragments"]) for r in cell)
         row["violations"] = sum(int(r["violations"]) for r in cell)
         row["median_wall_s"] = float(np.median([r["wall_s"] for r in cell]))
@@ -140,7 +145,8 @@ def write_summary(path, summary, vary_names) -> None:
 
     columns = (list(vary_names) + ["population", "runs", "successes", "censored",
                                    "success_rate"] + list(SUMMARY_STATS)
-               + ["mean_order", "max_fragments", "violations", "median_wall_s"])
+               + ["mean_order", "median_in_target_region", "min_turning_within_limit",
+                  "max_fragments", "violations", "median_wall_s"])
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(columns)

@@ -79,14 +79,16 @@ SEEDING = ("numpy.random.SeedSequence(master_seed, spawn_key=(population, run))"
 KEY_COLUMNS = ("population", "run")
 RESULT_COLUMNS = (
     "seed", "success", "censored", "time_to_target_s", "first_arrival_s",
-    "centroid_arrival_s", "fraction_arrival_s", "all_arrived_s", "sim_time_s", "steps",
-    "min_separation_m", "min_clearance_m", "violations", "mean_order", "final_order",
-    "max_fragments", "final_fragments", "max_cohesion_radius_m", "wall_s",
+    "centroid_arrival_s", "fraction_arrival_s", "all_arrived_s", "robots_in_target_region",
+    "sim_time_s", "steps", "min_separation_m", "min_clearance_m", "violations", "mean_order",
+    "final_order", "transit_order", "transit_turning_within_limit", "max_fragments",
+    "final_fragments", "max_cohesion_radius_m", "wall_s",
 )
-FLOCK_COLUMNS = ("mean_order", "final_order", "max_fragments", "final_fragments",
+FLOCK_COLUMNS = ("mean_order", "final_order", "transit_order", "transit_turning_within_limit",
+                 "max_fragments", "final_fragments",
                  "max_cohesion_radius_m")     # from the metrics recorder, not the run summary
 INT_COLUMNS = {"population", "run", "seed", "steps", "violations", "max_fragments",
-               "final_fragments"}
+               "final_fragments", "robots_in_target_region"}
 BOOL_COLUMNS = {"success", "censored"}
 # Variables that must stay at one thread in each worker process.
 ONE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",

@@ -1,11 +1,14 @@
 """Config: paper defaults, frozen, overrides from scenario files and --set, clear errors."""
 
 import dataclasses
+import os
 
 import pytest
 
 import config
 from config import ConfigError
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def test_defaults_are_the_papers_parameters():
@@ -27,8 +30,11 @@ def test_defaults_are_the_papers_parameters():
 
 def test_default_scenario_layout_follows_the_paper_frame():
     cfg = config.default_config()
-    xmin, xmax, ymin, ymax = cfg.start_region
-    assert xmax <= 5.0 and ymin >= 5.0          # upper-left quarter
+    assert cfg.start_region == cfg.arena        # the paper's "Random in E"
+    quarter = config.load_config(os.path.join(ROOT, "experiments", "scenarios",
+                                              "quarter_start.toml"))
+    xmin, xmax, ymin, ymax = quarter.start_region
+    assert xmax <= 5.0 and ymin >= 5.0          # the upper-left quarter
     assert cfg.target[0] >= 5.0 and cfg.target[1] <= 5.0   # lower-right quarter
     # Clockwise: the route goes right along the top, then down the right side.
     xs = [p[0] for p in cfg.route]

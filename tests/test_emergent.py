@@ -1,8 +1,10 @@
-"""Emergent-behaviour regression tests: the default scenario flocks, not just runs.
+"""Emergent-behaviour regression tests: the default task flocks, not just runs.
 
-For the default scenario (config.py: 30 robots, reactive landmark navigation) and
-three fixed seeds, one recorded run each (shared by every test through a
-module-scoped fixture):
+For the default task started in the upper-left quarter
+(experiments/scenarios/quarter_start.toml: 30 robots, reactive landmark navigation,
+the flock sets off together; from the default random start in E the robots first
+gather, tests/test_sim.py) and three fixed seeds, one recorded run each (shared by
+every test through a module-scoped fixture):
 
 * the flock is one group (one fragment of the sensing graph, edges between robots
   within ``sensing_range`` = 3.5 m) at every sample until it reaches the target;
@@ -11,36 +13,31 @@ module-scoped fixture):
 * nothing collides: the run's own count of violations is zero, and separation and
   clearance recomputed here from the trajectory never go below the limits.
 
-Measured before choosing the thresholds (default scenario, 30 robots, seeds 0-7,
-one sample every 10 steps = 0.1 s):
+Measured before choosing the thresholds (quarter start, 30 robots, seeds 0-7, one
+sample every 10 steps = 0.1 s):
 
 ====  ===============  =========  =====================================
 seed  time to target   fragments  mean order, 10 s to arrival
 ====  ===============  =========  =====================================
-0     80.18 s          1 always   0.688
-1     81.91 s          1 always   0.673
-2     84.92 s          1 always   0.661
-3     82.07 s          1 always   0.679
-4     77.51 s          1 always   0.686
-5     82.62 s          1 always   0.671
-6     84.95 s          1 always   0.670
-7     77.04 s          1 always   0.699
+0     63.61 s          1 always   0.850
+1     63.46 s          1 always   0.855
+2     64.87 s          1 always   0.849
+3     66.38 s          1 always   0.832
+4     61.88 s          1 always   0.858
+5     66.05 s          1 always   0.867
+6     64.36 s          1 always   0.853
+7     63.45 s          1 always   0.856
 ====  ===============  =========  =====================================
 
-(Measured again on 13 Dec 2026, after slides kept their way under a weak drive, lost
-robots took up the route at a later landmark and the landmark reach became 0.5 m;
-before, the lowest order was 0.658 and arrivals took 78-83 s.)
-
-Lowest mean order 0.661 (seed 2); the seeds spread over 0.038. The threshold is
-0.60, about 0.06 below the lowest value (30 robots heading at random would give
-about 1 / sqrt(30) = 0.18). For scale, measured on seed 0 before those changes:
-without following and aggregation the order stays high (0.724: homing towards the
-landmarks aligns the robots too), while weak homing (0.3) with stronger avoidance
-drops it to 0.556 and the flock does not arrive within 200 s. Arrival took 77-85 s;
-the test allows up to 200 s, so it flags a flock that stalls, not a small slowdown.
+Lowest mean order 0.832 (seed 3); the seeds spread over 0.035. The threshold is
+0.77, about 0.06 below the lowest value (30 robots heading at random would give
+about 1 / sqrt(30) = 0.18). Arrival took 62-67 s; the test allows up to 200 s, so it
+flags a flock that stalls, not a small slowdown.
 """
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 import pytest
@@ -51,17 +48,19 @@ import flocking_sim as fs
 import metrics
 from obstacles import ObstacleSet, wall_clearance
 
-SEEDS = (0, 2, 5)              # 2 has the lowest measured order
-ORDER_THRESHOLD = 0.60         # lowest measured mean transit order: 0.661 (seed 2)
+SEEDS = (0, 3, 5)              # 3 has the lowest measured order
+ORDER_THRESHOLD = 0.77         # lowest measured mean transit order: 0.832 (seed 3)
 TRANSIT_START = 10.0           # [s] the random initial headings have aligned by then
 SAMPLE_EVERY = 10              # steps between samples of fragments and order (0.1 s)
-MAX_ARRIVAL = 200.0            # [s] measured 77-85 s
+MAX_ARRIVAL = 200.0            # [s] measured 62-67 s
+QUARTER_START = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                             "experiments", "scenarios", "quarter_start.toml")
 
 
 @pytest.fixture(scope="module", params=SEEDS, ids=[f"seed{s}" for s in SEEDS])
 def flock(request):
-    """One recorded run of the default scenario, every step kept."""
-    cfg = config.load_config()
+    """One recorded run of the default task from the quarter start, every step kept."""
+    cfg = config.load_config(QUARTER_START)
     result = fs.run(cfg, seed=request.param, record=True, record_every=1)
     traj = result.trajectory
     t = traj["t"]
@@ -83,7 +82,7 @@ def flock(request):
 
 
 def test_default_scenario_is_thirty_robots_following_landmarks():
-    cfg = config.load_config()
+    cfg = config.load_config(QUARTER_START)
     assert cfg.robots == 30 and cfg.strategy == "reactive"
 
 

@@ -313,8 +313,8 @@ OTHER_CASES = [
          expect=("avoidance_distance", "diameter")),
     Case("speed-multiplier-above-one", sim(*QUICK, "--set", "speed_multiplier=1.5"),
          expect=("speed_multiplier", "1.5")),
-    Case("too-many-robots", sim("--no-video", "--max-time", "0.05", "--robots", "300"),
-         expect=("robots", "300", "start region")),
+    Case("too-many-robots", sim("--no-video", "--max-time", "0.05", "--robots", "3000"),
+         expect=("robots", "3000", "start region")),
     Case("too-many-robots-small-region",
          sim("--no-video", "--max-time", "0.05", "--robots", "30",
              "--set", "start_region=[0.4, 1.0, 6.4, 7.0]"),
@@ -425,7 +425,8 @@ OTHER_CASES = [
          expect=("obstacles[0]", "inf")),
     # ---- start region, target, route -----------------------------------------------
     Case("start-region-in-obstacle", sim(*QUICK, "--scenario", "s.toml"),
-         scenario("obstacles = [{rect = [0.2, 6.2, 4.4, 3.6]}]\n"),
+         scenario("start_region = [0.4, 4.4, 6.4, 9.6]\n"
+                  "obstacles = [{rect = [0.2, 6.2, 4.4, 3.6]}]\n"),
          expect=("obstacles", "start region")),
     Case("start-region-outside-arena", sim(*QUICK, "--scenario", "s.toml"),
          scenario("start_region = [-1, 2, 6, 9]\n"), expect=("start_region", "arena")),

@@ -167,13 +167,15 @@ def test_wall_gap_plan_goes_through_the_gap():
 
 def test_unreachable_target_is_an_error_before_the_run(capsys, tmp_path):
     cfg = config.load_config(overrides={
-        "strategy": "astar", "obstacles": [[0.0, 4.8, 10.0, 0.4]], "target": [5.0, 2.0]})
+        "strategy": "astar", "obstacles": [[0.0, 4.8, 10.0, 0.4]], "target": [5.0, 2.0],
+        "start_region": [0.4, 4.4, 6.4, 9.6]})
     for alg in ("dijkstra", "astar"):
         with pytest.raises(NavigationError, match=r"target: \(5, 2\) is unreachable from "
                                                   r"the start \(2.4, 8\)"):
             fs.make_world(cfg.replace(strategy=alg))
     path = tmp_path / "blocked.toml"
-    path.write_text('obstacles = [[0.0, 4.8, 10.0, 0.4]]\ntarget = [5.0, 2.0]\n')
+    path.write_text('obstacles = [[0.0, 4.8, 10.0, 0.4]]\ntarget = [5.0, 2.0]\n'
+                    'start_region = [0.4, 4.4, 6.4, 9.6]\n')
     assert fs.main(["--scenario", str(path), "--strategy", "dijkstra", "--no-video"]) == 2
     err = capsys.readouterr().err
     # The message names the file that set the target, then what is wrong.

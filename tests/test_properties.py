@@ -278,13 +278,16 @@ def test_permuting_robots_permutes_every_behaviour(state, data, sparse):
     _close(b.homing_velocity(pos[p], attractor[p]), b.homing_velocity(pos, attractor)[p])
     # The random escape direction is one draw per robot in order: give the
     # permuted swarm the permuted draws.
-    u = rng.random(n)
+    u, w = rng.random(n), rng.random(n)
     _close(b.safe_wandering_velocity(nbp, envp, cfg.radius, cfg.avoidance_distance,
                                      FixedDraws([u[p]])),
            b.safe_wandering_velocity(nb, env, cfg.radius, cfg.avoidance_distance,
                                      FixedDraws([u]))[p])
-    _close(b.flocking_velocity(vel[p], attractor[p], speeds[p], nbp, envp, cfg, FixedDraws([u[p]])),
-           b.flocking_velocity(vel, attractor, speeds, nb, env, cfg, FixedDraws([u]))[p])
+    _close(b.wandering_velocity(nbp, vel[p], attractor[p], 0.02, FixedDraws([w[p]])),
+           b.wandering_velocity(nb, vel, attractor, 0.02, FixedDraws([w]))[p])
+    _close(b.flocking_velocity(vel[p], attractor[p], speeds[p], nbp, envp, cfg,
+                               FixedDraws([u[p], w[p]])),
+           b.flocking_velocity(vel, attractor, speeds, nb, env, cfg, FixedDraws([u, w]))[p])
 
 
 def state_at(cfg, world, pos, vel, nav=None):
@@ -315,9 +318,9 @@ def test_permuting_robots_permutes_a_whole_step(overrides, seed, data):
     world = runner.world
     sp = dataclasses.replace(state_at(cfg, world, s.pos[p], s.vel[p], s.nav[p]),
                              speeds=s.speeds[p])
-    u = np.random.default_rng(seed).random(n)
-    out = fs.step(s, cfg, world, FixedDraws([u]))
-    outp = fs.step(sp, cfg, world, FixedDraws([u[p]]))
+    u, w = np.random.default_rng(seed).random((2, n))
+    out = fs.step(s, cfg, world, FixedDraws([u, w]))
+    outp = fs.step(sp, cfg, world, FixedDraws([u[p], w[p]]))
     _close(outp.pos, out.pos[p])
     _close(outp.vel, out.vel[p])
     assert np.array_equal(outp.nav, out.nav[p])
@@ -408,8 +411,10 @@ def test_a_robot_alone_runs_safely():
 
 def test_zero_weights_leave_the_swarm_still_and_finite():
     zero = {f"weight_{w}": 0.0 for w in ("safe_wandering", "following", "aggregation",
-                                         "dispersion", "homing")}
-    cfg = config.load_config(overrides={"robots": 20, **zero})
+                                         "dispersion", "homing", "wandering")}
+    # The paper's robots (no inertia): nothing asked, nothing moves from the first step.
+    cfg = config.load_config(overrides={"robots": 20, "max_acceleration": 0.0,
+                                        "max_turn_rate": 0.0, **zero})
     runner = run_steps(cfg, 0, 30)
     traj = runner.result().trajectory
     assert_invariants(traj, cfg, runner.state.speeds)

@@ -3,6 +3,7 @@ route points and legs clear of the grown obstacles, landmarks within sensing ran
 each other, the start as dense as the default's, and the default strategy completes it."""
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -11,6 +12,8 @@ import config
 import flocking_sim as fs
 import navigation
 from obstacles import ObstacleSet
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 SIZES = [1, 13, 30, 31, 50, 100, 300, 1000, 10_000, 100_000]
 
@@ -96,10 +99,16 @@ def test_the_straight_subdivision_of_the_grown_route_enters_an_obstacle():
     assert not leg[0]
 
 
+def quarter_start():
+    """The default task from the upper-left quarter, the start the grown task grows."""
+    return config.load_config(os.path.join(ROOT, "experiments", "scenarios",
+                                           "quarter_start.toml"))
+
+
 @pytest.mark.parametrize("robots", [100, 300, 1000, 10_000])
 def test_the_start_is_as_dense_as_the_default_and_the_rest_grows_with_it(robots):
     cfg, _ = grown(robots)
-    default = config.default_config()
+    default = quarter_start()
     sx0, sx1, sy0, sy1 = cfg.start_region
     dx0, dx1, dy0, dy1 = default.start_region
     density = robots / ((sx1 - sx0) * (sy1 - sy0))
@@ -112,7 +121,7 @@ def test_the_start_is_as_dense_as_the_default_and_the_rest_grows_with_it(robots)
 
 
 def test_the_grown_scenario_is_the_default_up_to_the_default_population():
-    default = config.default_config()
+    default = quarter_start()
     for robots in (1, 30):
         cfg, _ = grown(robots)
         assert (cfg.arena, cfg.start_region, cfg.target, cfg.obstacles, cfg.max_time,

@@ -16,6 +16,7 @@ import flocking_sim as fs
 from obstacles import ObstacleSet, wall_clearance
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+QUARTER = [0.4, 4.4, 6.4, 9.6]      # experiments/scenarios/quarter_start.toml's start region
 
 
 def assert_safe_everywhere(traj, cfg):
@@ -38,7 +39,8 @@ def assert_safe_everywhere(traj, cfg):
 
 @pytest.mark.parametrize("robots, seed", [(5, 11), (30, 0), (100, 3)])
 def test_default_scenario_reaches_target_safely_at_every_step(robots, seed):
-    cfg = config.load_config(overrides={"robots": robots})
+    # From the quarter start (quarter_start.toml), the flock follows the clockwise route.
+    cfg = config.load_config(overrides={"robots": robots, "start_region": QUARTER})
     result = fs.run(cfg, seed=seed)
     s = result.summary
     assert s["success"], s
@@ -59,6 +61,19 @@ def test_default_scenario_reaches_target_safely_at_every_step(robots, seed):
     assert centroid[across, 0] > 5.5 and centroid[across, 1] > 6.5, centroid[across]
     assert centroid[down, 1] < 4.5 and centroid[down, 0] > 6.0, centroid[down]
     assert across < down
+
+
+@pytest.mark.parametrize("robots, seed", [(5, 4), (30, 1), (100, 2)])
+def test_random_starts_in_e_reach_the_target_safely(robots, seed):
+    """The default: robots start anywhere in the free space, gather and arrive."""
+    cfg = config.load_config(overrides={"robots": robots})
+    result = fs.run(cfg, seed=seed)
+    s = result.summary
+    assert s["success"] and s["violations"] == 0, s
+    assert_safe_everywhere(result.trajectory, cfg)
+    start = result.trajectory["positions"][0]
+    # They started spread over the arena, not in one corner.
+    assert np.ptp(start[:, 0]) > 5.0 or robots < 10
 
 
 def test_same_seed_same_trajectory_bitwise():
@@ -94,10 +109,15 @@ def test_lone_robot_and_zero_weights_are_handled():
     assert s["violations"] == 0 and math.isinf(s["min_separation_m"])
     still = config.load_config(overrides={
         "robots": 6, "max_time": 2.0, "weight_safe_wandering": 0, "weight_following": 0,
-        "weight_aggregation": 0, "weight_dispersion": 0, "weight_homing": 0})
+        "weight_aggregation": 0, "weight_dispersion": 0, "weight_homing": 0,
+        "weight_wandering": 0})
     traj = fs.run(still, seed=0).trajectory
-    # Nothing asks them to move, so after the first step nobody moves.
-    assert np.array_equal(traj["positions"][1], traj["positions"][-1])
+    # Nothing asks them to move: they brake (inertia) and, once stopped, nobody moves.
+    stopped = int(np.ceil(still.max_speed / still.max_acceleration / still.dt)) + 1
+    assert np.array_equal(traj["positions"][stopped], traj["positions"][-1])
+    assert not np.array_equal(traj["positions"][1], traj["positions"][stopped])
+    paper = fs.run(still.replace(max_acceleration=0.0, max_turn_rate=0.0), seed=0).trajectory
+    assert np.array_equal(paper["positions"][1], paper["positions"][-1])   # at once
 
 
 def test_robots_that_do_not_fit_are_an_error():

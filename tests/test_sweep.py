@@ -26,7 +26,8 @@ QUICK = ["--set", "target=[3.0, 8.0]", "--set", "route=[]",
          "--set", "start_region=[0.4, 2.4, 7.0, 9.0]", "--max-time", "6.5", "--seed", "7"]
 REQUIRED = ("population", "run", "seed", "success", "time_to_target_s", "first_arrival_s",
             "all_arrived_s", "sim_time_s", "steps", "min_separation_m", "min_clearance_m",
-            "violations", "mean_order", "final_order", "max_fragments", "wall_s")
+            "violations", "mean_order", "final_order", "max_fragments", "wall_s",
+            "robots_in_target_region", "transit_order", "transit_turning_within_limit")
 
 
 def sweep(out, *extra, populations=("3", "5"), runs="3", workers="1"):
