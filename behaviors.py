@@ -1,4 +1,4 @@
-"""The paper's five basic behaviours and their weighted sum, over all robots at once.
+"""The paper's five basic behaviours, wandering, and their weighted sum, over all robots.
 
 Each step, every robot senses the robots within ``sensing_range`` (their relative
 positions and velocities: a *neighbourhood*, :class:`NeighbourhoodProtocol`) and the
@@ -9,8 +9,8 @@ the part pointing into a near boundary along it and scales the result to each
 robot's speed.
 
 A behaviour is one function plus its default weight, registered in
-:data:`BEHAVIOURS` (homing, aggregation, dispersion, following, safe wandering, in
-that order of summation); a plugin registers more the same way::
+:data:`BEHAVIOURS` (homing, aggregation, dispersion, following, safe wandering,
+wandering, in that order of summation); a plugin registers more the same way::
 
     from behaviors import BEHAVIOURS
 
@@ -114,7 +114,7 @@ class Surroundings:
 
 
 # --------------------------------------------------------------------------------------
-# The five behaviours
+# The behaviours
 # --------------------------------------------------------------------------------------
 BEHAVIOURS = Registry("behaviour")
 

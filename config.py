@@ -144,7 +144,7 @@ SPARSE_ABOVE: "int >= 0 | auto uses the k-d tree above this many robots" = 300
 # --------------------------------------------------------------------------------------
 # Controller and plugins
 # --------------------------------------------------------------------------------------
-# What each robot does with what it senses: "paper" is the weighted sum of the five
+# What each robot does with what it senses: "paper" is the weighted sum of the
 # behaviours above (`python flocking_sim.py --controller help` lists the others).
 CONTROLLER: "controller | what each robot does with what it senses (--controller help lists them)" = "paper"
 # User .py files that register behaviours, strategies or controllers (plugins.py);

@@ -11,7 +11,7 @@ A controller is a function ``controller(sensed, cfg, rng) -> array`` registered 
 Either way the engine's safe move then enforces the safety invariant (no overlap,
 no contact with walls or obstacles), whatever the controller asks for.
 
-The paper's weighted sum of five behaviours is the controller ``paper``, the
+The paper's weighted sum of behaviours is the controller ``paper``, the
 default (``CONTROLLER`` in config, ``--controller NAME`` on the command line).
 A plugin file registers more::
 
@@ -63,8 +63,9 @@ class Sensed:
 
 
 @CONTROLLERS.register("paper", output="velocity",
-                      help="the paper's flocking: five weighted basic behaviours (safe "
-                           "wandering, following, aggregation, dispersion, homing)")
+                      help="the paper's flocking: its five weighted basic behaviours (safe "
+                           "wandering, following, aggregation, dispersion, homing) "
+                           "and wandering")
 def paper(sensed: Sensed, cfg, rng) -> np.ndarray:
     """The weighted sum of the registered behaviours (:func:`behaviors.flocking`)."""
     return flocking(sensed, cfg, rng)

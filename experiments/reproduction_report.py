@@ -42,7 +42,8 @@ DEFAULT_OUT = "reproduction"            # in the current folder
 DOCS_OUT = ROOT / "docs" / "reproduction"
 COPIED = ("summary.csv", "boxplot.png", "fit.json")
 SUMMARY_COLUMNS = ("population", "runs", "successes", "median_s", "q1_s", "q3_s", "outliers",
-                   "max_s", "mean_order")
+                   "max_s", "mean_order", "median_in_target_region",
+                   "min_turning_within_limit")
 CONFIG_KEYS = ("strategy", "max_time", "completion", "target_tolerance", "radius")
 
 
@@ -149,6 +150,9 @@ def build_parser():
     p.add_argument("sweep", metavar="DIR", help="folder of the paper's full sweep")
     p.add_argument("--strategies", nargs="*", default=[], metavar="DIR",
                    help="folders of sweeps with the other strategies")
+    p.add_argument("--second", metavar="DIR",
+                   help="a second full sweep of the same task from another start (its "
+                        "table follows the first's)")
     p.add_argument("--out", metavar="DIR",
                    help=f"output folder (default {DEFAULT_OUT}/ in the current folder)")
     p.add_argument("--docs", action="store_true",
@@ -164,7 +168,7 @@ def main(argv=None) -> int:
 
 def _main(args) -> int:
     sweep_lib.check_path_options([("DIR", args.sweep), ("--out", args.out),
-                                  ("--notes", args.notes)]
+                                  ("--notes", args.notes), ("--second", args.second)]
                                  + [("--strategies", d) for d in args.strategies])
     if args.docs and args.out:
         raise ConfigError(f"--docs: writes {DOCS_OUT.relative_to(ROOT)}/; give --out "
@@ -172,7 +176,8 @@ def _main(args) -> int:
     out = DOCS_OUT if args.docs else Path(args.out or DEFAULT_OUT)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder")
-    text = report(Path(args.sweep), args.strategies, args.notes)
+    text = report(Path(args.sweep), args.strategies, args.notes,
+                  Path(args.second) if args.second else None)
     write(Path(args.sweep), out, text)
     print(f"wrote {out / 'REPORT.md'}")
     return 0
@@ -195,8 +200,23 @@ def write(sweep: Path, out: Path, text: str) -> None:
                          "report", SweepError)
 
 
-def report(sweep: Path, strategies, notes) -> str:
-    """REPORT.md's text from the sweep folder (and the strategy folders, the notes)."""
+def population_table(add, summary) -> None:
+    """The per-population table of a sweep's summary rows."""
+    add("| robots | runs | reached | median | q1 | q3 | outliers | max | mean order "
+        "| robots in the target region (median) | robot-steps turning within 2.84 rad/s "
+        "(worst run) |")
+    add("|---|---|---|---|---|---|---|---|---|---|---|")
+    for row in summary:
+        add(f"| {row['population']} | {row['runs']} | {row['successes']} | "
+            f"{num(row['median_s']):.1f} | {num(row['q1_s']):.1f} | {num(row['q3_s']):.1f} | "
+            f"{row['outliers']} | {num(row['max_s']):.1f} | {num(row['mean_order']):.2f} | "
+            f"{num(row['median_in_target_region']):.0f} | "
+            f"{100 * num(row['min_turning_within_limit']):.2f} % |")
+
+
+def report(sweep: Path, strategies, notes, second: Path | None = None) -> str:
+    """REPORT.md's text from the sweep folder (and the strategy folders, the notes, a
+    second sweep)."""
     meta, _, results = sweep_analysis.load(sweep)
     if not results:
         raise SweepError(f"{sweep / 'results.csv'}: no finished runs")
@@ -220,6 +240,13 @@ def report(sweep: Path, strategies, notes) -> str:
         raise SweepError(f"{sweep / 'fit.json'}: no fitted law (a sweep of at least two "
                          f"populations fits one)") from None
     summary = summary_rows(sweep)
+    second_summary = None
+    if second is not None:
+        second_meta, _, second_results = sweep_analysis.load(second)
+        if not second_results:
+            raise SweepError(f"{second / 'results.csv'}: no finished runs")
+        second_summary = summary_rows(second)
+        second_start = second_meta.get("config", {}).get("start_region")
     notes_text = None
     if notes:
         try:
@@ -255,7 +282,8 @@ def report(sweep: Path, strategies, notes) -> str:
         f"{last.get('engine', '?')}). The paper ran 11 "
         f"populations x 100 runs of its navigation task (Section IV, Fig. 6); so did this "
         f"sweep: {runs} runs, default scenario (`config.py`), strategy `{cfg['strategy']}`, "
-        f"a random start per run, master seed {meta['master_seed']}, time cap "
+        f"a random start per run anywhere in the free space of {cfg.get('start_region')}, "
+        f"master seed {meta['master_seed']}, time cap "
         f"{cfg['max_time']:g} s, completion `{cfg['completion']}` (flock centroid within "
         f"{cfg['target_tolerance']:g} m of the target).")
     add("")
@@ -292,16 +320,21 @@ def report(sweep: Path, strategies, notes) -> str:
     add("")
     add("## Time to target per population (s)")
     add("")
-    add("| robots | runs | reached | median | q1 | q3 | outliers | max | mean order |")
-    add("|---|---|---|---|---|---|---|---|---|")
-    for row in summary:
-        add(f"| {row['population']} | {row['runs']} | {row['successes']} | "
-            f"{num(row['median_s']):.1f} | {num(row['q1_s']):.1f} | {num(row['q3_s']):.1f} | "
-            f"{row['outliers']} | {num(row['max_s']):.1f} | {num(row['mean_order']):.2f} |")
+    population_table(add, summary)
     add("")
     add("![Box plot of the time to the target against population, with the fitted law]"
         "(boxplot.png)")
     add("")
+    if second_summary is not None:
+        total = sum(int(r["runs"]) for r in second_summary)
+        reached = sum(int(r["successes"]) for r in second_summary)
+        add("## The same task from another start (s)")
+        add("")
+        add(f"A second sweep, `{second}`: the same populations, runs and seeds, robots "
+            f"starting in {second_start}. {reached} of {total} runs reached the target.")
+        add("")
+        population_table(add, second_summary)
+        add("")
     if strategies:
         populations, table = strategy_rows([sweep] + list(strategies))
         runs_each = {name: max(r for _, _, r in cells.values()) for name, cells in table.items()}
