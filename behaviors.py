@@ -1,4 +1,4 @@
-"""The paper's five basic behaviours and their weighted sum, over all robots at once.
+"""The paper's five basic behaviours, wandering, and their weighted sum, over all robots.
 
 Each step, every robot senses the robots within ``sensing_range`` (their relative
 positions and velocities: a *neighbourhood*, :class:`NeighbourhoodProtocol`) and the
@@ -9,8 +9,8 @@ the part pointing into a near boundary along it and scales the result to each
 robot's speed.
 
 A behaviour is one function plus its default weight, registered in
-:data:`BEHAVIOURS` (homing, aggregation, dispersion, following, safe wandering, in
-that order of summation); a plugin registers more the same way::
+:data:`BEHAVIOURS` (homing, aggregation, dispersion, following, safe wandering,
+wandering, in that order of summation); a plugin registers more the same way::
 
     from behaviors import BEHAVIOURS
 
@@ -115,7 +115,7 @@ class Surroundings:
 
 
 # --------------------------------------------------------------------------------------
-# The five behaviours
+# The behaviours
 # --------------------------------------------------------------------------------------
 BEHAVIOURS = Registry("behaviour")
 
@@ -230,6 +230,28 @@ def safe_wandering_velocity(nb: NeighbourhoodProtocol, env: Surroundings, radius
     return push
 
 
+def wandering_velocity(nb: NeighbourhoodProtocol, vel: np.ndarray, attractor: np.ndarray,
+                       drift: float, rng) -> np.ndarray:
+    """Exploration by the robots with nothing to steer by: (n, 2), dimensionless.
+
+    A robot that has no attractor (its navigation strategy gives it no landmark to
+    steer by) keeps its heading, the direction of its last move, turned by a random
+    angle uniform in [-``drift``, ``drift``] radians: a persistent random walk,
+    whose turns come from walls and obstacles (safe wandering) and from that drift.
+    A robot at rest sets off in a random direction. Robots with an attractor get 0.
+    Lost robots that sense each other explore together (following keeps them
+    aligned), so a group with no landmark in sight does not stall. One uniform draw
+    per robot per step from ``rng``, as :func:`safe_wandering_velocity`.
+    """
+    u = _uniform(rng, vel.shape[:-1])
+    lost = ~(np.isfinite(attractor[..., 0]) & np.isfinite(attractor[..., 1]))
+    moving = norms(vel) >= 1e-3
+    heading = np.where(moving, np.arctan2(vel[..., 1], vel[..., 0]) + drift * (2.0 * u - 1.0),
+                       2.0 * np.pi * u)
+    out = np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+    return np.where(lost[..., None], out, 0.0)
+
+
 def _uniform(rng, shape) -> np.ndarray:
     """Uniform [0, 1) draws of ``shape``: one Generator for one run, one per run in a
     sequence for a batch, or an object with ``draw(shape)`` (batch.BlockRandom)."""
@@ -303,6 +325,15 @@ def safe_wandering(sensed, cfg, rng) -> np.ndarray:
                                    cfg.avoidance_distance, rng)
 
 
+@BEHAVIOURS.register("wandering", weight=config.WEIGHT_WANDERING,
+                     help="a robot with no landmark to steer by explores: its heading "
+                          "persists, drifting at random")
+def wandering(sensed, cfg, rng) -> np.ndarray:
+    """:func:`wandering_velocity` of what the robots sense: (n, 2), dimensionless."""
+    return wandering_velocity(sensed.nb, sensed.vel, sensed.attractor,
+                              cfg.wander_drift * cfg.dt, rng)
+
+
 # --------------------------------------------------------------------------------------
 # Flocking = weighted sum
 # --------------------------------------------------------------------------------------
@@ -343,7 +374,7 @@ def flocking(sensed, cfg, rng, behaviours: Registry = BEHAVIOURS) -> np.ndarray:
 
 
 # The built-in behaviours, whose results are new arrays the sum may add into.
-_FRESH = frozenset((homing, aggregation, dispersion, following, safe_wandering))
+_FRESH = frozenset((homing, aggregation, dispersion, following, safe_wandering, wandering))
 _TERMS: dict = {}       # id(registry) -> (registry, cfg, entries, terms) of the last Config
 
 
@@ -363,6 +394,8 @@ def _terms(cfg, behaviours: Registry) -> list:
     plugins = getattr(cfg, "plugins", ())
     terms = [(weight(cfg, e.name, behaviours), e.obj, e.obj in _FRESH) for e in entries
              if e.meta.get("plugin") is None or e.meta.get("plugin") in plugins]
+    # A behaviour switched off costs nothing and draws nothing from the generator.
+    terms = [t for t in terms if t[0] != 0]
     if frozen:
         _TERMS[id(behaviours)] = (behaviours, cfg, entries, terms)
     return terms
