@@ -243,8 +243,10 @@ def wandering_velocity(nb: NeighbourhoodProtocol, vel: np.ndarray, attractor: np
     aligned), so a group with no landmark in sight does not stall. One uniform draw
     per robot per step from ``rng``, as :func:`safe_wandering_velocity`.
     """
-    u = _uniform(rng, vel.shape[:-1])
+    u = _uniform(rng, vel.shape[:-1])             # drawn whether or not anyone is lost
     lost = ~(np.isfinite(attractor[..., 0]) & np.isfinite(attractor[..., 1]))
+    if not lost.any():
+        return np.zeros(vel.shape)
     moving = norms(vel) >= 1e-3
     heading = np.where(moving, np.arctan2(vel[..., 1], vel[..., 0]) + drift * (2.0 * u - 1.0),
                        2.0 * np.pi * u)

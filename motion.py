@@ -43,6 +43,14 @@ def inertia(vel: np.ndarray, desired: np.ndarray, cfg) -> np.ndarray:
 def _turn_limited(vel: np.ndarray, want: np.ndarray, max_turn: float) -> np.ndarray:
     """``want`` turned back towards ``vel``'s heading where it turns by more than
     ``max_turn`` radians, at ``want``'s speed; robots at rest are left as they ask."""
+    # Most steps turn well within the limit: when a cosine test finds that every robot
+    # does, no angle is needed. Its threshold lies 1 % of the way from cos(max_turn)
+    # to 1, far beyond rounding, so a robot it passes turns by less than max_turn.
+    dot = vel[..., 0] * want[..., 0] + vel[..., 1] * want[..., 1]
+    sizes = np.hypot(vel[..., 0], vel[..., 1]) * np.hypot(want[..., 0], want[..., 1])
+    cos_limit = np.cos(max_turn)
+    if max_turn < 3.0 and bool((dot >= (cos_limit + 0.01 * (1.0 - cos_limit)) * sizes).all()):
+        return want
     before = np.arctan2(vel[..., 1], vel[..., 0])
     after = np.arctan2(want[..., 1], want[..., 0])
     turn = np.mod(after - before + np.pi, 2.0 * np.pi) - np.pi     # in [-pi, pi)

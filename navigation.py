@@ -63,6 +63,11 @@ class RouteWarning(UserWarning):
 # --------------------------------------------------------------------------------------
 # Route following: explicit waypoints and reactive landmarks
 # --------------------------------------------------------------------------------------
+# Robots x route points up to which a lost robot's next landmark is looked up by testing
+# every point; above it, a k-d tree of the points gives the candidates first.
+SMALL_LOOKUP = 4096
+
+
 @dataclass(frozen=True)
 class RouteStrategy:
     """Follow an ordered list of points ending at the target, one index per robot.
@@ -127,16 +132,26 @@ class RouteStrategy:
         attractor[~sensed] = np.nan
         return attractor, nav
 
-    def _first_sensed_after(self, pos: np.ndarray, after: np.ndarray) -> np.ndarray:
+    def _first_sensed_after(self, pos: np.ndarray, after: np.ndarray,
+                            direct: bool | None = None) -> np.ndarray:
         """For robots at ``pos`` (k, 2): the lowest route index above ``after`` (k,) whose
         point each senses (distance <= sensing_range, as in :meth:`attractors`), or the
         number of points where a robot senses none: (k,) int.
 
-        Only robots in cells near the route are looked at (a big swarm is mostly far
-        from every point); a k-d tree of the points gives their candidates, whose
-        distances are then computed as everywhere else here.
+        ``direct`` (default: for at most SMALL_LOOKUP robots x points) tests every point.
+        Otherwise only robots in cells near the route are looked at (a big swarm is
+        mostly far from every point); a k-d tree of the points gives their candidates,
+        whose distances are then computed as everywhere else here: the same answer.
         """
         m = len(self.points)
+        if direct is None:
+            direct = len(pos) * m <= SMALL_LOOKUP
+        if direct:
+            # Few robots or points: every point tested directly, the same test.
+            d = _distance(pos[:, None, :], self.points[None, :, :])
+            index = np.arange(m)
+            ok = (index > after[:, None]) & (d <= self.sensing_range)
+            return np.where(ok, index, m).min(axis=1)
         tree, most, origin, near = self._route_lookup
         first = np.full(len(pos), m)
         cell = np.floor((pos - origin) / self.sensing_range)

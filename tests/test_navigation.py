@@ -395,8 +395,9 @@ def test_planners_solve_the_wall_with_a_gap(strategy):
 
 @pytest.mark.parametrize("robots", [30, 3000])
 def test_lost_robots_take_up_the_route_at_the_first_later_point_they_sense(robots):
-    """The k-d tree lookup of RouteStrategy gives what a loop over every route point
-    gives, on robots scattered round the route, some exactly at sensing range."""
+    """The lookups of RouteStrategy (a k-d tree, or every point tested) give what a loop
+    over every route point gives, on robots scattered round the route, some exactly at
+    sensing range."""
     cfg = config.load_config(overrides=config.scaled_overrides(robots) if robots > 100 else None)
     strategy = fs.make_world(cfg).strategy
     points, reach = strategy.points, strategy.sensing_range
@@ -407,6 +408,9 @@ def test_lost_robots_take_up_the_route_at_the_first_later_point_they_sense(robot
     pos = near + radius[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
     after = rng.integers(0, len(points), 400)
     got = strategy._first_sensed_after(pos, after)
+    # Both ways of looking it up: the k-d tree and every point tested.
+    assert np.array_equal(strategy._first_sensed_after(pos, after, direct=False), got)
+    assert np.array_equal(strategy._first_sensed_after(pos, after, direct=True), got)
     expected = np.full(400, len(points))
     for i in range(400):
         for k in range(after[i] + 1, len(points)):
