@@ -40,6 +40,7 @@ from kernels import (  # noqa: F401  (re-exported: layouts, batch, benchmarks im
     WALL_NORMALS, DenseBuffers, clip_norm, entries_at, flat_rows, mean_of,
     nearest_by_squares, norms, pair_distances, pair_squares, pdist, row_counts, rows_at,
     scatter_add, square_distances, square_threshold, unit, wall_distances)
+from motion import AT_REST
 from obstacles import ObstacleSet
 from parameters import Config
 from registry import Registry
@@ -247,7 +248,7 @@ def wandering_velocity(nb: NeighbourhoodProtocol, vel: np.ndarray, attractor: np
     lost = ~(np.isfinite(attractor[..., 0]) & np.isfinite(attractor[..., 1]))
     if not lost.any():
         return np.zeros(vel.shape)
-    moving = norms(vel) >= 1e-3
+    moving = norms(vel) >= AT_REST
     heading = np.where(moving, np.arctan2(vel[..., 1], vel[..., 0]) + drift * (2.0 * u - 1.0),
                        2.0 * np.pi * u)
     out = np.stack([np.cos(heading), np.sin(heading)], axis=-1)

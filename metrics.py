@@ -41,6 +41,8 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial.distance import pdist
 
+from config import PROFILES
+from motion import AT_REST
 from obstacles import ObstacleSet, wall_clearance
 from outputs import atomic_write
 
@@ -55,9 +57,9 @@ COLUMNS = ("t_s", "step", "order", "cohesion_radius_m", "fragments", "min_separa
            "turning_within_limit")
 # The turn rate a TurtleBot3 Burger can reach (ROBOTIS specification), rad/s: the
 # yardstick of ``turning_within_limit``.
-TURN_LIMIT = 2.84
-# Speeds below this (m/s) have no heading to turn (motion.AT_REST).
-TURNING_SPEED = 1e-3
+TURN_LIMIT = PROFILES["burger"]["max_turn_rate"]
+# Speeds below this (m/s) have no heading to turn.
+TURNING_SPEED = AT_REST
 
 
 # --------------------------------------------------------------------------------------
@@ -301,7 +303,7 @@ class MetricsRecorder:
         self.dt = float(cfg.dt)
         self._previous_vel = None   # velocities of the state before the latest
         self._rows: list[dict] = []
-        self._last = None           # (t, steps, pos, vel, clearance, previous vel) of the latest state
+        self._last = None   # (t, steps, pos, vel, clearance, previous vel) of the latest state
         self._last_recorded = None  # steps of the latest recorded row
 
     def __call__(self, state) -> None:

@@ -47,17 +47,18 @@ def _turn_limited(vel: np.ndarray, want: np.ndarray, max_turn: float) -> np.ndar
     # does, no angle is needed. Its threshold lies 1 % of the way from cos(max_turn)
     # to 1, far beyond rounding, so a robot it passes turns by less than max_turn.
     dot = vel[..., 0] * want[..., 0] + vel[..., 1] * want[..., 1]
-    sizes = np.hypot(vel[..., 0], vel[..., 1]) * np.hypot(want[..., 0], want[..., 1])
+    speed_before = np.hypot(vel[..., 0], vel[..., 1])
+    speed = np.hypot(want[..., 0], want[..., 1])
     cos_limit = np.cos(max_turn)
-    if max_turn < 3.0 and bool((dot >= (cos_limit + 0.01 * (1.0 - cos_limit)) * sizes).all()):
+    threshold = cos_limit + 0.01 * (1.0 - cos_limit)
+    if max_turn < 3.0 and bool((dot >= threshold * (speed_before * speed)).all()):
         return want
     before = np.arctan2(vel[..., 1], vel[..., 0])
     after = np.arctan2(want[..., 1], want[..., 0])
     turn = np.mod(after - before + np.pi, 2.0 * np.pi) - np.pi     # in [-pi, pi)
-    too_far = (np.abs(turn) > max_turn) & (np.hypot(vel[..., 0], vel[..., 1]) >= AT_REST)
+    too_far = (np.abs(turn) > max_turn) & (speed_before >= AT_REST)
     if not too_far.any():
         return want
     heading = before + np.clip(turn, -max_turn, max_turn)
-    speed = np.hypot(want[..., 0], want[..., 1])
     limited = np.stack([np.cos(heading) * speed, np.sin(heading) * speed], axis=-1)
     return np.where(too_far[..., None], limited, want)

@@ -39,8 +39,8 @@ class ConfigError(ValueError):
 # --------------------------------------------------------------------------------------
 # The schema: one Parameter per annotated constant of config.py
 # --------------------------------------------------------------------------------------
-UNITS = {"m": "m", "s": "s", "m/s": "m/s", "m/s^2": "m/s^2", "rad/s": "rad/s"}        # kinds that are floats in a unit
-NUMBER_KINDS = ("int", "seed", "float") + tuple(UNITS)
+UNITS = ("m", "s", "m/s", "m/s^2", "rad/s")      # kinds that are floats in that unit
+NUMBER_KINDS = ("int", "seed", "float") + UNITS
 # Kinds whose values are names: checked against these choices (None: checked by the
 # module that uses the name, as navigation.make checks the strategy).
 NAMED_KINDS = ("profile", "strategy", "controller")
@@ -71,7 +71,8 @@ class Parameter:
         return f"{'>' if self.low_open else '>='} {self.low:g}"
 
 
-_RANGE = re.compile(r"\s*(?:(>=|>)\s*(-?[\d.]+)|in\s*([(\[])\s*(-?[\d.]+)\s*,\s*(-?[\d.]+)\s*\])\s*$")
+_RANGE = re.compile(r"\s*(?:(>=|>)\s*(-?[\d.]+)"                       # > 0, >= 0
+                    r"|in\s*([(\[])\s*(-?[\d.]+)\s*,\s*(-?[\d.]+)\s*\])\s*$")  # in (0, 1]
 
 
 def parse_spec(name: str, spec: str, default) -> Parameter:
@@ -101,7 +102,7 @@ def parse_spec(name: str, spec: str, default) -> Parameter:
         else:
             low, low_open, high = float(match.group(4)), match.group(3) == "(", float(
                 match.group(5))
-    return Parameter(name, kind, unit=UNITS.get(kind, ""), low=low, low_open=low_open,
+    return Parameter(name, kind, unit=kind if kind in UNITS else "", low=low, low_open=low_open,
                      high=high, doc=doc, default=default)
 
 
@@ -139,7 +140,8 @@ def _replace(self, **changes) -> "Config":
     return apply_overrides(self, changes, where=None)
 
 
-_TYPES = {"int": int, "seed": int, "choice": str, "profile": str, "strategy": str, "controller": str}
+_TYPES = {"int": int, "seed": int, "choice": str, "profile": str, "strategy": str,
+          "controller": str}
 
 Config = dataclasses.make_dataclass(
     "Config",
