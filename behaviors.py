@@ -73,6 +73,11 @@ class NeighbourhoodProtocol(Protocol):
         """sum_j a_ij values_j, a_ij = 1 when j is i's neighbour, for values (n, 2):
         (n, 2), in the units of ``values``."""
 
+    def nearest_sum(self, k: int, values: np.ndarray):
+        """sum of values_j over i's ``k`` nearest neighbours (ties at the k-th distance
+        all count), for values (n, 2): ((n, 2) in the units of ``values``, the count
+        (n,) float)."""
+
     def close_push(self, radius: float, avoidance_distance: float) -> np.ndarray:
         """sum over j closer than ``avoidance_distance`` (metres, centre to centre) of
         strength_ij * unit(p_i - p_j), strength linear from 0 at the avoidance
@@ -132,16 +137,22 @@ def homing_velocity(pos: np.ndarray, attractor: np.ndarray) -> np.ndarray:
     return unit(np.where(has[..., None], attractor - pos, 0.0))
 
 
-def aggregation_velocity(nb: NeighbourhoodProtocol, avoidance_distance: float) -> np.ndarray:
-    """Towards the centroid of the neighbours within sensing range: (n, 2),
-    dimensionless.
+def aggregation_velocity(nb: NeighbourhoodProtocol, avoidance_distance: float,
+                         nearest: int = 0) -> np.ndarray:
+    """Towards the centroid of the neighbours within sensing range, or of the
+    ``nearest`` nearest of them (0: all): (n, 2), dimensionless.
 
     Unit length when the centroid is farther than ``avoidance_distance`` (metres),
     fading linearly to zero at it, so aggregation never pushes robots into each other.
     """
     # sum_j a_ij (p_j - p_i) = A @ p - deg * p, with no (n, n, 2) offsets array.
-    count = nb.count[..., None]
-    centroid = mean_of(nb.neighbour_sum(nb.pos) - count * nb.pos, count)
+    if nearest:
+        total, count = nb.nearest_sum(nearest, nb.pos)
+        count = count[..., None]
+    else:
+        count = nb.count[..., None]
+        total = nb.neighbour_sum(nb.pos)
+    centroid = mean_of(total - count * nb.pos, count)
     norm = norms(centroid)
     return unit(centroid, norm) * np.minimum(norm / avoidance_distance, 1.0)[..., None]
 
@@ -296,11 +307,12 @@ def homing(sensed, cfg, rng) -> np.ndarray:
 
 
 @BEHAVIOURS.register("aggregation", weight=config.WEIGHT_AGGREGATION,
-                     help="towards the neighbours' centroid, fading to 0 inside the "
-                          "avoidance distance")
+                     help="towards the centroid of the neighbours (all in range, or the "
+                          "AGGREGATION_NEIGHBOURS nearest), fading to 0 inside the avoidance "
+                          "distance")
 def aggregation(sensed, cfg, rng) -> np.ndarray:
     """:func:`aggregation_velocity` of what the robots sense: (n, 2), dimensionless."""
-    return aggregation_velocity(sensed.nb, cfg.avoidance_distance)
+    return aggregation_velocity(sensed.nb, cfg.avoidance_distance, cfg.aggregation_neighbours)
 
 
 @BEHAVIOURS.register("dispersion", weight=config.WEIGHT_DISPERSION,
@@ -521,6 +533,18 @@ class Neighbourhood:
         """sum_j neighbours_ij values_j for values (n, 2): (n, 2)."""
         return self.neighbours @ values
 
+    def nearest_sum(self, k: int, values: np.ndarray):
+        """As :meth:`NeighbourhoodProtocol.nearest_sum`: ((n, 2), (n,))."""
+        if k >= self.dist.shape[-1] - 1:
+            return self.neighbour_sum(values), self.count
+        # Distances to neighbours only (inf elsewhere, the diagonal included); the
+        # k-th smallest in each row bounds the chosen ones.
+        near = self.neighbours > 0
+        d = np.where(near, self.dist, np.inf)
+        kth = np.partition(d, k - 1, axis=-1)[..., k - 1:k]
+        chosen = ((d <= kth) & near).astype(float)
+        return chosen @ values, row_counts(chosen)
+
     def close_push(self, radius: float, avoidance_distance: float) -> np.ndarray:
         """sum over close j of strength_ij * unit(p_i - p_j), strength linear from 0 at
         the avoidance distance to 1 at contact (2 x ``radius``): (n, 2)."""
@@ -636,6 +660,21 @@ class SparseNeighbourhood:
     def neighbour_sum(self, values: np.ndarray) -> np.ndarray:
         """sum over the pairs (i, j) of values_j, for values (n, 2): (n, 2)."""
         return scatter_add(self.i, values[self.j], len(self.pos))
+
+    def nearest_sum(self, k: int, values: np.ndarray):
+        """As :meth:`NeighbourhoodProtocol.nearest_sum`: ((n, 2), (n,))."""
+        n = len(self.pos)
+        order = np.lexsort((self.d, self.i))          # by robot, then by distance
+        i, d = self.i[order], self.d[order]
+        start = np.searchsorted(i, np.arange(n))
+        take = np.minimum(self.count.astype(np.int64), k)
+        kth = np.full(n, -np.inf)                     # the k-th nearest's distance
+        has = take > 0
+        kth[has] = d[start[has] + take[has] - 1]
+        chosen = self.d <= kth[self.i]
+        i, j = self.i[chosen], self.j[chosen]
+        return (scatter_add(i, values[j], n),
+                np.bincount(i, minlength=n).astype(float))
 
     def close_push(self, radius: float, avoidance_distance: float) -> np.ndarray:
         """As :meth:`Neighbourhood.close_push`: (n, 2)."""

@@ -70,6 +70,9 @@ SPEED_MULTIPLIER_MIN: "float >= 0 | lower bound for SPEED_MODE random" = 0.5
 WEIGHT_SAFE_WANDERING: "float >= 0 | walls, obstacles, random escape" = 3.0
 WEIGHT_FOLLOWING: "float >= 0 | match neighbours' velocity" = 1.5
 WEIGHT_AGGREGATION: "float >= 0 | towards neighbours' centroid" = 0.5
+# Aggregation towards the centroid of every neighbour in sensing range (0), or of the
+# k nearest (the paper: "towards its nearest neighbors").
+AGGREGATION_NEIGHBOURS: "int >= 0 | aggregate towards this many nearest neighbours (0: all in range)" = 0
 WEIGHT_DISPERSION: "float >= 0 | away from robots closer than AVOIDANCE_DISTANCE" = 3.0
 WEIGHT_HOMING: "float >= 0 | towards the navigation attractor" = 1.0
 WEIGHT_WANDERING: "float >= 0 | explore while no landmark is in sight" = 1.0
@@ -105,10 +108,9 @@ MOVING_OBSTACLES: "moving obstacles | {index, rule = bounce, velocity} or {index
 STRATEGY: "strategy | how robots find the target (--strategy help lists them)" = "reactive"
 TARGET: "point | the lower-right target point" = (7.6, 2.5)
 # Clockwise route: along the top, then down the right side. Used by "waypoints"
-# (global coordinates, all known) and, as intensity landmarks sensed only within
-# SENSING_RANGE, by "reactive". The target is always the route's last point.
-# Consecutive points are less than SENSING_RANGE apart, so a robot standing at
-# one landmark senses the next.
+# (global coordinates, all known) and, as intensity landmarks, by "reactive". The
+# target is always the route's last point. Consecutive points are less than 3.5 m
+# apart, so a robot standing at one landmark senses the next.
 ROUTE: "points | route points or landmarks before the target" = (
     (2.6, 8.2),
     (5.4, 9.2),
@@ -119,6 +121,13 @@ ROUTE: "points | route points or landmarks before the target" = (
 # The paper's "acceptable range to define that it has reached a certain point", +-0.5 m
 # (Section II).
 WAYPOINT_REACH: "m > 0 | a robot this close to its route point or landmark moves on (the paper's +-0.5 m)" = 0.5
+# "reactive" landmarks are beacons: a robot senses a landmark's bearing and its
+# intensity strength / d^2 (inverse square, d metres away) where that is at least
+# LANDMARK_THRESHOLD; 1 / 3.5^2 senses a strength-1 landmark to 3.5 m, the paper's
+# sensing range. Strengths are listed in ROUTE's order, then the target's.
+LANDMARK_STRENGTHS: "numbers | each landmark's intensity at 1 m, ROUTE's order then the target (empty: all 1)" = ()
+LANDMARK_THRESHOLD: "float > 0 | the weakest landmark intensity a robot senses" = 1 / 3.5 ** 2
+LANDMARK_NOISE: "float >= 0 | relative standard deviation of a sensed intensity (0: perfect, as the paper)" = 0.0
 # Global planners ("dijkstra", "astar") and the potential field ("potential_field").
 GRID_RESOLUTION: "m > 0 | occupancy-grid cell size" = 0.1
 PLANNER_MARGIN: "m >= 0 | obstacle inflation beyond the robot radius" = 0.1

@@ -18,7 +18,7 @@ Strategies
 ----------
 ``waypoints``, ``reactive``
     Follow the route (:class:`RouteStrategy`): coordinates known to every robot, or
-    the paper's intensity landmarks, sensed only within the sensing range.
+    the paper's intensity landmarks, sensed only where bright enough.
 ``potential_field``
     Attraction to the target, repulsion from obstacles and walls, escapes from
     local minima (:class:`PotentialFieldStrategy`).
@@ -70,38 +70,77 @@ SMALL_LOOKUP = 4096
 
 @dataclass(frozen=True)
 class RouteStrategy:
-    """Follow an ordered list of points ending at the target, one index per robot.
+    """Follow an ordered list of landmarks ending at the target, one index per robot.
 
-    Each robot keeps ``nav[i]``, the index of the route point it heads for. It moves
-    on to the next point when within ``reach`` of the current one, when it senses
-    the next point more strongly than the current one, or when it senses the next
-    point more strongly than that point shines at the current one (it is past
-    the current one, though perhaps off to the side of it). Robots only sense points
-    within ``sensing_range`` (infinite for explicit waypoints); a robot that senses
-    neither its point nor the next heads for the first later point it senses, and
-    has no attractor (NaN) only when it senses none.
+    Landmark j shines with intensity ``strengths[j] / d**2`` at distance d metres (an
+    inverse-square law), and a robot senses it, with its bearing, when that intensity
+    is at least ``threshold``. Robot i heads for landmark ``nav[i]`` and moves on to the
+    next one when it senses the next one and either
 
-    For ``reactive`` the points are the paper's intensity landmarks, whose intensity
-    falls with distance. Only comparisons of intensities enter the rule (stronger =
-    nearer), so it is written with distances and needs no decay constant.
+    * the current one is brighter than it is at ``reach`` metres (the robot is there),
+    * the next one is brighter than the current one, or
+    * the next one is brighter than it shines at the current landmark (the robot is
+      past the current one, though perhaps off to the side of it).
+
+    A robot that senses neither heads for the first later landmark it senses, and has
+    no attractor (NaN) when it senses none. Only intensities enter these choices; the
+    attractor is the chosen landmark's position, of which homing uses the bearing.
+
+    With ``noise`` > 0 each reading is multiplied by ``1 + noise * z``, z a standard
+    normal (cut at 4) drawn from a hash of the robot's position and the landmark: a
+    fresh draw wherever a robot moves, the same on every rerun, and no generator state
+    (a run alone and in a batch stay equal).
+
+    ``waypoints`` is the same rule with ``threshold`` 0 and no noise: every point is
+    sensed from everywhere, and brighter means nearer.
 
     Attributes
     ----------
     points : (m, 2) float, metres; the last one is the target
+    strengths : (m,) float, intensity at 1 m
     reach : float, metres
-    sensing_range : float, metres
+    threshold : float, the weakest intensity sensed
+    noise : float, relative standard deviation of a reading
     """
 
     name: str
     points: np.ndarray
+    strengths: np.ndarray
     reach: float
-    sensing_range: float
+    threshold: float = 0.0
+    noise: float = 0.0
     robots_independent: ClassVar[bool] = True
 
     @functools.cached_property
-    def spacing(self) -> np.ndarray:
-        """Distance from each route point to the next, (m,) metres (inf for the last)."""
-        return np.append(np.linalg.norm(np.diff(self.points, axis=0), axis=1), np.inf)
+    def at_reach(self) -> np.ndarray:
+        """Each landmark's intensity at ``reach`` metres, (m,)."""
+        return self.strengths / self.reach ** 2
+
+    @functools.cached_property
+    def at_previous(self) -> np.ndarray:
+        """Each landmark's intensity at the landmark before it, (m,) (inf for the first)."""
+        gap = np.sum(np.diff(self.points, axis=0) ** 2, axis=1)
+        with np.errstate(divide="ignore"):
+            return np.append(np.inf, self.strengths[1:] / gap)
+
+    @functools.cached_property
+    def sensing_range(self) -> float:
+        """Farthest any landmark can be sensed, metres (inf for waypoints)."""
+        if self.threshold <= 0:
+            return math.inf
+        return math.sqrt(self.strengths.max() * (1.0 + 4.0 * self.noise) / self.threshold)
+
+    def readings(self, pos: np.ndarray, index: np.ndarray) -> np.ndarray:
+        """The intensity robots at ``pos`` (k, 2) sense of landmarks ``index`` (k,) or
+        (k, c): same shape as ``index``."""
+        delta = pos.reshape(pos.shape[:1] + (1,) * (index.ndim - 1) + (2,)) - np.take(
+            self.points, index, axis=0)
+        delta *= delta
+        with np.errstate(divide="ignore"):
+            intensity = np.take(self.strengths, index) / (delta[..., 0] + delta[..., 1])
+        if self.noise > 0:
+            intensity *= np.maximum(1.0 + self.noise * _position_normal(pos, index), 0.0)
+        return intensity
 
     def init(self, pos: np.ndarray) -> np.ndarray:
         """Every robot starts heading for the first route point: (n,) int."""
@@ -111,16 +150,16 @@ class RouteStrategy:
         last = len(self.points) - 1
         cur = nav
         nxt = np.minimum(cur + 1, last)
-        # Only the current and the next point matter to each robot.
-        d_cur = _distance(pos, np.take(self.points, cur, axis=0))
-        d_nxt = _distance(pos, np.take(self.points, nxt, axis=0))
-        sensed_nxt = d_nxt <= self.sensing_range
-        ahead = d_nxt < np.take(self.spacing, cur)
-        passed = sensed_nxt & ((d_cur < self.reach) | (d_nxt < d_cur) | ahead)
+        # Only the current and the next landmark matter to each robot.
+        i_cur = self.readings(pos, cur)
+        i_nxt = self.readings(pos, nxt)
+        sensed_nxt = i_nxt >= self.threshold
+        passed = sensed_nxt & ((i_cur > np.take(self.at_reach, cur)) | (i_nxt > i_cur)
+                               | (i_nxt > np.take(self.at_previous, nxt)))
         moved = (cur < last) & passed
         nav = np.where(moved, nxt, cur)
         attractor = np.take(self.points, nav, axis=0)
-        sensed = np.where(moved, sensed_nxt, d_cur <= self.sensing_range)
+        sensed = np.where(moved, sensed_nxt, i_cur >= self.threshold)
         lost = ~sensed & (nav < last)
         if lost.any():
             rows = np.flatnonzero(lost)
@@ -135,22 +174,21 @@ class RouteStrategy:
     def _first_sensed_after(self, pos: np.ndarray, after: np.ndarray,
                             direct: bool | None = None) -> np.ndarray:
         """For robots at ``pos`` (k, 2): the lowest route index above ``after`` (k,) whose
-        point each senses (distance <= sensing_range, as in :meth:`attractors`), or the
-        number of points where a robot senses none: (k,) int.
+        landmark each senses (as in :meth:`attractors`), or the number of landmarks where
+        a robot senses none: (k,) int.
 
-        ``direct`` (default: for at most SMALL_LOOKUP robots x points) tests every point.
-        Otherwise only robots in cells near the route are looked at (a big swarm is
-        mostly far from every point); a k-d tree of the points gives their candidates,
-        whose distances are then computed as everywhere else here: the same answer.
+        ``direct`` (default: for at most SMALL_LOOKUP robots x landmarks) reads every
+        landmark. Otherwise only robots in cells near the route are looked at (a big
+        swarm is mostly far from every landmark); a k-d tree of the landmarks gives
+        their candidates within :attr:`sensing_range`, which are then read as
+        everywhere else here: the same answer.
         """
         m = len(self.points)
         if direct is None:
             direct = len(pos) * m <= SMALL_LOOKUP
         if direct:
-            # Few robots or points: every point tested directly, the same test.
-            d = _distance(pos[:, None, :], self.points[None, :, :])
-            index = np.arange(m)
-            ok = (index > after[:, None]) & (d <= self.sensing_range)
+            index = np.broadcast_to(np.arange(m), (len(pos), m))
+            ok = (index > after[:, None]) & (self.readings(pos, index) >= self.threshold)
             return np.where(ok, index, m).min(axis=1)
         tree, most, origin, near = self._route_lookup
         first = np.full(len(pos), m)
@@ -162,25 +200,25 @@ class RouteStrategy:
         _, index = tree.query(pos[rows], k=most, distance_upper_bound=bound)
         index = index.reshape(len(rows), most)
         ok = (index < m) & (index > after[rows, None])
-        candidate = np.take(self.points, np.minimum(index, m - 1), axis=0)
-        ok &= _distance(pos[rows, None, :], candidate) <= self.sensing_range
+        index = np.minimum(index, m - 1)
+        ok &= self.readings(pos[rows], index) >= self.threshold
         first[rows] = np.where(ok, index, m).min(axis=1)
         return first
 
     @functools.cached_property
     def _route_lookup(self):
-        """(k-d tree of the points, most points one robot can sense, grid origin, cells
-        near the route), built on first use (only reactive robots that lose the route
-        need it)."""
+        """(k-d tree of the landmarks, most landmarks one robot can sense, grid origin,
+        cells near the route), built on first use (only reactive robots that lose the
+        route need it)."""
         from scipy.spatial import cKDTree
 
         side = self.sensing_range
         tree = cKDTree(self.points)
-        # Points a robot senses are at most 2 x range apart: so at most as many as
-        # any point has within 2 x range (a little more, for rounding).
+        # Landmarks a robot senses are at most 2 x range apart: so at most as many as
+        # any landmark has within 2 x range (a little more, for rounding).
         most = int(np.max(tree.query_ball_point(self.points, 2.0 * side * (1 + 1e-8),
                                                 return_length=True)))
-        # Cells of side sensing_range that some point's sensing disc touches (its
+        # Cells of side sensing_range that some landmark's sensing disc touches (its
         # bounding square is 2 cells wide; one cell more for rounding).
         origin = self.points.min(axis=0) - 2.0 * side
         shape = np.floor((self.points.max(axis=0) + 2.0 * side - origin) / side)
@@ -189,6 +227,21 @@ class RouteStrategy:
         for i0, j0 in low.astype(int):
             near[i0:i0 + 4, j0:j0 + 4] = True
         return tree, min(max(most, 1), len(self.points)), origin, near
+
+
+def _position_normal(pos: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Standard normal draws, cut at +-4, one per robot at ``pos`` (k, 2) and landmark
+    ``index`` (k,) or (k, c): a hash of the position's bits and the index (SplitMix64,
+    then Box-Muller), so the same place and landmark always give the same draw."""
+    bits = np.ascontiguousarray(pos, dtype=np.float64).view(np.uint64).reshape(-1, 2)
+    bits = bits.reshape(pos.shape[:1] + (1,) * (index.ndim - 1) + (2,))
+    with np.errstate(over="ignore"):
+        key = (bits[..., 0] ^ (bits[..., 1] * _U64(0x9E3779B97F4A7C15))
+               ^ (index.astype(np.uint64) * _U64(0xD1B54A32D192ED03)))
+    key, u1 = _splitmix64(key)
+    _, u2 = _splitmix64(key)
+    z = np.sqrt(-2.0 * np.log1p(-u1)) * np.cos(2.0 * math.pi * u2)
+    return np.clip(z, -4.0, 4.0)
 
 
 def _distance(pos: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -1177,13 +1230,22 @@ def strategy_names():
                      reads=("route", "target", "waypoint_reach"),
                      help="explicit route coordinates known to every robot")
 @STRATEGIES.register("reactive", robots_independent=True,
-                     reads=("route", "target", "waypoint_reach", "sensing_range"),
-                     help="intensity landmarks along the route, sensed within sensing range "
-                          "(paper)")
+                     reads=("route", "target", "waypoint_reach", "landmark_strengths",
+                            "landmark_threshold", "landmark_noise"),
+                     help="intensity landmarks along the route (inverse square, sensed above "
+                          "landmark_threshold) (paper)")
 def _route_strategy(cfg, obstacles: ObstacleSet) -> RouteStrategy:
     points = check_route(cfg, obstacles)
-    sensing_range = cfg.sensing_range if cfg.strategy == "reactive" else np.inf
-    return RouteStrategy(cfg.strategy, points, cfg.waypoint_reach, sensing_range)
+    if cfg.strategy == "waypoints":
+        return RouteStrategy(cfg.strategy, points, np.ones(len(points)), cfg.waypoint_reach)
+    return RouteStrategy(cfg.strategy, points, landmark_strengths(cfg), cfg.waypoint_reach,
+                         cfg.landmark_threshold, cfg.landmark_noise)
+
+
+def landmark_strengths(cfg) -> np.ndarray:
+    """Each landmark's strength, ROUTE's order then the target: (m,) (all 1 by default)."""
+    m = len(cfg.route) + 1
+    return np.array(cfg.landmark_strengths, dtype=float) if cfg.landmark_strengths else np.ones(m)
 
 
 @STRATEGIES.register("potential_field", robots_independent=False,
@@ -1230,7 +1292,7 @@ def check_route(cfg, obstacles: ObstacleSet) -> np.ndarray:
     radius to an obstacle or wall (inside one included): no robot can stand there, so
     none reaches it and the run goes on to the time cap. For ``reactive``, a
     :class:`RouteWarning` names the first leg (the target counts as the route's last
-    point) longer than the sensing range.
+    point) at whose start the next landmark is too faint to sense.
     """
     points = np.array(list(cfg.route) + [cfg.target], dtype=float).reshape(-1, 2)
     clear = clearance_at(points[:-1], obstacles, cfg.arena)
@@ -1241,13 +1303,16 @@ def check_route(cfg, obstacles: ObstacleSet) -> np.ndarray:
                               f"robot radius {cfg.radius:g} m: no robot can reach it; move the "
                               f"point")
     if cfg.strategy == "reactive":
-        gaps = np.linalg.norm(np.diff(points, axis=0), axis=1)
-        for i in np.flatnonzero(gaps > cfg.sensing_range)[:1]:
+        # The intensity of landmark j + 1 at landmark j (no noise).
+        gaps = np.sum(np.diff(points, axis=0) ** 2, axis=1)
+        seen = landmark_strengths(cfg)[1:] / np.maximum(gaps, 1e-300)
+        for i in np.flatnonzero(seen < cfg.landmark_threshold)[:1]:
             end = f"route[{i + 1}]" if i + 1 < len(cfg.route) else "the target"
-            warnings.warn(f"route[{i}] -> {end}: {gaps[i]:.3g} m, longer than the sensing range "
-                          f"{cfg.sensing_range:g} m: a reactive robot at the landmark cannot "
-                          f"sense the next one; add a point between them", RouteWarning,
-                          stacklevel=2)
+            warnings.warn(f"route[{i}] -> {end}: {math.sqrt(gaps[i]):.3g} m, the next "
+                          f"landmark's intensity there {seen[i]:.3g} is below "
+                          f"landmark_threshold {cfg.landmark_threshold:g}: a reactive robot at "
+                          f"the landmark cannot sense the next one; add a point between them",
+                          RouteWarning, stacklevel=2)
     return points
 
 

@@ -44,7 +44,7 @@ NUMBER_KINDS = ("int", "seed", "float") + UNITS
 # Kinds whose values are names: checked against these choices (None: checked by the
 # module that uses the name, as navigation.make checks the strategy).
 NAMED_KINDS = ("profile", "strategy", "controller")
-SHAPED_KINDS = ("point", "box", "points", "obstacles", "moving obstacles", "paths")
+SHAPED_KINDS = ("point", "box", "points", "numbers", "obstacles", "moving obstacles", "paths")
 
 
 @dataclass(frozen=True)
@@ -337,6 +337,17 @@ def _obstacles(value, label):
     return tuple(out)
 
 
+def _positive(value, label):
+    """A list of numbers > 0, as a tuple of floats."""
+    out = []
+    for where, v in _items(value, label, "numbers > 0"):
+        v = _number(v, where)
+        if v <= 0:
+            raise ConfigError(f"{where}: must be > 0, got {v:g}")
+        out.append(v)
+    return tuple(out)
+
+
 def _paths(value, label):
     if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
         raise ConfigError(f"{label}: expected a list of .py file paths, got {value!r}")
@@ -348,6 +359,7 @@ _SHAPED = {     # kind -> function(value, label) returning the canonical value
     "box": lambda value, label: _numbers(value, 4, label, "(xmin, xmax, ymin, ymax)"),
     "points": lambda value, label: tuple(
         _point(p, where) for where, p in _items(value, label, "(x, y) points")),
+    "numbers": _positive,
     "obstacles": _obstacles,
     "moving obstacles": _moving,
     "paths": _paths,
@@ -412,6 +424,11 @@ def _problems(cfg: Config):
                    f"take")
     if len(set(indices)) != len(indices):
         yield ("moving_obstacles",), "moving_obstacles: an obstacle is listed twice"
+    if cfg.landmark_strengths and len(cfg.landmark_strengths) != len(cfg.route) + 1:
+        yield (("landmark_strengths", "route"),
+               f"landmark_strengths: expected one strength per landmark, the "
+               f"{len(cfg.route)} route points then the target ({len(cfg.route) + 1}), "
+               f"got {len(cfg.landmark_strengths)}")
     if cfg.sensing_range < cfg.avoidance_distance:
         yield (("sensing_range", "avoidance_distance"),
                f"sensing_range: must be at least the avoidance distance "
@@ -708,12 +725,13 @@ def scaled_overrides(robots: int, density: float | None = None) -> dict:
 
 def _scaled_route(route, target, obstacles, arena, start_region, resolution: float) -> list:
     """The grown route: every point and leg kept RADIUS + AVOIDANCE_DISTANCE from the
-    obstacles and walls, consecutive points at most 0.85 x SENSING_RANGE apart, so a
+    obstacles and walls, consecutive points at most 0.85 x the landmark range apart (where
+    a strength-1 landmark is as faint as LANDMARK_THRESHOLD), so a
     robot at one landmark senses the next in a clear line (see
     :func:`navigation.clear_route`; grid cells of ``resolution`` metres).
 
     In the default scenario every start position senses the first landmark. Where the
-    grown route's points leave part of the start region out of 0.9 x SENSING_RANGE, the
+    grown route's points leave part of the start region out of 0.9 x that range, the
     route's points in the start region give way to a sweep of it
     (:func:`navigation.sweep`), so no robot starts sensing neither a landmark nor a
     robot that moves off.
@@ -724,7 +742,8 @@ def _scaled_route(route, target, obstacles, arena, start_region, resolution: flo
     from obstacles import ObstacleSet
 
     obstacles = ObstacleSet.from_vertices(obstacles)
-    reach, gap = 0.9 * config.SENSING_RANGE, 0.85 * config.SENSING_RANGE
+    sensed = math.sqrt(1.0 / config.LANDMARK_THRESHOLD)    # [m] a strength-1 landmark
+    reach, gap = 0.9 * sensed, 0.85 * sensed
     points = np.array(list(route) + [target])
 
     def cleared(points):

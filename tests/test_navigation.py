@@ -415,7 +415,7 @@ def test_lost_robots_take_up_the_route_at_the_first_later_point_they_sense(robot
     for i in range(400):
         for k in range(after[i] + 1, len(points)):
             d = (pos[i] - points[k]) ** 2
-            if math.sqrt(d[0] + d[1]) <= reach:
+            if strategy.strengths[k] / (d[0] + d[1]) >= strategy.threshold:
                 expected[i] = k
                 break
     assert np.array_equal(got, expected)
