@@ -1001,18 +1001,18 @@ class FieldState:
     ----------
     best : (n,) float, metres, closest approach to the target in this attempt
     since : (n,) float, seconds since ``best`` last improved
-    escape_left : (n,) float, seconds of escape left; 0 while following the field
-    subgoal : (n, 2) float, metres, the temporary sub-goal while escaping
-    escapes : (n,) int, escapes so far (a run never stalls silently: this counts them)
-    key : (n,) uint64, counter-based random state of the escape draws
+    follow_left : (n,) float, seconds of boundary following left; 0 while following
+        the field
+    hit : (n,) float, metres from the target where the boundary following began
+    escapes : (n,) int, boundary followings so far (a run never stalls silently: this
+        counts them)
     """
 
     best: np.ndarray
     since: np.ndarray
-    escape_left: np.ndarray
-    subgoal: np.ndarray
+    follow_left: np.ndarray
+    hit: np.ndarray
     escapes: np.ndarray
-    key: np.ndarray
 
     def __len__(self) -> int:
         return len(self.best)
@@ -1024,7 +1024,8 @@ class FieldState:
 
 @dataclass(frozen=True)
 class PotentialFieldStrategy:
-    """Attraction to the target plus repulsion from obstacles and walls nearby.
+    """Attraction to the target plus repulsion from obstacles and walls nearby; robots
+    caught in a local minimum follow the boundary out of it.
 
     The force on a robot at ``pos`` is the unit vector to the target plus, for
     each obstacle and wall closer than ``influence`` (centre to boundary distance
@@ -1032,38 +1033,38 @@ class PotentialFieldStrategy:
     edge of the influence zone, one at half of it, unbounded at contact. The
     attractor is one metre (or the target distance) along the force.
 
-    A robot that gets no ``progress`` closer to the target for ``stall_time``
-    is stuck in a local minimum; it escapes to a temporary sub-goal in a random
-    direction away from the nearest boundary, ``escape_distance x (1 + escapes)``
-    away (cut short before the inflated obstacles), then follows the field
-    again. Robots within ``jam radius`` of the target (where a packed flock of
-    n must wait its turn) never count as stalled. Stalls are counted per robot in
-    :class:`FieldState` and a :class:`StallWarning` is issued when one robot
-    has stalled ``warn_after`` times, so a run never hangs in a minimum silently.
+    A robot that gets no ``progress`` closer to the target for ``stall_time`` is
+    stuck in a local minimum (a cup open towards it, a wall straight across). It
+    then follows the nearest boundary with that boundary on its left, ``follow``
+    metres off it, as the Bug algorithms do (Lumelsky and Stepanov 1987): round
+    convex corners and out of concave ones. It leaves the boundary once it is
+    ``progress`` closer to the target than where it began and the straight way to
+    the target is clear for a metre, or when its time runs out
+    (``(1 + escapes) x 6 x stall_time``), and follows the field again. One hand for
+    every robot keeps a flock that stalls together going the same way round.
 
-    Random draws come from a counter-based generator (SplitMix64) keyed by each
-    robot's start position (drawn from the run's own generator) and ``seed``
-    (0 from a config: the run's seed already decides the start, and keying on
-    ``cfg.seed`` too would make a sweep's run differ from ``--seed`` of the same
-    run seed), carried in :class:`FieldState`, so ``attractors`` stays a pure
-    function and runs are reproducible.
+    A robot never counts as stalled while it waits its turn: within ``jam radius`` of
+    the target (where a packed flock of n must wait), or with another robot closer
+    than ``jam_spacing`` ahead of it (within 60 degrees of the field's heading, where
+    the field is at least a quarter of the attraction: a queue at a narrow passage). Stalls are counted per robot in :class:`FieldState` and a
+    :class:`StallWarning` is issued when one robot has stalled ``warn_after`` times,
+    so a run never hangs in a minimum silently. No random draws: ``attractors`` is a
+    pure function of positions and state.
     """
 
     target: np.ndarray              # (2,) metres
     obstacles: ObstacleSet
     arena: tuple                    # (xmin, xmax, ymin, ymax) metres
+    way: "Wayfinder | None"         # the way round obstacles (None: straight at the target)
     influence: float                # [m] obstacles and walls repel within this distance
     gain: float                     # repulsion relative to the unit attraction
     stall_time: float               # [s] no progress for this long = stalled
     dt: float                       # [s] time between calls of ``attractors``
     progress: float                 # [m] getting this much closer counts as progress
-    reach: float                    # [m] a sub-goal this close is reached
-    clearance: float                # [m] sub-goals keep this clearance (radius + margin)
-    escape_distance: float          # [m] first escape distance
-    max_speed: float                # [m/s] to budget escape time
+    clearance: float                # [m] a clear way keeps this clearance (radius + margin)
+    follow: float                   # [m] boundary following keeps this far off the boundary
     jam_spacing: float              # [m] spacing of a packed flock (avoidance distance)
     target_region_radius: float     # [m]
-    seed: int
     warn_after: int = 3             # escapes of one robot before a StallWarning
     name: str = "potential_field"
     # The jam radius depends on the population, so replicates must not be stacked.
@@ -1072,23 +1073,17 @@ class PotentialFieldStrategy:
     @classmethod
     def from_config(cls, cfg, obstacles: ObstacleSet) -> "PotentialFieldStrategy":
         return cls(np.asarray(cfg.target, dtype=float), obstacles, tuple(cfg.arena),
-                   cfg.pf_influence, cfg.pf_repulsion_gain, cfg.pf_stall_time, cfg.dt,
-                   cfg.radius, cfg.waypoint_reach, cfg.radius + cfg.planner_margin,
-                   2.0 * cfg.pf_influence, cfg.max_speed, cfg.avoidance_distance,
-                   cfg.target_region_radius, 0)
+                   _wayfinder(cfg, obstacles), cfg.pf_influence, cfg.pf_repulsion_gain, cfg.pf_stall_time, cfg.dt,
+                   cfg.radius, cfg.radius + cfg.planner_margin,
+                   max(0.5 * cfg.pf_influence, cfg.avoidance_distance), cfg.avoidance_distance,
+                   cfg.target_region_radius)
 
     def init(self, pos: np.ndarray) -> FieldState:
-        """Fresh per-robot state; each robot's random key comes from its start position
-        (so replicates differ, and permuting robots permutes their draws) and the seed."""
+        """Fresh per-robot state: every robot follows the field."""
         n = len(pos)
         dist = np.linalg.norm(self.target - pos, axis=1)
-        bits = np.ascontiguousarray(pos, dtype=np.float64).view(np.uint64).reshape(n, 2)
-        with np.errstate(over="ignore"):
-            key = bits[:, 0] ^ (bits[:, 1] * _U64(0x9E3779B97F4A7C15)) ^ _U64(self.seed % 2 ** 64)
-        key, _ = _splitmix64(key)
-        key, _ = _splitmix64(key)
-        return FieldState(dist, np.zeros(n), np.zeros(n), pos.astype(float).copy(),
-                          np.zeros(n, dtype=np.int64), key)
+        return FieldState(dist, np.zeros(n), np.zeros(n), dist.copy(),
+                          np.zeros(n, dtype=np.int64))
 
     def _boundaries(self, pos: np.ndarray):
         """Distances (n, B) to every wall and obstacle, and outward unit normals (n, B, 2)."""
@@ -1122,6 +1117,8 @@ class PotentialFieldStrategy:
         repelled : (n,) bool, some obstacle or wall is within the influence distance
         """
         to_target = self.target - pos
+        if self.way is not None:
+            to_target = self.way.towards(pos, to_target)
         d_target = np.linalg.norm(to_target, axis=1, keepdims=True)
         attraction = np.divide(to_target, d_target, out=np.zeros_like(to_target),
                                where=d_target > 0)
@@ -1132,33 +1129,39 @@ class PotentialFieldStrategy:
         repulsion = np.einsum("nb,nbk->nk", strength, normal)
         return attraction + repulsion, within.any(axis=1)
 
-    def _subgoals(self, pos: np.ndarray, key: np.ndarray, escapes: np.ndarray):
-        """Escape sub-goals for stalled robots at ``pos`` (k, 2): (key, subgoal (k, 2))."""
-        key, u_side = _splitmix64(key)
-        key, u_angle = _splitmix64(key)
+    def _along_boundary(self, pos: np.ndarray) -> np.ndarray:
+        """Where a robot following the nearest boundary (on its left, ``follow``
+        metres off) at ``pos`` (k, 2) heads: a point one metre on, (k, 2)."""
         dist, normal = self._boundaries(pos)
+        rows = np.arange(len(pos))
         nearest = np.argmin(dist, axis=1)
-        nrm = normal[np.arange(len(pos)), nearest]
-        near = dist[np.arange(len(pos)), nearest] < self.influence
-        tangent = np.stack([-nrm[:, 1], nrm[:, 0]], axis=1) * np.where(u_side < 0.5, -1.0,
-                                                                        1.0)[:, None]
-        # Along the boundary, turned up to 60 degrees away from it; anywhere when in the open.
-        angle = u_angle * (math.pi / 3.0)
-        along = np.cos(angle)[:, None] * tangent + np.sin(angle)[:, None] * nrm
-        anywhere = np.stack([np.cos(2 * math.pi * u_angle), np.sin(2 * math.pi * u_angle)],
-                            axis=1)
-        direction = np.where(near[:, None], along, anywhere)
-        xmin, xmax, ymin, ymax = self.arena
-        length = np.minimum(self.escape_distance * (1.0 + escapes),
-                            0.5 * math.hypot(xmax - xmin, ymax - ymin))
-        # Walk out along the ray and stop before the first point that lacks clearance.
-        t = np.linspace(0.0, 1.0, 33)[1:]
-        ray = pos[:, None, :] + (length[:, None, None] * t[None, :, None]) * direction[:, None, :]
-        ok = clearance_at(ray.reshape(-1, 2), self.obstacles, self.arena).reshape(len(pos), -1)
-        ok = np.cumprod(ok >= self.clearance, axis=1).astype(bool)
-        steps = ok.sum(axis=1)
-        frac = np.where(steps > 0, t[np.maximum(steps - 1, 0)], t[0])
-        return key, pos + (length * frac)[:, None] * direction
+        d, nrm = dist[rows, nearest], normal[rows, nearest]
+        tangent = np.stack([-nrm[:, 1], nrm[:, 0]], axis=1)      # normal turned left
+        # Steer back towards the follow distance: off the boundary when nearer.
+        towards = np.clip((d - self.follow) / self.follow, -1.0, 1.0)
+        direction = tangent - towards[:, None] * nrm
+        direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+        return pos + direction
+
+    def _clear_way(self, pos: np.ndarray, d_target: np.ndarray) -> np.ndarray:
+        """Whether the straight way from ``pos`` (k, 2) to the target keeps the
+        clearance for a metre (or to the target): (k,) bool."""
+        to = self.target - pos
+        length = np.minimum(d_target, 1.0)
+        step = np.divide(to, d_target[:, None], out=np.zeros_like(to),
+                         where=d_target[:, None] > 0) * length[:, None]
+        t = np.linspace(0.0, 1.0, 9)[1:]
+        ray = pos[:, None, :] + t[None, :, None] * step[:, None, :]
+        clear = clearance_at(ray.reshape(-1, 2), self.obstacles, self.arena)
+        return (clear.reshape(len(pos), -1) >= self.clearance).all(axis=1)
+
+    def _queued(self, pos: np.ndarray, rows: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """Whether robots ``rows`` have another robot closer than ``jam_spacing`` within
+        60 degrees of their ``heading`` (k, 2), unit: (k,) bool."""
+        offset = pos[None, :, :] - pos[rows, None, :]                   # (k, n, 2)
+        dist = np.linalg.norm(offset, axis=2)
+        ahead = np.einsum("knc,kc->kn", offset, heading) > 0.5 * dist
+        return ((dist < self.jam_spacing) & (dist > 0) & ahead).any(axis=1)
 
     def attractors(self, pos: np.ndarray, nav: FieldState):
         n = len(pos)
@@ -1170,40 +1173,137 @@ class PotentialFieldStrategy:
         field_goal = np.where((repelled & (size[:, 0] > 1e-9))[:, None], along_field,
                               self.target)
 
-        # Progress bookkeeping while following the field.
-        improved = d_target < nav.best - self.progress
-        best = np.where(improved, d_target, nav.best)
+        # Progress bookkeeping while following the field, in the way still to go.
+        to_go = d_target if self.way is None else self.way.to_go(pos, d_target)
+        improved = to_go < nav.best - self.progress
+        best = np.where(improved, to_go, nav.best)
         since = np.where(improved, 0.0, nav.since + self.dt)
         jam_radius = max(self.target_region_radius, 0.6 * self.jam_spacing * math.sqrt(n))
         since = np.where(d_target <= jam_radius, 0.0, since)
 
-        # Escapes under way count down and end at their sub-goal.
-        escaping = nav.escape_left > 0
-        left = np.where(escaping, nav.escape_left - self.dt, 0.0)
-        arrived = np.linalg.norm(pos - nav.subgoal, axis=1) < self.reach
-        left = np.where(escaping & arrived, 0.0, left)
-        ended = escaping & (left <= 0)
-        best = np.where(escaping, d_target, best)          # a fresh attempt afterwards
-        since = np.where(escaping | ended, 0.0, since)
+        # Boundary following under way ends when it has got the robot past the minimum.
+        following = nav.follow_left > 0
+        left = np.where(following, nav.follow_left - self.dt, 0.0)
+        done = following & (to_go < nav.hit - self.progress)
+        if done.any():
+            rows = np.flatnonzero(done)
+            done[rows] = self._clear_way(pos[rows], d_target[rows])
+        left = np.where(done, 0.0, left)
+        ended = following & (left <= 0)
+        best = np.where(following, to_go, best)           # a fresh attempt afterwards
+        since = np.where(following | ended, 0.0, since)
 
-        stalled = ~escaping & (since >= self.stall_time)
-        subgoal, key, escapes = nav.subgoal, nav.key, nav.escapes
+        stalled = ~following & (since >= self.stall_time)
+        hit, escapes = nav.hit, nav.escapes
         if stalled.any():
-            subgoal, key = subgoal.copy(), key.copy()
-            key[stalled], subgoal[stalled] = self._subgoals(pos[stalled], key[stalled],
-                                                            escapes[stalled])
-            distance = np.linalg.norm(subgoal[stalled] - pos[stalled], axis=1)
-            left = left.copy()
-            left[stalled] = self.stall_time + 2.0 * distance / self.max_speed
+            rows = np.flatnonzero(stalled)
+            # Near a minimum the field is weak and its heading says nothing.
+            waiting = (size[rows, 0] >= 0.25) & self._queued(pos, rows, heading[rows])
+            since[rows[waiting]] = 0.0
+            stalled[rows[waiting]] = False
+        if stalled.any():
+            left = np.where(stalled, (1.0 + escapes) * 6.0 * self.stall_time, left)
+            hit = np.where(stalled, to_go, hit)
             since = np.where(stalled, 0.0, since)
             escapes = escapes + stalled
             if (escapes[stalled] == self.warn_after).any():
                 # Constant text, so the warnings filter shows it once, not per robot.
                 warnings.warn(f"potential_field: robots keep stalling (one has escaped "
                               f"{self.warn_after} times); the field may have a local minimum "
-                              f"that its escapes cannot leave", StallWarning, stacklevel=2)
-        attractor = np.where((left > 0)[:, None], subgoal, field_goal)
-        return attractor, FieldState(best, since, left, subgoal, escapes, key)
+                              f"that boundary following cannot leave", StallWarning,
+                              stacklevel=2)
+        attractor = field_goal
+        along = left > 0
+        if along.any():
+            attractor = field_goal.copy()
+            attractor[along] = self._along_boundary(pos[along])
+        return attractor, FieldState(best, since, left, hit, escapes)
+
+
+@dataclass(frozen=True)
+class Wayfinder:
+    """The potential field's attraction round obstacles: a navigation function.
+
+    A robot whose grid cell sees the target (:func:`visibility_maps`) is pulled
+    straight at it, as in the classic field; one that does not is pulled towards
+    the cell half a metre along the shortest grid path to the target (the
+    :class:`FlowField`, the wavefront navigation function NF1 of Latombe 1991,
+    which has no local minimum). So a cup open towards the flock or a wall
+    straight across no longer traps the field; only the repulsion can still make
+    minima (a jam at a narrow passage), which boundary following handles.
+
+    Attributes
+    ----------
+    grid : OccupancyGrid
+    flow : FlowField, towards the target from every cell
+    sight : VisibilityMaps, the cells that see the target
+    """
+
+    grid: OccupancyGrid
+    flow: FlowField
+    sight: VisibilityMaps
+
+    def to_go(self, pos: np.ndarray, d_target: np.ndarray) -> np.ndarray:
+        """The way from ``pos`` (n, 2) to the target along the grid's shortest path,
+        (n,) metres (``d_target``, the straight distance, in cells with no path)."""
+        cell = self.grid.cells(pos)
+        cost = self.flow.cost[cell[:, 0], cell[:, 1]]
+        return np.where(np.isfinite(cost), cost, d_target)
+
+    def towards(self, pos: np.ndarray, to_target: np.ndarray) -> np.ndarray:
+        """Where robots at ``pos`` (n, 2) are pulled: ``to_target`` (n, 2) where they see
+        the target, else the offset to their cell's flow point: (n, 2), metres."""
+        cell = self.grid.cells(pos)
+        blind = ~self.sight.sees(np.zeros(len(pos), dtype=np.int64), cell)
+        ahead = self.flow.ahead[cell[:, 0] * self.grid.shape[1] + cell[:, 1]]
+        turn = blind & (ahead >= 0)
+        if not turn.any():
+            return to_target
+        out = to_target.copy()
+        cols = self.grid.shape[1]
+        out[turn] = self.grid.centres(np.column_stack(np.divmod(ahead[turn], cols))) - pos[turn]
+        return out
+
+
+_WAYFINDERS: dict = {}      # memo of immutable wayfinders; sweeps rebuild worlds
+
+
+def _geometry_key(cfg, obstacles: ObstacleSet) -> tuple:
+    """What a plan or a navigation function of ``cfg`` depends on."""
+    return (tuple(cfg.arena), tuple(cfg.start_region), tuple(cfg.target), float(cfg.radius),
+            float(cfg.planner_margin), float(cfg.grid_resolution), float(cfg.sensing_range),
+            tuple(p.shape[0] for p in obstacles.polygons),
+            b"".join(np.ascontiguousarray(p, dtype=float).tobytes() for p in obstacles.polygons))
+
+
+def _memo(cache: dict, key, build):
+    value = cache.get(key)
+    if value is None:
+        value = build()
+        if len(cache) >= 16:
+            cache.pop(next(iter(cache)))
+        cache[key] = value
+    return value
+
+
+def _wayfinder(cfg, obstacles: ObstacleSet) -> Wayfinder | None:
+    """The potential field's :class:`Wayfinder` for ``cfg``, or None without obstacles
+    (every cell sees the target) or when the target has no free cell near it."""
+    if not len(obstacles):
+        return None
+
+    def build():
+        grid = occupancy_grid(obstacles, cfg.arena, cfg.grid_resolution,
+                              cfg.radius + cfg.planner_margin)
+        goal = _goal_cell(grid, np.asarray(cfg.target, dtype=float))
+        if goal is None:
+            return False
+        xmin, xmax, ymin, ymax = cfg.arena
+        return Wayfinder(grid, flow_field(grid, goal, cfg.radius),
+                         visibility_maps(grid, np.asarray(cfg.target, dtype=float)[None, :],
+                                         math.hypot(xmax - xmin, ymax - ymin)))
+
+    return _memo(_WAYFINDERS, _geometry_key(cfg, obstacles), build) or None
 
 
 # --------------------------------------------------------------------------------------
@@ -1270,18 +1370,9 @@ _PLANNED: dict = {}        # memo of immutable planned strategies; sweeps rebuil
                           "planner_margin), pruned to waypoints by line of sight")
 def _planned_strategy(cfg, obstacles: ObstacleSet) -> PlannedRouteStrategy:
     """The plan of ``cfg.strategy`` (dijkstra or astar), built once per geometry."""
-    key = (cfg.strategy, tuple(cfg.arena), tuple(cfg.start_region), tuple(cfg.target),
-           float(cfg.radius), float(cfg.planner_margin), float(cfg.grid_resolution),
-           float(cfg.sensing_range), tuple(p.shape[0] for p in obstacles.polygons),
-           b"".join(np.ascontiguousarray(p, dtype=float).tobytes() for p in obstacles.polygons))
-    strategy = _PLANNED.get(key)
-    if strategy is None:
-        strategy = PlannedRouteStrategy.from_plan(plan_route(cfg, obstacles, cfg.strategy),
-                                                  cfg.sensing_range, cfg.radius)
-        if len(_PLANNED) >= 16:
-            _PLANNED.pop(next(iter(_PLANNED)))
-        _PLANNED[key] = strategy
-    return strategy
+    return _memo(_PLANNED, (cfg.strategy,) + _geometry_key(cfg, obstacles),
+                 lambda: PlannedRouteStrategy.from_plan(plan_route(cfg, obstacles, cfg.strategy),
+                                                        cfg.sensing_range, cfg.radius))
 
 
 def check_route(cfg, obstacles: ObstacleSet) -> np.ndarray:

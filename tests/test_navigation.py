@@ -301,8 +301,8 @@ def test_field_repels_from_obstacles_and_walls():
     assert force[2, 1] > 1.0                     # attraction and repulsion agree
 
 
-def test_stalled_robot_escapes_to_a_free_sub_goal_reproducibly():
-    # A wall straight between the robot and the target: a local minimum of the field.
+def test_a_stalled_robot_follows_the_boundary_on_its_left_until_it_is_past():
+    # A wall between the robot and the target; the robot is held still, so it stalls.
     cfg, pf = _field(obstacles=[[2.0, 4.8, 6.0, 0.4]], target=[5.0, 2.0],
                      start_region=[0.4, 9.6, 6.4, 9.6])
     pos = np.array([[5.0, 5.9], [5.0, 1.0]])     # the second one is near the target
@@ -311,21 +311,45 @@ def test_stalled_robot_escapes_to_a_free_sub_goal_reproducibly():
     for _ in range(steps + 2):
         attractor, nav = pf.attractors(pos, nav)
     assert nav.escapes.tolist() == [1, 0]
-    assert nav.escape_left[0] > 0
-    np.testing.assert_array_equal(attractor[0], nav.subgoal[0])
-    obs = ObstacleSet.from_vertices(cfg.obstacles)
-    assert nv.clearance_at(nav.subgoal[:1], obs, cfg.arena)[0] >= cfg.radius
-    assert nav.subgoal[0, 1] > 5.2                # it stays on the robot's side of the wall
-    assert np.linalg.norm(nav.subgoal[0] - pos[0]) > 0.5
-    # Same seed, same escape; the per-robot state indexes like an array.
-    _, again = pf.attractors(pos, nav)
-    _, pf2 = _field(obstacles=[[2.0, 4.8, 6.0, 0.4]], target=[5.0, 2.0],
-                    start_region=[0.4, 9.6, 6.4, 9.6])
-    nav2 = pf2.init(pos)
-    for _ in range(steps + 2):
-        _, nav2 = pf2.attractors(pos, nav2)
-    np.testing.assert_array_equal(nav2.subgoal, nav.subgoal)
+    assert nav.follow_left[0] > 0 and nav.follow_left[1] == 0
+    # Along the wall top (the wall on its left: heading -x), a little towards the
+    # follow distance (0.7 m off the wall, the follow distance 0.5 m).
+    heading = (attractor[0] - pos[0]) / np.linalg.norm(attractor[0] - pos[0])
+    np.testing.assert_allclose(heading, np.array([-1.0, -0.4]) / np.hypot(1.0, 0.4))
+    # Same state, same attractors; the per-robot state indexes like an array.
+    again, nav_again = pf.attractors(pos, nav)
+    np.testing.assert_array_equal(again, attractor)
     assert len(nav) == 2 and nav[[1, 0]].escapes.tolist() == [0, 1]
+    # Past the wall's end, nearer the target along the way than where it stalled and
+    # with a clear way ahead, it follows the field again.
+    past = np.array([[1.5, 4.0], [5.0, 1.0]])
+    _, nav = pf.attractors(past, nav)
+    assert nav.follow_left.tolist() == [0.0, 0.0]
+    assert nav.escapes.tolist() == [1, 0]
+
+
+def test_the_field_leads_round_obstacles_where_the_target_is_out_of_sight():
+    """Behind a wall the attraction follows the grid's shortest path (no local minimum);
+    with the target in sight it points straight at it, as the classic field."""
+    cfg, pf = _field(obstacles=[[2.0, 4.8, 6.0, 0.4]], target=[5.0, 2.0],
+                     start_region=[0.4, 9.6, 6.4, 9.6])
+    behind, in_sight = np.array([[3.5, 6.5]]), np.array([[6.5, 3.5]])
+    towards = pf.way.towards(behind, pf.target - behind)[0]
+    assert towards[0] < 0                         # round the wall's nearer (left) end
+    np.testing.assert_array_equal(pf.way.towards(in_sight, pf.target - in_sight),
+                                  pf.target - in_sight)
+    assert pf.way.to_go(behind, np.array([3.0]))[0] > np.linalg.norm(pf.target - behind)
+
+
+def test_robots_queued_behind_others_never_count_as_stalled():
+    """Held still in a line towards the target, only the head of the queue (with nobody
+    ahead) stalls: the others wait their turn."""
+    cfg, pf = _field(obstacles=[[6.0, 0.0, 0.3, 10.0]], target=[8.0, 5.0])
+    pos = np.array([[5.4, 5.0], [5.0, 5.0], [4.6, 5.0], [4.2, 5.0]])
+    nav = pf.init(pos)
+    for _ in range(int(1.5 * cfg.pf_stall_time / cfg.dt)):
+        _, nav = pf.attractors(pos, nav)
+    assert nav.escapes.tolist() == [1, 0, 0, 0]
 
 
 def test_robots_crowding_the_target_never_count_as_stalled():
@@ -350,8 +374,9 @@ def test_permuting_robots_permutes_attractors_and_state(strategy):
         a_p, nav_p = world.strategy.attractors(pos_p, nav_p)
     np.testing.assert_array_equal(a_p, a[perm])
     if strategy == "potential_field":
-        assert nav.escapes.sum() > 0                # robots that never move all stall
-        np.testing.assert_array_equal(nav_p.subgoal, nav[perm].subgoal)
+        assert nav.escapes.sum() > 0                # robots that never move stall
+        np.testing.assert_array_equal(nav_p.follow_left, nav[perm].follow_left)
+        np.testing.assert_array_equal(nav_p.hit, nav[perm].hit)
     else:
         np.testing.assert_array_equal(nav_p, nav[perm])
 
