@@ -1349,10 +1349,11 @@ def landmark_strengths(cfg) -> np.ndarray:
 
 
 @STRATEGIES.register("potential_field", robots_independent=False,
-                     reads=("target", "pf_attraction_gain", "pf_repulsion_gain",
-                            "pf_influence", "pf_stall_time"),
-                     help="attraction to the target, repulsion from obstacles and walls within "
-                          "pf_influence; escapes local minima after pf_stall_time")
+                     reads=("target", "pf_repulsion_gain", "pf_influence", "pf_stall_time",
+                            "grid_resolution", "planner_margin"),
+                     help="attraction along the shortest way to the target, repulsion from "
+                          "obstacles and walls within pf_influence; robots stalled for "
+                          "pf_stall_time follow the boundary")
 def _potential_field(cfg, obstacles: ObstacleSet) -> PotentialFieldStrategy:
     return PotentialFieldStrategy.from_config(cfg, obstacles)
 

@@ -391,6 +391,12 @@ def test_strategy_names_and_help():
         nv.make_strategy(config.load_config(overrides={"strategy": "bug2"}))
 
 
+def test_every_strategy_reads_only_config_fields():
+    fields = set(config.SCHEMA)
+    for entry in nv.STRATEGIES.entries():
+        assert set(entry.meta["reads"]) <= fields, entry.name
+
+
 def test_strategy_help_on_the_command_line(capsys):
     assert fs.main(["--strategy", "help"]) == 0
     out = capsys.readouterr().out
