@@ -1108,8 +1108,9 @@ class PotentialFieldStrategy:
                 start = stop
         return np.stack(dist, axis=1), np.stack(normal, axis=1)
 
-    def force(self, pos: np.ndarray):
-        """The field at each robot.
+    def force(self, pos: np.ndarray, boundaries=None, cell=None):
+        """The field at each robot; ``boundaries`` (:meth:`_boundaries`) and ``cell``
+        (the robots' grid cells) may pass what the caller has computed.
 
         Returns
         -------
@@ -1118,21 +1119,22 @@ class PotentialFieldStrategy:
         """
         to_target = self.target - pos
         if self.way is not None:
-            to_target = self.way.towards(pos, to_target)
+            to_target = self.way.towards(pos, to_target, cell)
         d_target = np.linalg.norm(to_target, axis=1, keepdims=True)
         attraction = np.divide(to_target, d_target, out=np.zeros_like(to_target),
                                where=d_target > 0)
-        dist, normal = self._boundaries(pos)
+        dist, normal = self._boundaries(pos) if boundaries is None else boundaries
         within = dist < self.influence
         strength = np.where(within, self.gain * (self.influence / np.maximum(dist, 1e-9) - 1.0),
                             0.0)
         repulsion = np.einsum("nb,nbk->nk", strength, normal)
         return attraction + repulsion, within.any(axis=1)
 
-    def _along_boundary(self, pos: np.ndarray) -> np.ndarray:
+    def _along_boundary(self, pos: np.ndarray, dist: np.ndarray,
+                        normal: np.ndarray) -> np.ndarray:
         """Where a robot following the nearest boundary (on its left, ``follow``
-        metres off) at ``pos`` (k, 2) heads: a point one metre on, (k, 2)."""
-        dist, normal = self._boundaries(pos)
+        metres off) at ``pos`` (k, 2) heads, given its boundaries' distances and
+        normals (:meth:`_boundaries`): a point one metre on, (k, 2)."""
         rows = np.arange(len(pos))
         nearest = np.argmin(dist, axis=1)
         d, nrm = dist[rows, nearest], normal[rows, nearest]
@@ -1165,7 +1167,9 @@ class PotentialFieldStrategy:
 
     def attractors(self, pos: np.ndarray, nav: FieldState):
         n = len(pos)
-        force, repelled = self.force(pos)
+        boundaries = self._boundaries(pos)
+        cell = None if self.way is None else self.way.grid.cells(pos)
+        force, repelled = self.force(pos, boundaries, cell)
         d_target = np.linalg.norm(self.target - pos, axis=1)
         size = np.linalg.norm(force, axis=1, keepdims=True)
         heading = np.divide(force, size, out=np.zeros_like(force), where=size > 1e-9)
@@ -1174,7 +1178,7 @@ class PotentialFieldStrategy:
                               self.target)
 
         # Progress bookkeeping while following the field, in the way still to go.
-        to_go = d_target if self.way is None else self.way.to_go(pos, d_target)
+        to_go = d_target if self.way is None else self.way.to_go(cell, d_target)
         improved = to_go < nav.best - self.progress
         best = np.where(improved, to_go, nav.best)
         since = np.where(improved, 0.0, nav.since + self.dt)
@@ -1216,7 +1220,8 @@ class PotentialFieldStrategy:
         along = left > 0
         if along.any():
             attractor = field_goal.copy()
-            attractor[along] = self._along_boundary(pos[along])
+            attractor[along] = self._along_boundary(pos[along], boundaries[0][along],
+                                                    boundaries[1][along])
         return attractor, FieldState(best, since, left, hit, escapes)
 
 
@@ -1243,17 +1248,19 @@ class Wayfinder:
     flow: FlowField
     sight: VisibilityMaps
 
-    def to_go(self, pos: np.ndarray, d_target: np.ndarray) -> np.ndarray:
-        """The way from ``pos`` (n, 2) to the target along the grid's shortest path,
-        (n,) metres (``d_target``, the straight distance, in cells with no path)."""
-        cell = self.grid.cells(pos)
+    def to_go(self, cell: np.ndarray, d_target: np.ndarray) -> np.ndarray:
+        """The way from grid cells ``cell`` (n, 2) to the target along the grid's
+        shortest path, (n,) metres (``d_target``, the straight distance, where there is
+        no path)."""
         cost = self.flow.cost[cell[:, 0], cell[:, 1]]
         return np.where(np.isfinite(cost), cost, d_target)
 
-    def towards(self, pos: np.ndarray, to_target: np.ndarray) -> np.ndarray:
+    def towards(self, pos: np.ndarray, to_target: np.ndarray, cell=None) -> np.ndarray:
         """Where robots at ``pos`` (n, 2) are pulled: ``to_target`` (n, 2) where they see
-        the target, else the offset to their cell's flow point: (n, 2), metres."""
-        cell = self.grid.cells(pos)
+        the target, else the offset to their cell's flow point: (n, 2), metres.
+        ``cell`` may pass their grid cells."""
+        if cell is None:
+            cell = self.grid.cells(pos)
         blind = ~self.sight.sees(np.zeros(len(pos), dtype=np.int64), cell)
         ahead = self.flow.ahead[cell[:, 0] * self.grid.shape[1] + cell[:, 1]]
         turn = blind & (ahead >= 0)

@@ -338,7 +338,8 @@ def test_the_field_leads_round_obstacles_where_the_target_is_out_of_sight():
     assert towards[0] < 0                         # round the wall's nearer (left) end
     np.testing.assert_array_equal(pf.way.towards(in_sight, pf.target - in_sight),
                                   pf.target - in_sight)
-    assert pf.way.to_go(behind, np.array([3.0]))[0] > np.linalg.norm(pf.target - behind)
+    assert pf.way.to_go(pf.way.grid.cells(behind), np.array([3.0]))[0] > np.linalg.norm(
+        pf.target - behind)
 
 
 def test_robots_queued_behind_others_never_count_as_stalled():
