@@ -32,7 +32,6 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 import cli  # noqa: E402
-import config as config_module  # noqa: E402
 import outputs  # noqa: E402
 from parameters import ConfigError  # noqa: E402
 from experiments import sweep_analysis, sweep_lib  # noqa: E402

@@ -1,35 +1,26 @@
 """Sweep engine: plan, per-run seeds, the unit of work, the results folder, executors.
 
-A sweep is a :class:`Plan`: a base config, population sizes, runs per population,
-and optional ``--vary`` values of other config constants. It expands into
-:class:`Task` objects, each a group of runs of one (vary values, population)
-cell, executed by :func:`run_group` -- the one place that simulates.
+A sweep is a :class:`Plan` (a base config, population sizes, runs per population and
+optional ``--vary`` values of other config constants). It expands into :class:`Task`
+objects, each a group of runs of one (vary values, population) cell, executed by
+:func:`run_group`, the one place that simulates.
 
-Seeds
------
-Run ``r`` of population ``n`` uses the integer seed drawn from
-``numpy.random.SeedSequence(master_seed, spawn_key=(n, r))``: it depends on
-nothing else, so results do not depend on the worker count, the order of
-completion, the engine, or on resuming. The seed is the same for every value of
-``--vary`` (common random numbers: the same start positions are compared).
+Run ``r`` of population ``n`` is seeded from ``numpy.random.SeedSequence(master_seed,
+spawn_key=(n, r))`` alone, so results do not depend on the worker count, the order of
+completion, the engine or on resuming, and every ``--vary`` value starts from the same
+positions (common random numbers).
 
-The results folder
-------------------
-``results.csv`` gets one line per finished run, appended and flushed (and
-fsynced) as it arrives; ``meta.json`` holds the settings fingerprint, the full
-config and the history of sessions. Rerunning the same command skips finished
-runs; a folder made with different settings is refused. When every planned
-run is done, ``results.csv`` is rewritten (atomically) in key order. While a
-sweep writes, it holds an ``flock`` on ``.sweep.lock`` in the folder (removed
-when it ends), so a second sweep into the same folder is refused. A file that
-cannot be written (a full disk) ends the sweep with an :class:`OutputError`
-naming it; the rows already in ``results.csv`` stay whole and the same command
-resumes.
+``results.csv`` gets one line per finished run, appended and fsynced as it arrives;
+``meta.json`` holds the settings fingerprint, the full config and the sessions.
+Rerunning the same command skips finished runs; a folder made with other settings is
+refused; once every planned run is done, ``results.csv`` is rewritten atomically in key
+order. An ``flock`` on ``.sweep.lock`` refuses a second sweep into the same folder. A
+file that cannot be written (a full disk) ends the sweep with an :class:`OutputError`
+naming it; the rows already written stay whole and the same command resumes.
 
-:meth:`Plan.check_memory` refuses, before anything starts, a sweep that cannot fit
-in memory. Executors: in-process (``workers == 1``), a process pool (``spawn`` start,
-one BLAS thread per worker, restarted if a worker dies), or a Dask
-distributed cluster (:class:`DaskCluster`) with task retries.
+Executors: in-process (``workers == 1``), a ``spawn`` process pool (one BLAS thread per
+worker, restarted if a worker dies) or a Dask cluster (:class:`DaskCluster`) with task
+retries. :meth:`Plan.check_memory` first refuses a sweep that cannot fit in memory.
 """
 
 from __future__ import annotations
@@ -114,15 +105,9 @@ def even_groups(runs: list, size: int) -> list:
     [3, 2, 2]
     """
     count = -(-len(runs) // size)
-    if count == 0:
-        return []
-    base, extra = divmod(len(runs), count)
-    out, start = [], 0
-    for k in range(count):
-        end = start + base + (k < extra)
-        out.append(runs[start:end])
-        start = end
-    return out
+    base, extra = divmod(len(runs), max(count, 1))    # the first ``extra`` get one more
+    starts = [k * base + min(k, extra) for k in range(count + 1)]
+    return [runs[a:b] for a, b in zip(starts, starts[1:])]
 
 
 class SweepError(ConfigError):
@@ -263,10 +248,6 @@ class Plan:
     group_size: int = DEFAULT_GROUP_SIZE    # runs per task
 
     @property
-    def master_seed(self) -> int:
-        return self.base.seed
-
-    @property
     def vary_names(self) -> tuple:
         return tuple(name for name, _ in self.vary)
 
@@ -303,7 +284,7 @@ class Plan:
                 else:
                     groups = even_groups(todo, auto_group_size(n))
                 for runs in groups:
-                    seeds = tuple(run_seed(self.master_seed, n, r) for r in runs)
+                    seeds = tuple(run_seed(self.base.seed, n, r) for r in runs)
                     out.append(Task(labels, cfg, n, tuple(runs), seeds))
         # Longest first keeps the tail of the sweep short; results do not depend on it.
         out.sort(key=lambda t: -t.population)
@@ -329,17 +310,13 @@ class Plan:
         blob = json.dumps(self.settings(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(blob.encode()).hexdigest()
 
-    def task_runs(self, population: int) -> int:
-        """Most runs in one task of ``population`` (what a worker steps as one batch)."""
-        return min(self.runs, self.group_size or auto_group_size(population))
-
     def check_memory(self, workers: int = 1, available: int | None = None) -> None:
         """Refuse, before anything starts, a sweep that cannot fit in ``available``
         bytes (default ``resources.available_memory()``): this process holds
         ``BOOKKEEPING_BYTES_PER_RUN`` per planned run, and each of ``workers`` (0: a
         remote Dask cluster, only the bookkeeping is checked) steps one task,
         ``resources.run_bytes(population, sparse, runs in the task)``. Raises
-        SweepError naming the option and what would fit."""
+        ConfigError naming the option and what would fit."""
         have = resources.available_memory() if available is None else available
         cells = math.prod(len(values) for _, values in self.vary) * len(self.populations)
         planned = cells * self.runs
@@ -354,8 +331,8 @@ class Plan:
             for n in self.populations:
                 cell = cfg.replace(robots=n)
                 sparse = flocking_sim.uses_sparse(cell)
-                batch = (self.task_runs(n) if self.group_size != 1 and batch_engine(cell)
-                         else 1)
+                batch = (min(self.runs, self.group_size or auto_group_size(n))
+                         if self.group_size != 1 and batch_engine(cell) else 1)
                 task = resources.run_bytes(n, sparse, batch)
                 if book + workers * task <= have:
                     continue
@@ -386,7 +363,7 @@ class Plan:
                 try:
                     cell = cfg.replace(robots=n)
                     world = flocking_sim.make_world(cell)
-                    rng = np.random.default_rng(run_seed(self.master_seed, n, 0))
+                    rng = np.random.default_rng(run_seed(self.base.seed, n, 0))
                     flocking_sim.place_robots(cell, world, rng)
                 except ConfigError as exc:
                     raise SweepError(f"{where}: {exc}") from None
@@ -395,13 +372,11 @@ class Plan:
 def make_plan(base: Config, populations=PAPER_POPULATIONS, runs: int = PAPER_RUNS,
               vary=(), group_size: int = DEFAULT_GROUP_SIZE) -> Plan:
     """Check the sweep's shape and build its :class:`Plan`."""
-    pops = []
     for n in populations:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise SweepError(f"--populations: each population must be an integer >= 1, "
                              f"got {n!r}")
-        if int(n) not in pops:
-            pops.append(int(n))
+    pops = sorted({int(n) for n in populations})
     if not pops:
         raise SweepError("--populations: give at least one population size")
     if runs < 1:
@@ -411,7 +386,7 @@ def make_plan(base: Config, populations=PAPER_POPULATIONS, runs: int = PAPER_RUN
     names = [name for name, _ in vary]
     if len(set(names)) != len(names):
         raise SweepError(f"--vary: a name is given twice ({', '.join(names)})")
-    return Plan(base, tuple(sorted(pops)), int(runs), tuple(vary), int(group_size))
+    return Plan(base, tuple(pops), int(runs), tuple(vary), int(group_size))
 
 
 # --------------------------------------------------------------------------------------
@@ -479,25 +454,30 @@ def _limit_blas_threads() -> None:
     threadpool_limits(1)
 
 
-_PARENT_PID = None      # the sweep's process, in a pool worker (set by exit_with_parent)
+_PARENT_PID = None      # the sweep's process, in a pool worker (set by _init_pool_worker)
 PR_SET_PDEATHSIG = 1    # prctl option: the signal this process gets when its parent dies
 
 
-def exit_with_parent(parent_pid: int) -> None:
-    """Make this worker process end when the sweep's process ``parent_pid`` dies.
+def _init_pool_worker(parent_pid: int | None = None) -> None:
+    """Set up a pool worker: it ends when the sweep's process ``parent_pid`` (default:
+    its parent now) dies, leaves Ctrl-C to it, steps with one BLAS thread and prints
+    warnings as one line, as on the command line.
 
     On Linux the kernel sends SIGKILL at the parent's death (``prctl
     PR_SET_PDEATHSIG``); elsewhere :func:`run_task` checks the parent between
     tasks. A worker holds nothing to clean up: its results go to the parent.
     """
     global _PARENT_PID
-    _PARENT_PID = parent_pid
+    _PARENT_PID = os.getppid() if parent_pid is None else parent_pid
     if sys.platform.startswith("linux"):
         with contextlib.suppress(OSError, AttributeError):
             ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL),
                                                     0, 0, 0)
-    if os.getppid() != parent_pid:      # the parent died before the signal was set
+    if os.getppid() != _PARENT_PID:     # the parent died before the signal was set
         os._exit(1)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)    # Ctrl-C reaches the process group
+    _limit_blas_threads()
+    warnings.showwarning = cli.show_warning
 
 
 def run_task(task: Task) -> list[dict]:
@@ -505,9 +485,8 @@ def run_task(task: Task) -> list[dict]:
     if _PARENT_PID is not None and os.getppid() != _PARENT_PID:
         os._exit(1)                     # orphaned: nobody will read the rows
     _limit_blas_threads()
-    rows = run_group(task.cfg, task.population, task.runs, task.seeds)
-    group = dict(task.group)
-    return [{**group, **row} for row in rows]
+    return [{**dict(task.group), **row}
+            for row in run_group(task.cfg, task.population, task.runs, task.seeds)]
 
 
 # --------------------------------------------------------------------------------------
@@ -521,6 +500,13 @@ def format_cell(value) -> str:
         value = float(value)
         return "" if math.isnan(value) else repr(value)
     return str(value)
+
+
+def csv_text(lines) -> str:
+    """CSV text of ``lines`` (each a sequence of cells), every line ending in "\\n"."""
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows(lines)
+    return buf.getvalue()
 
 
 def parse_cell(name: str, text: str):
@@ -539,20 +525,16 @@ def read_results(path, expect_columns=None) -> tuple[list[str], list[dict]]:
     path = Path(path)
     try:
         with open(path, newline="", encoding="utf-8") as fh:
-            return _read_results(path, csv.reader(fh), expect_columns)
+            records = list(csv.reader(fh))
     except UnicodeDecodeError:
         raise SweepError(f"{path}: not a text file") from None
     except csv.Error as exc:
         raise SweepError(f"{path}: not a CSV file ({exc})") from None
     except OSError as exc:
         raise SweepError(f"{path}: cannot read: {exc.strerror or exc}") from None
-
-
-def _read_results(path, reader, expect_columns) -> tuple[list[str], list[dict]]:
-    try:
-        header = next(reader)
-    except StopIteration:
+    if not records:
         return list(expect_columns or ()), []
+    header = records[0]
     missing = [c for c in KEY_COLUMNS + RESULT_COLUMNS if c not in header]
     if missing:
         raise SweepError(f"{path}: not a sweep results file (missing column "
@@ -560,7 +542,7 @@ def _read_results(path, reader, expect_columns) -> tuple[list[str], list[dict]]:
     if expect_columns is not None and tuple(header) != tuple(expect_columns):
         raise SweepError(f"{path}: columns differ from this sweep's ({', '.join(header)})")
     rows = []
-    for line_no, record in enumerate(reader, start=2):
+    for line_no, record in enumerate(records[1:], start=2):
         if not record:
             continue
         if len(record) != len(header):
@@ -646,13 +628,10 @@ def _atomic_write_text(path: Path, text: str) -> None:
 
 
 def _flatten(d, prefix=""):
+    """Nested dicts as one, their keys joined by dots: {"a": {"b": 1}} -> {"a.b": 1}."""
     out = {}
     for k, v in d.items():
-        name = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flatten(v, f"{name}."))
-        else:
-            out[name] = v
+        out.update(_flatten(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v})
     return out
 
 
@@ -715,11 +694,9 @@ class ResultsFolder:
                 self._check_meta()
                 self.done = self._recover_results()
                 self._start_session(command, executor, extra_versions)
-                new_file = (not self.results_path.exists()
-                            or self.results_path.stat().st_size == 0)
                 self._fd = os.open(self.results_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT,
                                    0o644)
-                if new_file:
+                if os.fstat(self._fd).st_size == 0:     # new (or empty): write the header
                     self._write_line(self.plan.columns)
             except BaseException:
                 self._close_results()
@@ -813,21 +790,14 @@ class ResultsFolder:
     def _start_session(self, command, executor, extra_versions) -> None:
         plan = self.plan
         meta = self.meta or {
-            "format": FORMAT,
-            "fingerprint": plan.fingerprint(),
-            "settings": plan.settings(),
-            "config": plan.base.to_dict(),
-            "master_seed": plan.master_seed,
-            "seeding": SEEDING,
-            "started": _now(),
-            "sessions": [],
+            "format": FORMAT, "fingerprint": plan.fingerprint(), "settings": plan.settings(),
+            "config": plan.base.to_dict(), "master_seed": plan.base.seed, "seeding": SEEDING,
+            "started": _now(), "sessions": [],
         }
         meta["plan"] = {
-            "populations": list(plan.populations),
-            "runs": plan.runs,
+            "populations": list(plan.populations), "runs": plan.runs,
             "vary": {name: [value_text(v) for v in values] for name, values in plan.vary},
-            "group_size": plan.group_size,
-            "planned_runs": len(plan.keys()),
+            "group_size": plan.group_size, "planned_runs": len(plan.keys()),
         }
         meta["git"] = git_commit()
         meta["versions"] = package_versions(extra_versions)
@@ -846,8 +816,7 @@ class ResultsFolder:
             "runs_done_before": len(self.done), "runs_finished": 0,
         }
         meta["sessions"].append(self._session)
-        meta["status"] = "running"
-        meta["finished"] = None
+        meta.update(status="running", finished=None)
         self.meta = meta
         self._write_meta()
 
@@ -859,9 +828,7 @@ class ResultsFolder:
         """Append one CSV line and fsync it. If the write fails (a full disk), the
         part of the line that reached the file is cut off again, so the file keeps
         whole lines only, and OutputError names the file."""
-        buf = io.StringIO()
-        csv.writer(buf, lineterminator="\n").writerow(cells)
-        data = memoryview(buf.getvalue().encode("utf-8"))
+        data = memoryview(csv_text([cells]).encode("utf-8"))
         start = os.fstat(self._fd).st_size
         try:
             while data:     # one write per line (a crash tears at most one) unless short
@@ -873,18 +840,14 @@ class ResultsFolder:
             raise OutputError(f"{self.results_path}: cannot write: "
                               f"{exc.strerror or exc}") from None
 
-    def append(self, rows) -> int:
-        """Append finished rows (skipping keys already present); returns how many."""
-        written = 0
+    def append(self, rows) -> None:
+        """Append finished rows, skipping keys already present."""
         for row in rows:
             key = row_key(row, self.plan.vary_names)
-            if key in self.done:
-                continue
-            self._write_line([format_cell(row[c]) for c in self.plan.columns])
-            self.done.add(key)
-            written += 1
-        self._session["runs_finished"] += written
-        return written
+            if key not in self.done:
+                self._write_line([format_cell(row[c]) for c in self.plan.columns])
+                self.done.add(key)
+                self._session["runs_finished"] += 1
 
     @property
     def runs_finished(self) -> int:
@@ -913,12 +876,10 @@ class ResultsFolder:
                 except OutputError as exc:
                     errors.append(exc)
                     status = "failed"
-            self._session["finished"] = _now()
-            self._session["status"] = status
+            self._session.update(finished=_now(), status=status)
             if errors:
                 self._session["error"] = str(errors[0])
-            self.meta["status"] = status
-            self.meta["finished"] = self._session["finished"]
+            self.meta.update(status=status, finished=self._session["finished"])
             try:
                 self._write_meta()
             except OutputError as exc:
@@ -932,20 +893,16 @@ class ResultsFolder:
 
     def _rewrite_sorted(self) -> None:
         header, rows = read_results(self.results_path, expect_columns=self.plan.columns)
-        unique = {}
-        for row in rows:
-            unique.setdefault(row_key(row, self.plan.vary_names), row)
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(header)
-        for key in sorted(unique, key=_sort_key):
-            writer.writerow([format_cell(unique[key][c]) for c in header])
-        _atomic_write_text(self.results_path, buf.getvalue())
+        # Reversed, so that the first row of a repeated key is the one kept.
+        unique = {row_key(row, self.plan.vary_names): row for row in reversed(rows)}
+        lines = [[format_cell(unique[key][c]) for c in header]
+                 for key in sorted(unique, key=_sort_key)]
+        _atomic_write_text(self.results_path, csv_text([header] + lines))
 
 
 # --------------------------------------------------------------------------------------
 # Executors: each yields (task, get) as tasks finish; get() returns the task's rows or
-# raises what the task raised
+# raises what the task raised (the serial one is a generator in execute)
 # --------------------------------------------------------------------------------------
 @contextlib.contextmanager
 def one_blas_thread_env():
@@ -960,21 +917,6 @@ def one_blas_thread_env():
                 os.environ.pop(name, None)
             else:
                 os.environ[name] = value
-
-
-def serial_results(tasks, task_fn=run_task):
-    """Run the tasks in this process, in order, each through ``task_fn`` (Task -> rows)."""
-    for task in tasks:
-        yield task, functools.partial(task_fn, task)
-
-
-def _init_pool_worker(parent_pid: int | None = None) -> None:
-    """Set up a pool worker; it ends with ``parent_pid`` (default: its parent now)."""
-    exit_with_parent(os.getppid() if parent_pid is None else parent_pid)
-    # Ctrl-C reaches the whole process group; only the parent handles it.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _limit_blas_threads()
-    warnings.showwarning = cli.show_warning    # one line, as on the command line
 
 
 def _stop_pool(executor, kill: bool) -> None:
@@ -1071,8 +1013,7 @@ class DaskCluster:
 
         from distributed import Client, LocalCluster
 
-        self.address = address
-        self.cluster = None
+        self.client = self.cluster = None
         with one_blas_thread_env():
             try:
                 if address == "local":
@@ -1109,14 +1050,11 @@ class DaskCluster:
                 self.client.cancel(list(futures))
 
     def close(self) -> None:
-        client = getattr(self, "client", None)
-        if client is not None:
-            with contextlib.suppress(Exception):
-                client.close()
-        if self.cluster is not None:
-            with contextlib.suppress(Exception):
-                self.cluster.close()
-            self.cluster = None
+        for part in (self.client, self.cluster):
+            if part is not None:
+                with contextlib.suppress(Exception):
+                    part.close()
+        self.client = self.cluster = None
 
 
 # --------------------------------------------------------------------------------------
@@ -1176,61 +1114,49 @@ def execute(plan: Plan, out, workers: int = 1, dask: str | None = None,
     plan.preflight()
     folder = ResultsFolder(out, plan)
     folder.check()                          # refuse a wrong folder before starting anything
-    cluster = DaskCluster(dask, workers) if dask else None
-    try:
+    with contextlib.ExitStack() as stack:     # closes the cluster and the progress bar
+        cluster = DaskCluster(dask, workers) if dask else None
+        if cluster is not None:
+            stack.callback(cluster.close)
         folder.open(command, executor, ("dask", "distributed") if dask else ())
-    except BaseException:
-        if cluster is not None:
-            cluster.close()
-        raise
-    t0 = time.perf_counter()
-    status, failure = "failed", None
-    planned, done_before, bar, successes = [], 0, None, 0
-    try:        # from here on, every way out closes the folder
-        planned = plan.keys()
-        done_before = sum(key in folder.done for key in planned)
-        tasks = plan.tasks(folder.done)
-        from tqdm import tqdm
+        t0 = time.perf_counter()
+        status, failure = "failed", None
+        planned, done_before, successes = [], 0, 0
+        try:        # from here on, every way out closes the folder
+            planned = plan.keys()
+            done_before = sum(key in folder.done for key in planned)
+            tasks = plan.tasks(folder.done)
+            from tqdm import tqdm
 
-        bar = tqdm(total=len(planned), initial=done_before, unit="run", file=sys.stderr,
-                   disable=quiet, dynamic_ncols=True, smoothing=0.1, desc="sweep")
-        if not tasks:
-            results = iter(())
-        elif cluster is not None:
-            results = cluster.results(tasks, retries, task_fn)
-        elif workers > 1 and len(tasks) > 1:
-            results = pool_results(tasks, workers, retries, task_fn)
-        else:
-            results = serial_results(tasks, task_fn)
+            bar = stack.enter_context(tqdm(
+                total=len(planned), initial=done_before, unit="run", file=sys.stderr,
+                disable=quiet, dynamic_ncols=True, smoothing=0.1, desc="sweep"))
+            if cluster is not None and tasks:
+                results = cluster.results(tasks, retries, task_fn)
+            elif workers > 1 and len(tasks) > 1:
+                results = pool_results(tasks, workers, retries, task_fn)
+            else:
+                results = ((task, functools.partial(task_fn, task)) for task in tasks)
+            with contextlib.closing(results):
+                for task, get in results:
+                    try:
+                        rows = get()
+                    except Exception as exc:
+                        raise TaskFailed(task, exc) from exc
+                    folder.append(rows)
+                    successes += sum(bool(r["success"]) for r in rows)
+                    bar.set_postfix_str(f"n={task.population}, reached {successes}/"
+                                        f"{folder.runs_finished}", refresh=False)
+                    bar.update(len(rows))
+            status = "complete" if folder.complete() else "partial"
+        except KeyboardInterrupt:
+            status = "interrupted"
+        except BaseException as exc:
+            failure = exc
         try:
-            for task, get in results:
-                try:
-                    rows = get()
-                except Exception as exc:
-                    raise TaskFailed(task, exc) from exc
-                folder.append(rows)
-                successes += sum(bool(r["success"]) for r in rows)
-                finished = folder.runs_finished
-                bar.set_postfix_str(f"n={task.population}, reached {successes}/{finished}",
-                                    refresh=False)
-                bar.update(len(rows))
-        finally:
-            if hasattr(results, "close"):
-                results.close()
-        status = "complete" if folder.complete() else "partial"
-    except KeyboardInterrupt:
-        status = "interrupted"
-    except BaseException as exc:
-        failure = exc
-    if bar is not None:
-        bar.close()
-    try:
-        folder.close(status)
-    except OutputError as exc:
-        failure = failure or exc    # the first failure is the one to report
-    finally:
-        if cluster is not None:
-            cluster.close()
+            folder.close(status)
+        except OutputError as exc:
+            failure = failure or exc    # the first failure is the one to report
     if isinstance(failure, OutputError):
         raise OutputError(f"{failure}; the {len(folder.done)} finished runs are kept in "
                           f"{folder.results_path}, rerun the same command to resume") from None
