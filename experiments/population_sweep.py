@@ -194,14 +194,11 @@ def _main(args, argv) -> int:
             return 0
     except ConfigError:
         raise
-    except sweep_lib.TaskFailed as exc:  # a run crashed: a bug, not bad input
-        print(f"error: a sweep task failed ({exc}); the finished runs are kept in "
-              f"{args.out}/results.csv; rerun the same command to resume", file=sys.stderr)
-        return 1
-    except Exception as exc:  # a bug outside the runs
-        print(f"error: the sweep failed ({type(exc).__name__}: {exc}); the finished runs "
-              f"are kept in {args.out}/results.csv; rerun the same command to resume",
-              file=sys.stderr)
+    except Exception as exc:  # a bug, not bad input: in a run (TaskFailed) or outside
+        what = (f"a sweep task failed ({exc})" if isinstance(exc, sweep_lib.TaskFailed)
+                else f"the sweep failed ({type(exc).__name__}: {exc})")
+        print(f"error: {what}; the finished runs are kept in {args.out}/results.csv; rerun "
+              f"the same command to resume", file=sys.stderr)
         return 1
 
 

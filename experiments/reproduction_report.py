@@ -96,6 +96,14 @@ def summary_rows(folder: Path, columns=SUMMARY_COLUMNS) -> list[dict]:
     return rows
 
 
+def load_finished(folder: Path) -> tuple[dict, list[dict]]:
+    """(meta, results rows) of a sweep folder that holds at least one finished run."""
+    meta, _, results = sweep_analysis.load(folder)
+    if not results:
+        raise SweepError(f"{folder / 'results.csv'}: no finished runs")
+    return meta, results
+
+
 def sweep_strategy(folder: Path) -> str:
     meta = read_json(folder / "meta.json")
     try:
@@ -130,17 +138,14 @@ def wall_time(meta: dict) -> float:
 def strategy_rows(folders) -> tuple[list[int], dict]:
     """{strategy: {population: (median, successes, runs)}} from each folder's summary."""
     table, populations = {}, set()
-    for folder in folders:
-        folder = Path(folder)
+    for folder in map(Path, folders):
         if not folder.is_dir():
             raise SweepError(f"--strategies {folder}: no such sweep folder")
         name = sweep_strategy(folder)
-        cells = {}
-        for row in summary_rows(folder, ("population", "median_s", "successes", "runs")):
-            n = int(row["population"])
-            populations.add(n)
-            cells[n] = (num(row["median_s"]), int(row["successes"]), int(row["runs"]))
-        table[name] = cells
+        rows = summary_rows(folder, ("population", "median_s", "successes", "runs"))
+        table[name] = {int(r["population"]): (num(r["median_s"]), int(r["successes"]),
+                                              int(r["runs"])) for r in rows}
+        populations.update(table[name])
     return sorted(populations), table
 
 
@@ -199,26 +204,34 @@ def write(sweep: Path, out: Path, text: str) -> None:
                          "report", SweepError)
 
 
-def population_table(add, summary) -> None:
-    """The per-population table of a sweep's summary rows."""
-    add("| robots | runs | reached | median | q1 | q3 | outliers | max | mean order "
+def population_table(summary) -> str:
+    """The per-population table of a sweep's summary rows, as Markdown."""
+    return "\n".join([
+        "| robots | runs | reached | median | q1 | q3 | outliers | max | mean order "
         "| robots in the target region (median) | robot-steps turning within 2.84 rad/s "
-        "(worst run) |")
-    add("|---|---|---|---|---|---|---|---|---|---|---|")
-    for row in summary:
-        add(f"| {row['population']} | {row['runs']} | {row['successes']} | "
-            f"{num(row['median_s']):.1f} | {num(row['q1_s']):.1f} | {num(row['q3_s']):.1f} | "
-            f"{row['outliers']} | {num(row['max_s']):.1f} | {num(row['mean_order']):.2f} | "
-            f"{num(row['median_in_target_region']):.0f} | "
-            f"{100 * num(row['min_turning_within_limit']):.2f} % |")
+        "(worst run) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ] + [f"| {row['population']} | {row['runs']} | {row['successes']} | "
+         f"{num(row['median_s']):.1f} | {num(row['q1_s']):.1f} | {num(row['q3_s']):.1f} | "
+         f"{row['outliers']} | {num(row['max_s']):.1f} | {num(row['mean_order']):.2f} | "
+         f"{num(row['median_in_target_region']):.0f} | "
+         f"{100 * num(row['min_turning_within_limit']):.2f} % |" for row in summary])
+
+
+def strategy_cell(cell) -> str:
+    """A strategy table's cell: the median, with (reached/runs) where not all reached;
+    empty for ``None`` (a population that strategy did not run)."""
+    if cell is None:
+        return ""
+    median, ok, total = cell
+    return ("-" if math.isnan(median) else f"{median:.1f}") + (
+        f" ({ok}/{total})" if ok != total else "")
 
 
 def report(sweep: Path, strategies, notes, second: Path | None = None) -> str:
     """REPORT.md's text from the sweep folder (and the strategy folders, the notes, a
     second sweep)."""
-    meta, _, results = sweep_analysis.load(sweep)
-    if not results:
-        raise SweepError(f"{sweep / 'results.csv'}: no finished runs")
+    meta, results = load_finished(sweep)
     for name in COPIED:
         if not (sweep / name).is_file():
             raise SweepError(f"{sweep / name}: missing; draw it with "
@@ -241,11 +254,8 @@ def report(sweep: Path, strategies, notes, second: Path | None = None) -> str:
     summary = summary_rows(sweep)
     second_summary = None
     if second is not None:
-        second_meta, _, second_results = sweep_analysis.load(second)
-        if not second_results:
-            raise SweepError(f"{second / 'results.csv'}: no finished runs")
+        second_start = load_finished(second)[0].get("config", {}).get("start_region")
         second_summary = summary_rows(second)
-        second_start = second_meta.get("config", {}).get("start_region")
     notes_text = None
     if notes:
         try:
@@ -272,11 +282,11 @@ def report(sweep: Path, strategies, notes, second: Path | None = None) -> str:
                          f"{', '.join(map(str, absent))}; redraw it with "
                          f"experiments/plot_sweep.py {sweep}")
 
-    lines = []
-    add = lines.append
-    add("# Reproduction of the paper's population sweep")
-    add("")
-    add(f"Made by `python experiments/reproduction_report.py` from `{command}` "
+    ratios = [r["time_to_target_s"] / medians[int(r["population"])] for r in results]
+    worst = max(range(len(results)), key=lambda i: ratios[i])
+    blocks = [  # Markdown paragraphs, tables and headings, a blank line between two
+        "# Reproduction of the paper's population sweep",
+        f"Made by `python experiments/reproduction_report.py` from `{command}` "
         f"(commit `{commit[:12]}`, {last.get('executor', '?')}, engine "
         f"{last.get('engine', '?')}). The paper ran 11 "
         f"populations x 100 runs of its navigation task (Section IV, Fig. 6); so did this "
@@ -284,87 +294,64 @@ def report(sweep: Path, strategies, notes, second: Path | None = None) -> str:
         f"a random start per run anywhere in the free space of {cfg.get('start_region')}, "
         f"master seed {meta['master_seed']}, time cap "
         f"{cfg['max_time']:g} s, completion `{cfg['completion']}` (flock centroid within "
-        f"{cfg['target_tolerance']:g} m of the target).")
-    add("")
-    add("## The paper's claims beside the measured results")
-    add("")
-    add("| claim (paper) | measured here |")
-    add("|---|---|")
-    add(f"| 100 % success over 1100 runs | {successes} of {runs} runs reached the target "
-        f"({100.0 * successes / runs:.1f} %) |")
-    ratios = [r["time_to_target_s"] / medians[int(r["population"])] for r in results]
-    worst = max(range(len(results)), key=lambda i: ratios[i])
-    add(f"| some runs are long outliers | {outliers} outliers beyond the Tukey whiskers in "
-        f"all; the longest relative to its population's median took "
-        f"{results[worst]['time_to_target_s']:.1f} s at {results[worst]['population']} "
-        f"robots, {100 * (ratios[worst] - 1):.0f} % above the median (see the box plot) |")
-    add(f"| time depends on population and \"can be represented by a mathematical function\" "
-        f"| {fit['chosen']} law chosen by AIC: `{fit['formula']}` s, R^2 = {fit['r2']:.3f} "
-        f"over {fit['n_points']} runs |")
-    add(f"| (implicit) robots do not collide | {violations} safety violations; smallest "
-        f"centre distance {min_sep:.6f} m (contact at {2 * cfg['radius']:.3f} m), smallest "
-        f"clearance to walls and obstacles {min_clear:.4f} m |")
-    add(f"| the swarm moves as one flock | largest number of fragments of the 3.5 m sensing "
-        f"graph in any sampled second of any run: {max_frag} |")
-    add(f"| (not in the paper) wall time | {wall / 60:.1f} min on {os.cpu_count()} cores "
-        f"({cpu_model()}), Python {versions.get('python')}, numpy "
-        f"{versions.get('numpy')} |")
-    add("")
-    add("Other candidate laws (smaller delta AIC is better):")
-    add("")
-    add("| law | formula | R^2 | delta AIC |")
-    add("|---|---|---|---|")
-    for name, c in candidates:
-        add(f"| {name} | `{c['formula']}` | {c['r2']:.3f} | {c['delta_aic']:.1f} |")
-    add("")
-    add("## Time to target per population (s)")
-    add("")
-    population_table(add, summary)
-    add("")
-    add("![Box plot of the time to the target against population, with the fitted law]"
-        "(boxplot.png)")
-    add("")
+        f"{cfg['target_tolerance']:g} m of the target).",
+        "## The paper's claims beside the measured results",
+        "\n".join([
+            "| claim (paper) | measured here |",
+            "|---|---|",
+            f"| 100 % success over 1100 runs | {successes} of {runs} runs reached the target "
+            f"({100.0 * successes / runs:.1f} %) |",
+            f"| some runs are long outliers | {outliers} outliers beyond the Tukey whiskers "
+            f"in all; the longest relative to its population's median took "
+            f"{results[worst]['time_to_target_s']:.1f} s at {results[worst]['population']} "
+            f"robots, {100 * (ratios[worst] - 1):.0f} % above the median (see the box plot) |",
+            f"| time depends on population and \"can be represented by a mathematical "
+            f"function\" | {fit['chosen']} law chosen by AIC: `{fit['formula']}` s, R^2 = "
+            f"{fit['r2']:.3f} over {fit['n_points']} runs |",
+            f"| (implicit) robots do not collide | {violations} safety violations; smallest "
+            f"centre distance {min_sep:.6f} m (contact at {2 * cfg['radius']:.3f} m), "
+            f"smallest clearance to walls and obstacles {min_clear:.4f} m |",
+            f"| the swarm moves as one flock | largest number of fragments of the 3.5 m "
+            f"sensing graph in any sampled second of any run: {max_frag} |",
+            f"| (not in the paper) wall time | {wall / 60:.1f} min on {os.cpu_count()} cores "
+            f"({cpu_model()}), Python {versions.get('python')}, numpy "
+            f"{versions.get('numpy')} |",
+        ]),
+        "Other candidate laws (smaller delta AIC is better):",
+        "\n".join(["| law | formula | R^2 | delta AIC |", "|---|---|---|---|"]
+                  + [f"| {name} | `{c['formula']}` | {c['r2']:.3f} | {c['delta_aic']:.1f} |"
+                     for name, c in candidates]),
+        "## Time to target per population (s)",
+        population_table(summary),
+        "![Box plot of the time to the target against population, with the fitted law]"
+        "(boxplot.png)",
+    ]
     if second_summary is not None:
         total = sum(int(r["runs"]) for r in second_summary)
         reached = sum(int(r["successes"]) for r in second_summary)
-        add("## The same task from another start (s)")
-        add("")
-        add(f"A second sweep, `{second}`: the same populations, runs and seeds, robots "
-            f"starting in {second_start}. {reached} of {total} runs reached the target.")
-        add("")
-        population_table(add, second_summary)
-        add("")
+        blocks += [
+            "## The same task from another start (s)",
+            f"A second sweep, `{second}`: the same populations, runs and seeds, robots "
+            f"starting in {second_start}. {reached} of {total} runs reached the target.",
+            population_table(second_summary),
+        ]
     if strategies:
         populations, table = strategy_rows([sweep] + list(strategies))
         runs_each = {name: max(r for _, _, r in cells.values()) for name, cells in table.items()}
-        add("## Median time to target by strategy (s)")
-        add("")
-        add("Each cell: median over the runs of that population (reached / runs where not "
+        blocks += [
+            "## Median time to target by strategy (s)",
+            "Each cell: median over the runs of that population (reached / runs where not "
             "all reached). The reactive column is the full sweep above; the others ran "
             + ", ".join(f"{name} {runs_each[name]}" for name in table if name != cfg["strategy"])
-            + " runs per population with the same seeds.")
-        add("")
-        add("| robots | " + " | ".join(table) + " |")
-        add("|---|" + "---|" * len(table))
-        for n in populations:
-            cells = []
-            for name in table:
-                if n not in table[name]:
-                    cells.append("")
-                    continue
-                median, ok, total = table[name][n]
-                text = "-" if math.isnan(median) else f"{median:.1f}"
-                if ok != total:
-                    text += f" ({ok}/{total})"
-                cells.append(text)
-            add(f"| {n} | " + " | ".join(cells) + " |")
-        add("")
+            + " runs per population with the same seeds.",
+            "\n".join(["| robots | " + " | ".join(table) + " |", "|---|" + "---|" * len(table)]
+                      + [f"| {n} | " + " | ".join(strategy_cell(table[name].get(n))
+                                                  for name in table) + " |"
+                         for n in populations]),
+        ]
     if notes_text is not None:
-        add("## Notes")
-        add("")
-        add(notes_text.strip())
-        add("")
-    return "\n".join(lines)
+        blocks += ["## Notes", notes_text.strip()]
+    return "\n\n".join(blocks) + "\n"
 
 
 if __name__ == "__main__":

@@ -31,7 +31,8 @@ if str(ROOT) not in sys.path:
 
 from outputs import atomic_write, check_png  # noqa: E402
 from experiments.sweep_lib import (  # noqa: E402
-    ResultsFolder, SweepError, _atomic_write_text, _sort_key, check_path_options, read_results,
+    ResultsFolder, SweepError, _atomic_write_text, _sort_key, check_path_options, csv_text,
+    read_results,
 )
 
 WHISKER = 1.5
@@ -140,19 +141,12 @@ def summarize(rows, vary_names) -> list[dict]:
 
 
 def write_summary(path, summary, vary_names) -> None:
-    import csv
-    import io
-
     columns = (list(vary_names) + ["population", "runs", "successes", "censored",
                                    "success_rate"] + list(SUMMARY_STATS)
                + ["mean_order", "median_in_target_region", "min_turning_within_limit",
                   "max_fragments", "violations", "median_wall_s"])
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(columns)
-    for row in summary:
-        writer.writerow([_cell(row[c]) for c in columns])
-    _atomic_write_text(Path(path), buf.getvalue())
+    lines = [[_cell(row[c]) for c in columns] for row in summary]
+    _atomic_write_text(Path(path), csv_text([columns] + lines))
 
 
 def _cell(value) -> str:
@@ -194,19 +188,11 @@ LAWS = {law.name: law for law in (
 POWER_EXPONENT_BOUNDS = (-4.0, 4.0)
 
 
-def _num(v: float) -> str:
-    return f"{v:.3g}"
-
-
-def _signed(v: float) -> str:
-    return f"- {_num(-v)}" if v < 0 else f"+ {_num(v)}"
-
-
 def formula(name: str, params: dict, x: str = "n", y: str = "t", math_text: bool = False) -> str:
     """The fitted law as text, e.g. ``t = 2.1*n^0.7 + 40`` (or matplotlib mathtext)."""
     law = LAWS[name]
-    values = {k: _num(v) for k, v in params.items()}
-    values.update({f"s{k}": _signed(v) for k, v in params.items()})
+    values = {k: f"{v:.3g}" for k, v in params.items()}
+    values.update({f"s{k}": f"- {-v:.3g}" if v < 0 else f"+ {v:.3g}" for k, v in params.items()})
     body = (law.math_text if math_text else law.text).format(x=x, **values)
     return f"${y} = {body}$" if math_text else f"{y} = {body}"
 
@@ -316,12 +302,10 @@ def _is_numeric(texts) -> bool:
 
 def layout(rows, vary_names) -> tuple[str, list[str]]:
     """(x column, series columns): population if it varies, else the first varied constant."""
-    populations = {int(r["population"]) for r in rows}
-    if len(populations) > 1 or not vary_names:
-        return "population", list(vary_names)
-    for name in vary_names:
-        if len({r[name] for r in rows}) > 1:
-            return name, [v for v in vary_names if v != name]
+    if len({int(r["population"]) for r in rows}) == 1:
+        for name in vary_names:
+            if len({r[name] for r in rows}) > 1:
+                return name, [v for v in vary_names if v != name]
     return "population", list(vary_names)
 
 

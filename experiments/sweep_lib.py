@@ -217,8 +217,7 @@ def parse_vary(assignment: str, base: Config) -> tuple[str, tuple]:
         except ConfigError as exc:
             raise SweepError(f"--vary {raw_name}: {exc}") from None
         values.append(getattr(cfg, name) if hasattr(cfg, name) else cfg.extras[name])
-    texts = [value_text(v) for v in values]
-    if len(set(texts)) != len(texts):
+    if len({value_text(v) for v in values}) != len(values):
         raise SweepError(f"--vary {raw_name}: repeated value in {text}")
     return name, tuple(values)
 
