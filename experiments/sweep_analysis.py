@@ -367,8 +367,7 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
     from matplotlib.patches import Patch
     from matplotlib.ticker import MaxNLocator
 
-    meta = meta or {}
-    cfg = meta.get("config", {})
+    cfg = (meta or {}).get("config", {})
     cap = cfg.get("max_time")
     if isinstance(cap, bool) or not isinstance(cap, (int, float)):
         cap = None      # a hand-edited meta.json: leave the cap out of the labels
@@ -382,9 +381,8 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
     series = _groups(rows, lambda r: _texts(r, series_names))
     k = len(series)
     width = slot / k * (0.85 if k > 1 else 1.0)
-    any_capped = any(not r["success"] for r in rows)
 
-    if any_capped:
+    if any(not r["success"] for r in rows):     # a strip above the boxes counts them
         fig, (ax_cap, ax) = plt.subplots(2, 1, sharex=True, figsize=(10, 7.6), dpi=120,
                                          gridspec_kw={"height_ratios": [1, 5]},
                                          constrained_layout=True)
@@ -434,19 +432,18 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
                    whiskerprops={"color": colour}, capprops={"color": colour},
                    flierprops={"marker": "o", "markersize": 4, "markerfacecolor": "none",
                                "markeredgecolor": colour})
-        label = ", ".join(f"{s} = {v}" for s, v in zip(series_names, skey))
         if k > 1:
+            label = ", ".join(f"{s} = {v}" for s, v in zip(series_names, skey))
             handles.append(Patch(facecolor=colour, alpha=0.35, edgecolor=colour, label=label))
         # The fitted law of this series, drawn over the boxes.
         entry = next((e for e in fit.get("series", [])
                       if _texts(e["group"], series_names) == skey), None)
         if numeric and entry and entry.get("chosen"):
-            law = LAWS[entry["chosen"]]
             grid = np.linspace(min(xs), max(xs), 200)
             params = entry["params"]
-            symbol = "n" if x_name == "population" else "x"
-            text = formula(entry["chosen"], params, symbol, "t", math_text=True)
-            line, = ax.plot(grid, law(grid, *params.values()),
+            text = formula(entry["chosen"], params, "n" if x_name == "population" else "x",
+                           "t", math_text=True)
+            line, = ax.plot(grid, LAWS[entry["chosen"]](grid, *params.values()),
                             color=colour if k > 1 else "#dd8452", linewidth=2, linestyle="--",
                             label=f"fitted {entry['chosen']} law (min AIC): {text} s, "
                                   f"$R^2$ = {entry['r2']:.2f}")
@@ -484,8 +481,7 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
     sub = ((f"{strategy} strategy, " if strategy else "")
            + f"{ok} of {runs} runs reached the target"
            + (f", {runs - ok} hit the {cap:g} s time cap" if runs - ok and cap else ""))
-    head = ax_cap if ax_cap is not None else ax
-    head.set_title(f"{title}\n{sub}", fontsize=11)
+    (ax_cap if ax_cap is not None else ax).set_title(f"{title}\n{sub}", fontsize=11)
     if ax_cap is not None:
         ax_cap.set_ylim(0, max_capped * 1.45)
         ax_cap.set_ylabel("hit the\ntime cap", fontsize=8)
