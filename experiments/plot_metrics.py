@@ -127,11 +127,9 @@ def _main(args) -> int:
         raise ConfigError(f"{args.csv}: cannot read: {exc.strerror or exc}") from None
     except csv.Error as exc:
         raise ConfigError(f"{args.csv}: not a CSV file ({exc})") from None
-    radius = args.radius
-    if radius is None:
-        import config
+    import config
 
-        radius = config.RADIUS
+    radius = config.RADIUS if args.radius is None else args.radius
     if not (radius > 0 and math.isfinite(radius)):
         raise ConfigError(f"--radius: must be > 0, got {radius}")
     plot_metrics(series, out, radius, args.title)
