@@ -31,7 +31,8 @@ if str(ROOT) not in sys.path:
 
 from outputs import atomic_write, check_png  # noqa: E402
 from experiments.sweep_lib import (  # noqa: E402
-    ResultsFolder, SweepError, _atomic_write_text, _sort_key, check_path_options, read_results,
+    ResultsFolder, SweepError, _atomic_write_text, _sort_key, check_path_options, csv_text,
+    read_results,
 )
 
 WHISKER = 1.5
@@ -140,19 +141,12 @@ def summarize(rows, vary_names) -> list[dict]:
 
 
 def write_summary(path, summary, vary_names) -> None:
-    import csv
-    import io
-
     columns = (list(vary_names) + ["population", "runs", "successes", "censored",
                                    "success_rate"] + list(SUMMARY_STATS)
                + ["mean_order", "median_in_target_region", "min_turning_within_limit",
                   "max_fragments", "violations", "median_wall_s"])
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(columns)
-    for row in summary:
-        writer.writerow([_cell(row[c]) for c in columns])
-    _atomic_write_text(Path(path), buf.getvalue())
+    lines = [[_cell(row[c]) for c in columns] for row in summary]
+    _atomic_write_text(Path(path), csv_text([columns] + lines))
 
 
 def _cell(value) -> str:
@@ -194,19 +188,11 @@ LAWS = {law.name: law for law in (
 POWER_EXPONENT_BOUNDS = (-4.0, 4.0)
 
 
-def _num(v: float) -> str:
-    return f"{v:.3g}"
-
-
-def _signed(v: float) -> str:
-    return f"- {_num(-v)}" if v < 0 else f"+ {_num(v)}"
-
-
 def formula(name: str, params: dict, x: str = "n", y: str = "t", math_text: bool = False) -> str:
     """The fitted law as text, e.g. ``t = 2.1*n^0.7 + 40`` (or matplotlib mathtext)."""
     law = LAWS[name]
-    values = {k: _num(v) for k, v in params.items()}
-    values.update({f"s{k}": _signed(v) for k, v in params.items()})
+    values = {k: f"{v:.3g}" for k, v in params.items()}
+    values.update({f"s{k}": f"- {-v:.3g}" if v < 0 else f"+ {v:.3g}" for k, v in params.items()})
     body = (law.math_text if math_text else law.text).format(x=x, **values)
     return f"${y} = {body}$" if math_text else f"{y} = {body}"
 
@@ -316,12 +302,10 @@ def _is_numeric(texts) -> bool:
 
 def layout(rows, vary_names) -> tuple[str, list[str]]:
     """(x column, series columns): population if it varies, else the first varied constant."""
-    populations = {int(r["population"]) for r in rows}
-    if len(populations) > 1 or not vary_names:
-        return "population", list(vary_names)
-    for name in vary_names:
-        if len({r[name] for r in rows}) > 1:
-            return name, [v for v in vary_names if v != name]
+    if len({int(r["population"]) for r in rows}) == 1:
+        for name in vary_names:
+            if len({r[name] for r in rows}) > 1:
+                return name, [v for v in vary_names if v != name]
     return "population", list(vary_names)
 
 
@@ -383,8 +367,7 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
     from matplotlib.patches import Patch
     from matplotlib.ticker import MaxNLocator
 
-    meta = meta or {}
-    cfg = meta.get("config", {})
+    cfg = (meta or {}).get("config", {})
     cap = cfg.get("max_time")
     if isinstance(cap, bool) or not isinstance(cap, (int, float)):
         cap = None      # a hand-edited meta.json: leave the cap out of the labels
@@ -398,9 +381,8 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
     series = _groups(rows, lambda r: _texts(r, series_names))
     k = len(series)
     width = slot / k * (0.85 if k > 1 else 1.0)
-    any_capped = any(not r["success"] for r in rows)
 
-    if any_capped:
+    if any(not r["success"] for r in rows):     # a strip above the boxes counts them
         fig, (ax_cap, ax) = plt.subplots(2, 1, sharex=True, figsize=(10, 7.6), dpi=120,
                                          gridspec_kw={"height_ratios": [1, 5]},
                                          constrained_layout=True)
@@ -450,19 +432,18 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
                    whiskerprops={"color": colour}, capprops={"color": colour},
                    flierprops={"marker": "o", "markersize": 4, "markerfacecolor": "none",
                                "markeredgecolor": colour})
-        label = ", ".join(f"{s} = {v}" for s, v in zip(series_names, skey))
         if k > 1:
+            label = ", ".join(f"{s} = {v}" for s, v in zip(series_names, skey))
             handles.append(Patch(facecolor=colour, alpha=0.35, edgecolor=colour, label=label))
         # The fitted law of this series, drawn over the boxes.
         entry = next((e for e in fit.get("series", [])
                       if _texts(e["group"], series_names) == skey), None)
         if numeric and entry and entry.get("chosen"):
-            law = LAWS[entry["chosen"]]
             grid = np.linspace(min(xs), max(xs), 200)
             params = entry["params"]
-            symbol = "n" if x_name == "population" else "x"
-            text = formula(entry["chosen"], params, symbol, "t", math_text=True)
-            line, = ax.plot(grid, law(grid, *params.values()),
+            text = formula(entry["chosen"], params, "n" if x_name == "population" else "x",
+                           "t", math_text=True)
+            line, = ax.plot(grid, LAWS[entry["chosen"]](grid, *params.values()),
                             color=colour if k > 1 else "#dd8452", linewidth=2, linestyle="--",
                             label=f"fitted {entry['chosen']} law (min AIC): {text} s, "
                                   f"$R^2$ = {entry['r2']:.2f}")
@@ -500,8 +481,7 @@ def plot_box(rows, vary_names, fit: dict, path, meta: dict | None = None,
     sub = ((f"{strategy} strategy, " if strategy else "")
            + f"{ok} of {runs} runs reached the target"
            + (f", {runs - ok} hit the {cap:g} s time cap" if runs - ok and cap else ""))
-    head = ax_cap if ax_cap is not None else ax
-    head.set_title(f"{title}\n{sub}", fontsize=11)
+    (ax_cap if ax_cap is not None else ax).set_title(f"{title}\n{sub}", fontsize=11)
     if ax_cap is not None:
         ax_cap.set_ylim(0, max_capped * 1.45)
         ax_cap.set_ylabel("hit the\ntime cap", fontsize=8)
