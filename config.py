@@ -61,15 +61,15 @@ SPEED_MULTIPLIER_MIN: "float >= 0 | lower bound for SPEED_MODE random" = 0.5
 # Behaviour weights (paper: "small homing, high avoidance, moderate aggregation").
 # Each behaviour gives a dimensionless vector (1 = full speed); the weighted sum is
 # limited to length 1 and scaled by the robot's speed. Homing alone moves a robot at
-# full speed, avoidance (dispersion, safe wandering) outweighs it three to one, and
-# aggregation at half of homing keeps the flock together without packing it (one
-# fragment throughout, higher order and shorter runs than at 1.0). Following at 1.5
-# aligns the flock (order in transit 0.84-0.87 against 0.78 at 0.5, 30 robots from the
-# quarter start) and shortens the runs; README.md, "The model", has the figures.
+# full speed and avoidance (dispersion, safe wandering) outweighs it three to one.
+# Following (velocity alignment) at 6 and aggregation at 2.5 were chosen by
+# measurement from the paper's random start: order in transit 0.81 at 30 robots
+# against 0.60 at the earlier 1.5 and 0.5, and shorter runs from 30 robots up
+# (docs/measurements/flocking_weights.md).
 # --------------------------------------------------------------------------------------
 WEIGHT_SAFE_WANDERING: "float >= 0 | walls, obstacles, random escape" = 3.0
-WEIGHT_FOLLOWING: "float >= 0 | match neighbours' velocity" = 1.5
-WEIGHT_AGGREGATION: "float >= 0 | towards neighbours' centroid" = 0.5
+WEIGHT_FOLLOWING: "float >= 0 | match neighbours' velocity" = 6.0
+WEIGHT_AGGREGATION: "float >= 0 | towards neighbours' centroid" = 2.5
 # Aggregation towards the centroid of every neighbour in sensing range (0), or of the
 # k nearest (the paper: "towards its nearest neighbors").
 AGGREGATION_NEIGHBOURS: "int >= 0 | aggregate towards this many nearest neighbours (0: all in range)" = 0
