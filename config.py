@@ -85,6 +85,7 @@ ARENA: "box | the arena: xmin, xmax, ymin, ymax" = (0.0, 10.0, 0.0, 10.0)
 # The paper's tests start "Random in E": anywhere in the free space of the arena.
 # experiments/scenarios/quarter_start.toml starts in the upper-left quarter instead.
 START_REGION: "box | robots start uniformly in its free space (the whole arena: random in E)" = (0.0, 10.0, 0.0, 10.0)
+START_CLEARANCE: "m >= 0 | a start keeps each robot's edge this far from walls and obstacles" = 0.1
 # Each obstacle is a rectangle (x, y, width, height) with (x, y) its lower-left
 # corner, or a simple polygon given as a list of at least three (x, y) vertices.
 OBSTACLES: "obstacles | rectangles (x, y, w, h) or polygons ((x, y), ...), disjoint" = (

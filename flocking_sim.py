@@ -146,7 +146,8 @@ def place_robots(cfg: Config, world: World, rng: np.random.Generator) -> np.ndar
     """Random non-overlapping positions in the start region's free space, (n, 2) metres.
 
     Random sequential addition: candidates are drawn uniformly in the start region
-    and kept when they clear walls, obstacles and every robot already placed.
+    and kept when they clear every robot already placed, and walls and obstacles by
+    ``start_clearance`` metres.
     """
     n = cfg.robots
     if n > LATTICE_ABOVE:
@@ -160,7 +161,7 @@ def place_robots(cfg: Config, world: World, rng: np.random.Generator) -> np.ndar
     while count < n and budget > 0:
         cand = np.column_stack([rng.uniform(sx0, sx1, batch), rng.uniform(sy0, sy1, batch)])
         budget -= batch
-        cand = cand[_clearances(cand, world, r) >= 0.0]
+        cand = cand[_clearances(cand, world, r) >= cfg.start_clearance]
         for c in cand:
             if count:
                 d2 = np.sum((placed[:count] - c) ** 2, axis=1)
@@ -200,7 +201,7 @@ def _place_on_lattice(cfg: Config, world: World, rng: np.random.Generator) -> np
     xs = np.arange(sx0 + r + jitter, sx1 - r - jitter + 1e-12, spacing)
     ys = np.arange(sy0 + r + jitter, sy1 - r - jitter + 1e-12, spacing)
     sites = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
-    sites = sites[_clearances(sites, world, r + jitter) >= 0.0]
+    sites = sites[_clearances(sites, world, r + jitter) >= cfg.start_clearance]
     if len(sites) < n:
         raise _unplaced(len(sites), cfg)
     chosen = sites[rng.choice(len(sites), size=n, replace=False)]

@@ -21,7 +21,7 @@ def test_the_default_start_is_the_whole_arena():
 def test_random_starts_cover_the_free_space():
     """Over many seeds, the start density is uniform over the free space: each cell of a
     5 x 5 grid holds robots in proportion to its free area (within 4 sigma), none
-    overlaps another, a wall or an obstacle."""
+    overlaps another, and each clears walls and obstacles by START_CLEARANCE."""
     cfg = config.load_config(overrides={"robots": 30})
     world = fs.make_world(cfg)
     starts = []
@@ -29,12 +29,12 @@ def test_random_starts_cover_the_free_space():
         pos = fs.place_robots(cfg, world, np.random.default_rng(seed))
         d = np.hypot(*(pos[:, None] - pos[None]).transpose(2, 0, 1))
         assert d[np.triu_indices(len(pos), 1)].min() >= 2 * cfg.radius
-        assert fs._clearances(pos, world, cfg.radius).min() >= 0.0
+        assert fs._clearances(pos, world, cfg.radius).min() >= cfg.start_clearance > 0
         starts.append(pos)
     starts = np.concatenate(starts)
     # Free area per cell, from a fine sample of points where a robot fits.
     grid = np.random.default_rng(99).uniform(0, 10, (200_000, 2))
-    free = grid[fs._clearances(grid, world, cfg.radius) >= 0.0]
+    free = grid[fs._clearances(grid, world, cfg.radius) >= cfg.start_clearance]
     cells = lambda p: np.minimum((p // 2.0).astype(int), 4) @ np.array([5, 1])  # noqa: E731
     share = np.bincount(cells(free), minlength=25) / len(free)
     counts = np.bincount(cells(starts), minlength=25)
