@@ -2,7 +2,7 @@
 (experiments/scenarios/concave_trap.toml, narrow_passage.toml). The full check, every
 strategy on five seeds at the scenarios' own populations, is
 ``python experiments/scenario_checks.py --docs`` (docs/scenarios/REPORT.md); here a
-smaller flock on one seed each."""
+smaller flock on two seeds each."""
 
 import dataclasses
 import os
@@ -41,15 +41,16 @@ def test_inside_the_cup_the_field_leads_out_of_its_mouth():
     assert force[0, 0] < -0.5
 
 
+@pytest.mark.parametrize("seed", [1, 2])
 @pytest.mark.parametrize("name, robots", [("concave_trap", 10), ("narrow_passage", 12)])
-def test_the_potential_field_gets_the_flock_through_the_traps(name, robots):
+def test_the_potential_field_gets_the_flock_through_the_traps(name, robots, seed):
     """Half the flock in the target region within 120 s (the classic field keeps every
     robot in the cup, or scatters the flock along the wall by the slot)."""
     cfg = _scenario(name, robots=robots, max_time=120.0, completion="fraction",
                     completion_fraction=0.5)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", nv.StallWarning)
-        summary = fs.run(cfg, seed=1, record=False).summary
+        summary = fs.run(cfg, seed=seed, record=False).summary
     assert summary["success"], summary
     assert summary["violations"] == 0
     assert summary["robots_in_target_region"] >= robots // 2
