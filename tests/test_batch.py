@@ -23,13 +23,26 @@ def same_summary(a: dict, b: dict) -> bool:
     return True
 
 
+# The full runs' seeds end at 4662, 4232 and 4692 steps: the middle replicate drops out
+# first, then the first, while the last runs on (experiments/statistical_checks.py runs
+# more seeds, longer runs among them).
+FULL_RUN_SEEDS = [14, 16, 34]
+
+
 @pytest.mark.parametrize("robots, max_time, seeds", [
-    (5, 600.0, [1, 2, 3, 4]),              # full runs: they finish at different times
-    (12, 15.0, list(range(20, 28))),
+    (5, 600.0, FULL_RUN_SEEDS),            # full runs: they finish at different times
+    (12, 15.0, [20, 21, 22, 23]),
     (40, 6.0, [7, 8, 9]),
     (1, 5.0, [0, 1]),
 ])
 def test_batch_equals_single_runs_bitwise(robots, max_time, seeds):
+    assert_batch_equals_single_runs(robots, max_time, seeds, full=max_time == 600.0)
+
+
+def assert_batch_equals_single_runs(robots, max_time, seeds, full):
+    """One batch of ``seeds`` against each seed run alone: the same summaries and
+    trajectories, bit for bit; ``full``: every run reached the target, at different
+    steps. Returns the batch's results."""
     cfg = config.load_config(overrides={"robots": robots, "max_time": max_time,
                                         "speed_mode": "random"})
     batched = batch.run_batch(cfg, seeds, record=True)
@@ -38,10 +51,11 @@ def test_batch_equals_single_runs_bitwise(robots, max_time, seeds):
         assert same_summary(result.summary, single.summary), (seed, result.summary)
         for key in ("t", "positions", "velocities"):
             assert np.array_equal(result.trajectory[key], single.trajectory[key]), (seed, key)
-    if max_time == 600.0:
+    if full:
         # Finished runs dropped out at their own arrival times, not the slowest one's.
         times = {r.summary["steps"] for r in batched}
         assert len(times) > 1 and all(r.summary["success"] for r in batched)
+    return batched
 
 
 def test_batch_result_does_not_depend_on_batch_mates():
@@ -99,9 +113,15 @@ def test_batch_on_step_sees_what_a_single_run_sees():
 def test_on_step_every_gives_a_sampling_recorder_the_same_rows():
     """Calling the callbacks only every k-th step (and at each run's end) loses nothing
     for a recorder that samples every k steps: the sweep relies on it."""
+    # Full runs of 3077, 2405 and 3970 steps, none a multiple of 25: the middle one ends
+    # first (experiments/statistical_checks.py runs longer ones).
+    assert_sampled_callbacks_lose_nothing([16, 9, 23])
+
+
+def assert_sampled_callbacks_lose_nothing(seeds):
+    """The check above on full runs of 6 robots with ``seeds``; returns the results."""
     import metrics
     cfg = config.load_config(overrides={"robots": 6, "max_time": 600.0})
-    seeds = [1, 2, 3]
     every_step = [metrics.MetricsRecorder(cfg, every=25) for _ in seeds]
     sampled = [metrics.MetricsRecorder(cfg, every=25) for _ in seeds]
     calls = []
@@ -122,3 +142,4 @@ def test_on_step_every_gives_a_sampling_recorder_the_same_rows():
     assert set(calls) <= {s for s in range(0, max(ends) + 1, 25)} | ends
     with pytest.raises(ValueError, match="on_step_every"):
         batch.BatchRunner(cfg, seeds, on_step=every_step, on_step_every=0)
+    return a

@@ -3,8 +3,8 @@
 For the default task started in the upper-left quarter
 (experiments/scenarios/quarter_start.toml: 30 robots, reactive landmark navigation,
 the flock sets off together; from the default random start in E the robots first
-gather, tests/test_sim.py) and three fixed seeds, one recorded run each (shared by
-every test through a module-scoped fixture):
+gather, tests/test_sim.py) and two fixed seeds, one recorded run each (shared by
+every test through a module-scoped fixture; seed 0's run also by tests/test_sim.py):
 
 * the flock is one group (one fragment of the sensing graph, edges between robots
   within ``sensing_range`` = 3.5 m) at every sample until it reaches the target;
@@ -33,6 +33,10 @@ Lowest mean order 0.832 (seed 3); the seeds spread over 0.035. The threshold is
 0.77, about 0.06 below the lowest value (30 robots heading at random would give
 about 1 / sqrt(30) = 0.18). Arrival took 62-67 s; the test allows up to 200 s, so it
 flags a flock that stalls, not a small slowdown.
+
+The suite runs seed 3 (the lowest order) and seed 0; ``python
+experiments/statistical_checks.py`` runs these tests on seeds 0-7 and writes the table
+again, measured, in docs/checks/statistical_checks.md.
 """
 
 from __future__ import annotations
@@ -44,11 +48,10 @@ import pytest
 from scipy.spatial.distance import pdist
 
 import config
-import flocking_sim as fs
 import metrics
 from obstacles import ObstacleSet, wall_clearance
 
-SEEDS = (0, 3, 5)              # 3 has the lowest measured order
+SEEDS = (0, 3)                 # 3 has the lowest measured order
 ORDER_THRESHOLD = 0.77         # lowest measured mean transit order: 0.832 (seed 3)
 TRANSIT_START = 10.0           # [s] the random initial headings have aligned by then
 SAMPLE_EVERY = 10              # steps between samples of fragments and order (0.1 s)
@@ -58,10 +61,15 @@ QUARTER_START = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__f
 
 
 @pytest.fixture(scope="module", params=SEEDS, ids=[f"seed{s}" for s in SEEDS])
-def flock(request):
+def flock(request, quarter_start_run):
     """One recorded run of the default task from the quarter start, every step kept."""
-    cfg = config.load_config(QUARTER_START)
-    result = fs.run(cfg, seed=request.param, record=True, record_every=1)
+    cfg, result = quarter_start_run(config.load_config(QUARTER_START).robots, request.param)
+    return measure_flock(cfg, result, request.param)
+
+
+def measure_flock(cfg, result, seed):
+    """What the tests read from one run: its summary and trajectory, the arrival time,
+    the sampled steps and the fragments and order at each."""
     traj = result.trajectory
     t = traj["t"]
     arrival = result.summary["time_to_target_s"]
@@ -70,7 +78,7 @@ def flock(request):
         samples = np.append(samples, len(t) - 1)
     return {
         "cfg": cfg,
-        "seed": request.param,
+        "seed": seed,
         "summary": result.summary,
         "traj": traj,
         "arrival": arrival,

@@ -175,12 +175,32 @@ SWEEP_BASE = ["--populations", "2", "--runs", "1", "--max-time", "0.05", "--work
               "--no-plots", "--quiet"]
 
 
+_SWEEP_FOLDER: list = []
+
+
+def _made_sweep_folder() -> str:
+    """The folder ``python SWEEP --out sweep SWEEP_BASE`` makes, made once per process
+    in a temporary folder removed at exit; cases get copies."""
+    if not _SWEEP_FOLDER:
+        import atexit
+        import shutil
+        import tempfile
+
+        where = tempfile.mkdtemp(prefix="flocking-errors-")
+        atexit.register(shutil.rmtree, where, ignore_errors=True)
+        proc = subprocess.run([sys.executable, os.path.join(ROOT, SWEEP), "--out", "sweep",
+                               *SWEEP_BASE], capture_output=True, text=True, timeout=TIMEOUT,
+                              cwd=where, env=_env())
+        assert proc.returncode == 0, f"could not make the sweep folder: {proc.stderr}"
+        _SWEEP_FOLDER.append(os.path.join(where, "sweep"))
+    return _SWEEP_FOLDER[0]
+
+
 def sweep_folder() -> Made:
     def make(path):
-        proc = subprocess.run([sys.executable, os.path.join(ROOT, SWEEP), "--out", path,
-                               *SWEEP_BASE], capture_output=True, text=True, timeout=TIMEOUT,
-                              cwd=os.path.dirname(path), env=_env())
-        assert proc.returncode == 0, f"could not make the sweep folder: {proc.stderr}"
+        import shutil
+
+        shutil.copytree(_made_sweep_folder(), path)
     return Made(make, f"made by `python {SWEEP} --out sweep {shlex.join(SWEEP_BASE)}`")
 
 
@@ -778,17 +798,24 @@ def _env() -> dict:
     return env
 
 
-# Starting Python and importing numpy and scipy costs about 0.4 s of CPU per command,
-# most of this file's time. The warm runner is one clean interpreter (not pytest)
-# that has imported only those third-party libraries; for each case it forks a
-# child that does what ``python SCRIPT ARGS`` does: sets argv, sys.path[0] and the
-# working folder, points fds 0/1/2 at /dev/null and two files, runs the script as
-# __main__ (the project's modules are imported fresh in every child), prints an
-# uncaught exception's traceback and exits 1, runs atexit handlers. Set
-# FLOCKING_ERRORS_COLD=1 to run every case as a plain subprocess instead.
+# Starting Python and importing numpy, scipy, matplotlib and the project's modules is
+# most of a command's time and of this file's. The warm runner is one clean
+# interpreter (not pytest, environment as _env() makes it) that has imported those
+# libraries and the project's modules the scripts import (render among them, which
+# imports matplotlib as it always does; none of them reads argv, the working folder or
+# the standard streams, or changes anything, when imported, so a child importing them
+# would build the same modules); for each case it forks a child that does what
+# ``python SCRIPT ARGS`` does: sets argv, sys.path[0] and the working folder, points
+# fds 0/1/2 at /dev/null and two files, runs the script as __main__ (the scripts and the
+# experiments' modules are imported fresh in every child), prints an uncaught
+# exception's traceback and exits 1, runs atexit handlers. Cases that set environment
+# variables run as plain subprocesses; set FLOCKING_ERRORS_COLD=1 to run every case
+# that way.
 WARM_SERVER = r"""
 import atexit, json, os, runpy, signal, sys, traceback
-import numpy, scipy.spatial.distance, scipy.sparse.csgraph   # third-party only
+import numpy, scipy.spatial.distance, scipy.sparse.csgraph
+import behaviors, cli, config, controllers, layouts, motion, navigation, obstacles
+import outputs, parameters, plugins, render, resources
 for line in sys.stdin:
     req = json.loads(line)
     pid = os.fork()

@@ -376,21 +376,26 @@ def test_strategy_help_on_the_command_line(capsys):
 # --------------------------------------------------------------------------------------
 # Full runs (slow-ish: about 5 to 15 s each)
 # --------------------------------------------------------------------------------------
-@pytest.mark.parametrize("strategy", ["reactive", "waypoints", "potential_field", "dijkstra",
-                                      "astar"])
+# One full run per strategy: the reactive one's are in tests/test_sim.py (from random
+# starts, 5 to 100 robots); dijkstra and astar make plans of the same cost (above) and
+# follow them with the same code, so one runs the default scenario and the other the
+# wall with a gap. experiments/statistical_checks.py runs every strategy in both.
+@pytest.mark.parametrize("strategy", ["waypoints", "potential_field", "dijkstra"])
 def test_each_strategy_reaches_the_target_in_the_default_scenario(strategy):
-    cfg = config.load_config(overrides={"robots": 20, "strategy": strategy})
-    summary = fs.run(cfg, record=False).summary
-    assert summary["success"], summary
-    assert summary["violations"] == 0
+    check_strategy_run(config.load_config(overrides={"robots": 20, "strategy": strategy}))
 
 
-@pytest.mark.parametrize("strategy", ["dijkstra", "astar"])
+@pytest.mark.parametrize("strategy", ["astar"])
 def test_planners_solve_the_wall_with_a_gap(strategy):
-    cfg = scenario("wall_gap", robots=20, strategy=strategy)
+    check_strategy_run(scenario("wall_gap", robots=20, strategy=strategy))
+
+
+def check_strategy_run(cfg):
+    """The run reaches the target and nothing collides; returns its summary."""
     summary = fs.run(cfg, record=False).summary
     assert summary["success"], summary
     assert summary["violations"] == 0
+    return summary
 
 
 @pytest.mark.parametrize("robots", [30, 3000])

@@ -130,10 +130,16 @@ def test_the_grown_scenario_is_the_default_up_to_the_default_population():
                                           default.target_tolerance)
 
 
-@pytest.mark.parametrize("robots, within", [(100, 300.0), (300, 600.0)])
-def test_the_default_strategy_completes_the_grown_task(robots, within):
-    """Full runs (about 10 s and 1 min): the centroid reaches the target well before
-    the cap, every robot leaves the start, nothing collides."""
+def test_the_default_strategy_completes_the_grown_task():
+    """A full run of 50 robots: the route is grown, and its straight subdivision would
+    enter O3, as at 100 robots and more (experiments/statistical_checks.py runs 100 and
+    300 robots too)."""
+    assert_grown_task_completes(50, within=200.0)          # measured 86.5 s
+
+
+def assert_grown_task_completes(robots, within):
+    """The centroid reaches the target well before the cap (``within`` [s]), every robot
+    leaves the start, nothing collides. Returns the run's summary."""
     cfg, _ = grown(robots)
     assert cfg.strategy == "reactive" and cfg.completion == "centroid"
     result = fs.run(cfg, record=True, record_every=1000)
@@ -144,3 +150,4 @@ def test_the_default_strategy_completes_the_grown_task(robots, within):
     positions = result.trajectory["positions"]
     moved = np.linalg.norm(positions[-1] - positions[0], axis=1)
     assert moved.min() > 0.5 * np.linalg.norm(np.subtract(cfg.target, cfg.route[0]))
+    return summary

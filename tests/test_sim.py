@@ -24,24 +24,42 @@ def assert_safe_everywhere(traj, cfg):
     positions, velocities = traj["positions"], traj["velocities"]
     obstacles = ObstacleSet.from_vertices(cfg.obstacles)
     r = cfg.radius
-    for k in range(len(positions)):
-        pos = positions[k]
-        if len(pos) > 1:
-            assert pdist(pos).min() >= 2 * r, f"robots overlap at step {k}"
-        assert wall_clearance(pos, cfg.arena).min() >= r, f"robot in a wall at step {k}"
+    steps, robots = positions.shape[:2]
+    if robots > 1:
+        separation = np.array([pdist(pos).min() for pos in positions])
+        assert separation.min() >= 2 * r, (
+            f"robots overlap at step {np.argmax(separation < 2 * r)}")
+    # Walls and obstacles: every recorded position at once, a few thousand steps a call.
+    chunk = max(1, 100_000 // robots)
+    for k in range(0, steps, chunk):
+        pos = positions[k:k + chunk].reshape(-1, 2)
+        wall = wall_clearance(pos, cfg.arena).reshape(-1, robots).min(axis=1)
+        assert wall.min() >= r, f"robot in a wall at step {k + np.argmax(wall < r)}"
         if len(obstacles):
             # Signed distance (negative inside), so a robot inside an obstacle fails too.
-            assert obstacles.clearance(pos).min() >= r, f"robot in an obstacle at step {k}"
+            inside = obstacles.clearance(pos).reshape(-1, robots).min(axis=1)
+            assert inside.min() >= r, (
+                f"robot in an obstacle at step {k + np.argmax(inside < r)}")
     speeds = np.linalg.norm(velocities, axis=2)
     assert speeds.max() <= cfg.max_speed * (1 + 1e-9)
     assert np.all(np.isfinite(positions)) and np.all(np.isfinite(velocities))
 
 
-@pytest.mark.parametrize("robots, seed", [(5, 11), (30, 0), (100, 3)])
-def test_default_scenario_reaches_target_safely_at_every_step(robots, seed):
+# (robots, seed); experiments/statistical_checks.py runs both tests on more of them.
+QUARTER_RUNS = [(5, 11), (30, 0)]
+RANDOM_RUNS = [(5, 4), (30, 1), (100, 2)]
+
+
+@pytest.mark.parametrize("robots, seed", QUARTER_RUNS)
+def test_default_scenario_reaches_target_safely_at_every_step(robots, seed, quarter_start_run):
     # From the quarter start (quarter_start.toml), the flock follows the clockwise route.
-    cfg = config.load_config(overrides={"robots": robots, "start_region": QUARTER})
-    result = fs.run(cfg, seed=seed)
+    check_quarter_start_run(*quarter_start_run(robots, seed))
+
+
+def check_quarter_start_run(cfg, result):
+    """Arrival, safety at every step and the clockwise route; returns the summary."""
+    assert cfg.start_region == tuple(QUARTER)
+    robots = cfg.robots
     s = result.summary
     assert s["success"], s
     assert s["violations"] == 0
@@ -61,11 +79,17 @@ def test_default_scenario_reaches_target_safely_at_every_step(robots, seed):
     assert centroid[across, 0] > 5.5 and centroid[across, 1] > 6.5, centroid[across]
     assert centroid[down, 1] < 4.5 and centroid[down, 0] > 6.0, centroid[down]
     assert across < down
+    return s
 
 
-@pytest.mark.parametrize("robots, seed", [(5, 4), (30, 1), (100, 2)])
+@pytest.mark.parametrize("robots, seed", RANDOM_RUNS)
 def test_random_starts_in_e_reach_the_target_safely(robots, seed):
     """The default: robots start anywhere in the free space, gather and arrive."""
+    check_random_start_run(robots, seed)
+
+
+def check_random_start_run(robots, seed):
+    """Arrival and safety at every step from the default start; returns the summary."""
     cfg = config.load_config(overrides={"robots": robots})
     result = fs.run(cfg, seed=seed)
     s = result.summary
@@ -74,6 +98,7 @@ def test_random_starts_in_e_reach_the_target_safely(robots, seed):
     start = result.trajectory["positions"][0]
     # They started spread over the arena, not in one corner.
     assert np.ptp(start[:, 0]) > 5.0 or robots < 10
+    return s
 
 
 def test_same_seed_same_trajectory_bitwise():
@@ -88,9 +113,10 @@ def test_same_seed_same_trajectory_bitwise():
 
 def test_safety_holds_when_behaviours_drive_robots_into_each_other_and_walls():
     # Only homing, at full weight: everyone rushes to one point next to a wall and an
-    # obstacle corner, so only the safety check keeps the bodies apart.
+    # obstacle corner, so only the safety check keeps the bodies apart. Every robot has
+    # stopped by 7.5 s; a longer run repeats that state.
     cfg = config.load_config(overrides={
-        "robots": 25, "max_time": 40.0, "target": [5.75, 0.3], "route": [],
+        "robots": 25, "max_time": 10.0, "target": [5.75, 0.3], "route": [],
         "weight_safe_wandering": 0, "weight_following": 0, "weight_aggregation": 0,
         "weight_dispersion": 0, "weight_homing": 5, "strategy": "waypoints",
         "start_region": [3.0, 8.0, 0.2, 1.6], "obstacles": [[5.9, 0.6, 1.0, 1.0]],
@@ -99,8 +125,11 @@ def test_safety_holds_when_behaviours_drive_robots_into_each_other_and_walls():
     assert not result.summary["success"]      # they cannot all stand on one point
     assert result.summary["violations"] == 0
     assert_safe_everywhere(result.trajectory, cfg)
-    # They did pack tightly: the check stopped them at contact, not far off.
+    # They did pack tightly: the check stopped them at contact, not far off, and came
+    # to rest there.
     assert result.summary["min_separation_m"] < 2 * cfg.radius + 0.01
+    positions = result.trajectory["positions"]
+    assert np.array_equal(positions[-100], positions[-1])
 
 
 def test_lone_robot_and_zero_weights_are_handled():
@@ -240,13 +269,17 @@ def test_cli_scenario_file_and_set(tmp_path):
     (["--save-trajectory", "/nonexistent/dir/run.npz"], "does not exist"),
     (["--scenario", "/nonexistent.toml"], "cannot read scenario file"),
 ])
-def test_cli_bad_input_is_one_line_exit_2(tmp_path, args, message):
-    proc = run_cli("--no-video", "--max-time", "0.5", *args, cwd=tmp_path)
-    assert proc.returncode == 2
-    err = proc.stderr.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error: "), proc.stderr
+def test_cli_bad_input_is_one_line_exit_2(tmp_path, monkeypatch, capsys, args, message):
+    # In this process (fs.main is the whole command line); tests/test_errors.py runs
+    # each of these inputs as a real command too.
+    monkeypatch.chdir(tmp_path)
+    code = fs.main(["--no-video", "--max-time", "0.5", *args])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == ""
+    err = err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: "), err
     assert message in err[0]
-    assert "Traceback" not in proc.stderr
+    assert "Traceback" not in "\n".join(err)
     assert os.listdir(tmp_path) == []
 
 
@@ -263,8 +296,10 @@ def test_console_script_is_installed_and_runs():
 def test_moving_obstacles_move_and_never_overlap_robots_or_each_other():
     from obstacles import polygons_touch, split_vertices
 
+    # 25 s: five jumps, a bounce at 13.5 s and robots passing within a radius of an
+    # obstacle at 20-25 s.
     cfg = config.load_config(overrides={
-        "robots": 20, "max_time": 40.0,
+        "robots": 20, "max_time": 25.0,
         "moving_obstacles": [{"index": 0, "rule": "bounce", "velocity": [0.15, -0.1]},
                              {"index": 2, "rule": "jump", "period": 5.0}]})
     result = fs.run(cfg, seed=2)
