@@ -3,22 +3,17 @@
 Built the paper's way (Section III): ``init()`` draws the background once (arena
 boundary black, obstacles blue, grid, route landmarks and target) and ``update()``
 advances the simulation by a few steps and moves the robots, red discs at their
-true radius in metres, drawn as one collection updated in place. Drawing only
-reads states or a recorded trajectory; it never changes the simulation.
-
-Everything is headless: figures get an Agg canvas of their own, so no display and
-no pyplot state are involved, and a bad ``MPLBACKEND`` does not stop the import.
-:func:`pyplot` is for the command lines that do use pyplot: it turns a bad backend
-into one ``error:`` line. Frames stream to the writer one at a time, so a
-10,000-frame video never holds more than one frame in memory.
+true radius, one collection updated in place. Drawing only reads states or a
+recorded trajectory. Figures get Agg canvases of their own (no display, no pyplot
+state; :func:`pyplot` is for the command lines that use pyplot), and frames stream
+to the writer one at a time, so a long video never sits in memory.
 
     render.check_output("flocking.mp4")            # before simulating
     render.render_run(runner, "flocking.mp4")      # simulate and film
     render.render_replay(traj, "replay.gif")       # film a saved trajectory
 
-MP4 needs an ffmpeg with an H.264 encoder: the system's if it has one, else the
-binary the ``imageio-ffmpeg`` package ships. Videos are H.264, yuv420p, even pixel
-sizes, so browsers and common players open them.
+MP4 is H.264, yuv420p, even pixel sizes (browsers play it), through the system's
+ffmpeg if it has an H.264 encoder, else the ``imageio-ffmpeg`` package's.
 """
 
 from __future__ import annotations
@@ -40,11 +35,9 @@ import numpy as np
 def _import_matplotlib():
     """Import matplotlib whatever ``MPLBACKEND`` says, and return it.
 
-    matplotlib's own import raises ValueError (a traceback) when ``MPLBACKEND`` names
-    no backend. This module draws on Agg canvases of its own and never uses that
-    backend, so it imports matplotlib with the variable hidden and then applies it
-    as matplotlib would (``rcParams["backend"]``) when it is valid; an invalid one is
-    left to :func:`check_backend` to report in one line.
+    matplotlib's import raises ValueError when ``MPLBACKEND`` names no backend; this
+    module never uses that backend, so the variable is hidden during the import and
+    applied afterwards if valid (an invalid one is :func:`check_backend`'s to report).
     """
     if "matplotlib" in sys.modules:
         return sys.modules["matplotlib"]
@@ -110,11 +103,8 @@ class VideoError(ConfigError):
 # The matplotlib backend, for every command line that draws
 # --------------------------------------------------------------------------------------
 def check_backend() -> None:
-    """Raise :class:`ConfigError` naming ``MPLBACKEND`` unless matplotlib accepts it.
-
-    matplotlib accepts its built-in backend names in any case and ``module://...``;
-    whether the backend can be loaded is :func:`pyplot`'s question.
-    """
+    """Raise :class:`ConfigError` naming ``MPLBACKEND`` unless matplotlib accepts the
+    name (whether it can be loaded is :func:`pyplot`'s question)."""
     name = os.environ.get("MPLBACKEND")
     if not name:
         return
@@ -129,17 +119,10 @@ def check_backend() -> None:
 
 
 def pyplot(backend: str | None = None):
-    """``matplotlib.pyplot`` with its backend loaded; a bad backend is a ConfigError.
-
-    Parameters
-    ----------
-    backend : str, optional, a backend to use instead of ``MPLBACKEND``'s or
-        matplotlib's choice ("Agg" for pictures written to files)
-
-    Raises :class:`ConfigError` when ``MPLBACKEND`` names no backend, or when the
-    backend to use cannot be loaded (a ``module://`` that does not import, a GUI
-    toolkit that is not installed).
-    """
+    """``matplotlib.pyplot`` with its backend loaded (``backend``, e.g. "Agg", instead
+    of ``MPLBACKEND``'s or matplotlib's choice if given). A ConfigError when
+    ``MPLBACKEND`` names no backend or the backend cannot be loaded (a ``module://``
+    that does not import, a GUI toolkit that is not installed)."""
     check_backend()
     if backend is not None:
         mpl.use(backend)
@@ -175,14 +158,9 @@ def _check_file(path: str, what: str, formats: tuple) -> str:
 
 
 def check_output(path: str, ffmpeg: str | None = None) -> None:
-    """Raise :class:`VideoError` unless a video can be written to ``path``.
-
-    The format follows the extension: ``.mp4`` (H.264 through ffmpeg) or ``.gif``
-    (Pillow). Checks the extension, the directory and, for MP4 without a given
-    ``ffmpeg`` path, that an ffmpeg with an H.264 encoder exists
-    (:func:`find_ffmpeg`), and that ``MPLBACKEND`` is valid (:func:`check_backend`).
-    Cheap; call it before simulating.
-    """
+    """Raise :class:`VideoError` unless a video can be written to ``path`` (``.mp4`` or
+    ``.gif``): the extension, the directory, ``MPLBACKEND`` and, for MP4 without a
+    given ``ffmpeg`` path, :func:`find_ffmpeg`. Cheap; call it before simulating."""
     if _check_file(path, "video", VIDEO_FORMATS) == ".mp4" and ffmpeg is None:
         find_ffmpeg()
 
@@ -204,8 +182,6 @@ def _has_h264_encoder(exe: str) -> bool:
 
 
 def _bundled_ffmpeg() -> str:
-    """The ffmpeg binary of the ``imageio-ffmpeg`` package; ImportError without the
-    package, RuntimeError when it has no binary."""
     import imageio_ffmpeg
 
     return imageio_ffmpeg.get_ffmpeg_exe()
@@ -213,18 +189,10 @@ def _bundled_ffmpeg() -> str:
 
 @functools.lru_cache(maxsize=None)
 def find_ffmpeg(which=shutil.which, bundled=_bundled_ffmpeg) -> str:
-    """Path of an ffmpeg that can encode H.264: the system's, else imageio-ffmpeg's.
-
-    Parameters
-    ----------
-    which : callable(name) -> path or None, finds the system's ffmpeg (default
-        ``shutil.which``, on PATH)
-    bundled : callable() -> path, imageio-ffmpeg's binary (default
-        ``imageio_ffmpeg.get_ffmpeg_exe``); raises ImportError if that package is
-        missing, RuntimeError if it has no binary
-
-    Raises :class:`VideoError` (one line: why, and how to fix it) when there is none.
-    """
+    """Path of an ffmpeg that can encode H.264: the system's (``which("ffmpeg")``),
+    else imageio-ffmpeg's (``bundled()``, which raises ImportError without the
+    package, RuntimeError without a binary); a :class:`VideoError` saying how to fix
+    it when there is none."""
     system = which("ffmpeg")
     if system and _has_h264_encoder(system):
         return system
@@ -247,16 +215,13 @@ MAX_STEPS_PER_FRAME = 10**15   # beyond any run's step count: one frame for the 
 
 
 def steps_per_frame(speed: float, dt: float, fps: int) -> int:
-    """Simulation steps between two frames so the video plays at about ``speed``.
-
-    ``speed`` is simulated seconds per video second; one frame spans
-    ``speed / fps`` simulated seconds, that is ``speed / (fps * dt)`` steps, at least 1
-    and at most ``MAX_STEPS_PER_FRAME`` (a huge ``speed`` would overflow).
-    """
+    """Steps between two frames, ``speed / (fps * dt)`` for ``speed`` simulated seconds
+    per video second, at least 1 and at most ``MAX_STEPS_PER_FRAME`` (no overflow)."""
     return max(1, int(round(min(speed / (fps * dt), MAX_STEPS_PER_FRAME))))
 
 
 def check_rates(output, speed, fps) -> tuple[float, int]:
+    """``(speed, fps)`` with their defaults, or a VideoError saying which is wrong."""
     speed = DEFAULT_SPEED if speed is None else float(speed)
     if not (math.isfinite(speed) and speed > 0):
         raise VideoError(f"--speed: must be a positive number of simulated seconds per "
@@ -270,13 +235,6 @@ def check_rates(output, speed, fps) -> tuple[float, int]:
         raise VideoError(f"--fps {fps}: a GIF plays at most {GIF_MAX_FPS} fps (delays are in "
                          f"1/100 s); use --fps {GIF_MAX_FPS} or less, or write an .mp4")
     return speed, fps
-
-
-def _even_size(size) -> tuple[int, int]:
-    w, h = (int(v) for v in size)
-    if w < 16 or h < 16:
-        raise VideoError(f"size: {size} is too small, need at least 16 x 16 px")
-    return w + w % 2, h + h % 2
 
 
 # --------------------------------------------------------------------------------------
@@ -332,30 +290,11 @@ class Background:
 
 
 def marker_scale(arena) -> float:
-    """Factor on marker sizes and line widths for ``arena`` (xmin, xmax, ymin, ymax), m.
-
-    1 up to a ``MARKER_ARENA`` side, ``MARKER_ARENA / side`` beyond, at least
-    ``MIN_MARKER_SCALE``.
-    """
+    """Factor on marker sizes and line widths for ``arena`` (xmin, xmax, ymin, ymax), m:
+    ``MARKER_ARENA / side``, at most 1 and at least ``MIN_MARKER_SCALE``."""
     xmin, xmax, ymin, ymax = arena
     side = max(xmax - xmin, ymax - ymin)
     return float(np.clip(MARKER_ARENA / side, MIN_MARKER_SCALE, 1.0))
-
-
-def _points_per_metre(ax) -> float:
-    """Points per metre of data on ``ax`` (equal aspect), for sizes tied to data."""
-    ax.apply_aspect()
-    (x0, _), (x1, _) = ax.transData.transform([(0.0, 0.0), (1.0, 0.0)])
-    return float(x1 - x0) * 72.0 / ax.figure.dpi
-
-
-def status_text(t: float, arrival: float, finished: bool) -> str:
-    """Task status for the label: reached (with the arrival time), not reached, en route."""
-    if math.isfinite(arrival) and t >= arrival - 1e-9:
-        return f"task: target reached at {arrival:.1f} s"
-    if finished:
-        return f"task: target not reached in {t:.0f} s"
-    return "task: en route to the target"
 
 
 class Scene:
@@ -425,7 +364,9 @@ class Scene:
                                   markeredgewidth=0.6, label=f"route, {kind}s"))
         # The target over the robots; the circle is its true tolerance, over a star
         # small enough to leave the circle visible.
-        ring = bg.target_tolerance * _points_per_metre(ax)   # [pt] circle radius; NaN: none
+        ax.apply_aspect()
+        (x0, _), (x1, _) = ax.transData.transform([(0.0, 0.0), (1.0, 0.0)])
+        ring = bg.target_tolerance * (float(x1 - x0) * 72.0 / ax.figure.dpi)  # [pt]; NaN: none
         has_ring = math.isfinite(ring) and ring > 0
         star_size = min(14 * scale, 1.2 * ring) if has_ring else 14 * scale
         (star,) = ax.plot(*bg.target, linestyle="none", marker="*", markersize=star_size,
@@ -486,7 +427,9 @@ class Scene:
         prefix = f"{self.title}  " if self.title else ""
         self.time_label.set_text(f"{prefix}t = {t:.1f} s")
         reached = math.isfinite(arrival) and t >= arrival - 1e-9
-        self.status_label.set_text(status_text(t, arrival, finished))
+        self.status_label.set_text(f"task: target reached at {arrival:.1f} s" if reached else
+                                   f"task: target not reached in {t:.0f} s" if finished else
+                                   "task: en route to the target")
         self.status_label.set_color(TARGET_COLOUR if reached else "black")
         changed = [self.robots, self.time_label, self.status_label]
         if polygons is not None:
@@ -560,44 +503,38 @@ class FrameRenderer:
         return np.asarray(canvas.buffer_rgba())
 
 
-class PipeFFMpegWriter(animation.FFMpegWriter):
-    """matplotlib's FFMpegWriter fed by ``frame_source()`` instead of a full ``savefig``.
-
-    ``frame_source`` returns the frame as (height, width, 4) uint8 RGBA; frames are
-    piped to ffmpeg's stdin one at a time, never stored.
-    """
+class _FedWriter:
+    """A movie writer fed by ``frame_source()``, the frame as (height, width, 4) uint8
+    RGBA, instead of a full ``savefig``: frames go to the file one at a time."""
 
     def __init__(self, frame_source, **kwargs):
         super().__init__(**kwargs)
         self.frame_source = frame_source
 
+    def _frame(self) -> np.ndarray:
+        rgba = self.frame_source()
+        h, w = rgba.shape[:2]
+        if (w, h) != tuple(self.frame_size):
+            raise VideoError(f"frame is {w} x {h} px but the video is {self.frame_size[0]} x "
+                             f"{self.frame_size[1]} px; the figure changed size while rendering")
+        return np.ascontiguousarray(rgba)
+
+
+class PipeFFMpegWriter(_FedWriter, animation.FFMpegWriter):
+    """matplotlib's FFMpegWriter, frames piped to ffmpeg's stdin."""
+
     def grab_frame(self, **savefig_kwargs):
-        rgba = _checked_frame(self.frame_source(), self.frame_size)
-        self._proc.stdin.write(memoryview(rgba).cast("B"))
+        self._proc.stdin.write(memoryview(self._frame()).cast("B"))
 
 
-def _checked_frame(rgba: np.ndarray, frame_size) -> np.ndarray:
-    h, w = rgba.shape[:2]
-    if (w, h) != tuple(frame_size):
-        raise VideoError(f"frame is {w} x {h} px but the video is {frame_size[0]} x "
-                         f"{frame_size[1]} px; the figure changed size while rendering")
-    return np.ascontiguousarray(rgba)
-
-
-class StreamingGifWriter(animation.AbstractMovieWriter):
+class StreamingGifWriter(_FedWriter, animation.AbstractMovieWriter):
     """GIF writer (Pillow) that encodes each frame as it arrives and keeps only one.
 
     matplotlib's ``PillowWriter`` (and Pillow's own ``save_all``) hold every frame
     until the end; this writer takes a global palette from the first frame, maps
     later frames onto it and writes only the rectangle that changed, so memory
-    stays flat and files stay small. Frame delays are whole hundredths of a
-    second, spread so the average rate is ``fps``. ``frame_source`` as for
-    :class:`PipeFFMpegWriter`.
+    stays flat and files stay small.
     """
-
-    def __init__(self, frame_source, fps=DEFAULT_FPS, **kwargs):
-        super().__init__(fps=fps, **kwargs)
-        self.frame_source = frame_source
 
     def setup(self, fig, outfile, dpi=None):
         super().setup(fig, outfile, dpi=dpi)
@@ -606,16 +543,14 @@ class StreamingGifWriter(animation.AbstractMovieWriter):
         self._previous = None
         self._count = 0
 
-    def _delay_ms(self) -> int:
-        i = self._count
-        return 10 * (round(100 * (i + 1) / self.fps) - round(100 * i / self.fps))
-
     def grab_frame(self, **savefig_kwargs):
         from PIL import GifImagePlugin, Image
 
-        rgba = _checked_frame(self.frame_source(), self.frame_size)
-        rgb = Image.frombuffer("RGBA", self.frame_size, rgba, "raw", "RGBA", 0, 1).convert("RGB")
-        delay = self._delay_ms()
+        rgb = Image.frombuffer("RGBA", self.frame_size, self._frame(), "raw", "RGBA", 0,
+                               1).convert("RGB")
+        # Delays are whole hundredths of a second, spread so the average rate is fps.
+        i = self._count
+        delay = 10 * (round(100 * (i + 1) / self.fps) - round(100 * i / self.fps))
         if self._palette is None:
             frame = rgb.quantize(256, method=Image.Quantize.FASTOCTREE,
                                  dither=Image.Dither.NONE)
@@ -652,27 +587,6 @@ def _changed_box(now: np.ndarray, before: np.ndarray) -> tuple:
 # --------------------------------------------------------------------------------------
 # Frames: what FuncAnimation's init() and update() do
 # --------------------------------------------------------------------------------------
-class _Snapshot:
-    """Saves one frame as a PNG: the frame nearest ``at`` seconds, else the last."""
-
-    def __init__(self, path, at, frame_dt: float, renderer: FrameRenderer):
-        self.path = path
-        self.at = at
-        self.frame_dt = frame_dt
-        self.renderer = renderer
-        self.saved = path is None
-
-    def offer(self, t: float, last: bool) -> None:
-        if self.saved:
-            return
-        if last or (self.at is not None and t >= self.at - 0.5 * self.frame_dt):
-            from PIL import Image
-
-            image = Image.fromarray(np.array(self.renderer.rgba()[..., :3]))
-            _atomic_write(self.path, functools.partial(image.save, format="PNG"))
-            self.saved = True
-
-
 class _Progress:
     """A tqdm bar of frames on stderr (silent when quiet) showing simulated time.
 
@@ -713,15 +627,16 @@ class _Progress:
 
 class _Frames:
     """What both kinds of video share: a figure of ``size`` px showing ``background``,
-    whose ``init()`` draws the background once; each frame shown is offered to the
-    snapshot (of ``snapshot_path`` at ``snapshot_at``) and counted by ``progress``."""
+    whose ``init()`` draws the background once. Each frame shown is counted by
+    ``progress``; the one nearest ``snapshot_at`` s (else the last) is saved as the
+    PNG ``snapshot``."""
 
-    def __init__(self, background: Background, size, moving_obstacles: bool, snapshot_path,
+    def __init__(self, background: Background, size, moving_obstacles: bool, snapshot,
                  snapshot_at, frame_dt: float, progress: _Progress):
         self.fig = make_figure(size)
         self.scene = Scene(self.fig.axes[0], background, moving_obstacles=moving_obstacles)
         self.renderer = FrameRenderer(self.fig)
-        self.snapshot = _Snapshot(snapshot_path, snapshot_at, frame_dt, self.renderer)
+        self.snapshot, self.snapshot_at, self.frame_dt = snapshot, snapshot_at, frame_dt
         self.progress = progress
 
     def init(self) -> list:
@@ -732,27 +647,77 @@ class _Frames:
     def _show(self, t: float, pos, arrival: float, finished: bool, polygons,
               last: bool) -> list:
         artists = self.scene.draw(t, pos, arrival, finished, polygons)
-        self.snapshot.offer(t, last)
+        at = self.snapshot_at
+        if self.snapshot is not None and (
+                last or (at is not None and t >= at - 0.5 * self.frame_dt)):
+            from PIL import Image
+
+            image = Image.fromarray(np.array(self.renderer.rgba()[..., :3]))
+            _atomic_write(self.snapshot, functools.partial(image.save, format="PNG"))
+            self.snapshot = None            # saved
         self.progress.frame(t)
         return artists
 
     def film(self, frame_source, output, fps: int, ffmpeg) -> int:
-        """Show every frame, into ``output`` if given (:func:`_film`); the frame count."""
+        """Show every frame, streamed to ``output`` through a temporary file if given;
+        returns the frame count. ``frame_source`` is FuncAnimation's ``frames``: a
+        frame count or a generator function; ``ffmpeg`` the binary for an MP4 (default
+        :func:`find_ffmpeg`)."""
         try:
-            _film(self, frame_source, output, fps, ffmpeg)
+            if output is None:
+                self.init()
+                for frame in (frame_source() if callable(frame_source)
+                              else range(frame_source)):
+                    self.update(frame)
+            else:
+                self._write(frame_source, output, fps, ffmpeg)
             self.progress.finish()
         finally:
             self.progress.close()
         return self.progress.count
 
+    def _write(self, frame_source, output, fps: int, ffmpeg) -> None:
+        fig = self.fig
+        anim = animation.FuncAnimation(fig, self.update, frames=frame_source,
+                                       init_func=self.init, cache_frame_data=False,
+                                       repeat=False, interval=1000.0 / fps)
+        if output.lower().endswith(".mp4"):
+            # yuv420p: browsers reject yuv444p; +faststart: the index first, so a
+            # browser starts playing at once.
+            writer = PipeFFMpegWriter(self.renderer.rgba, fps=fps, codec="h264",
+                                      extra_args=["-pix_fmt", "yuv420p",
+                                                  "-movflags", "+faststart"])
+            rc = {"animation.ffmpeg_path": ffmpeg or find_ffmpeg()}
+        else:
+            writer, rc = StreamingGifWriter(self.renderer.rgba, fps=fps), {}
+
+        def write(tmp):
+            # matplotlib logs ffmpeg's whole stderr when it fails; the one-line error
+            # below (or "interrupted") says it, with ffmpeg's last line.
+            log = logging.getLogger("matplotlib.animation")
+            log.addFilter(_drop_writer_output)
+            try:
+                with mpl.rc_context(rc):
+                    anim.save(tmp, writer=writer, dpi=fig.dpi)
+            except (subprocess.CalledProcessError, BrokenPipeError) as exc:
+                if _interrupted(exc):   # Ctrl-C reached ffmpeg too: not an error
+                    raise KeyboardInterrupt from None
+                if isinstance(exc, BrokenPipeError):
+                    raise VideoError(f"{output}: ffmpeg stopped before the end of the video"
+                                     ) from None
+                lines = [ln.strip() for ln in str(exc.stderr or "").splitlines() if ln.strip()]
+                reason = lines[-1] if lines else f"exit status {exc.returncode}"
+                raise VideoError(f"{output}: ffmpeg failed: {reason}") from None
+            finally:
+                log.removeFilter(_drop_writer_output)
+
+        _atomic_write(output, write)
+
 
 class LiveFrames(_Frames):
-    """FuncAnimation callbacks for a run in progress.
-
-    ``update(frame)`` advances the runner by ``k`` steps (none for frame 0, the
-    initial state) and moves the robots. ``frames()`` yields frame numbers until the
-    runner is done, so the frame count is not known in advance.
-    """
+    """FuncAnimation callbacks for a run in progress: ``update(frame)`` advances the
+    runner by ``k`` steps (none for frame 0, the initial state); ``frames()`` yields
+    frame numbers until the runner is done."""
 
     def __init__(self, runner, k: int, *args):
         super().__init__(Background.from_runner(runner), *args)
@@ -829,10 +794,7 @@ class ReplayFrames(_Frames):
 # Writing files
 # --------------------------------------------------------------------------------------
 def _atomic_write(path: str, write) -> None:
-    """``write(tmp)`` to a temporary name beside ``path``, then rename; no half files.
-
-    The temporary file is removed whatever goes wrong (errors, Ctrl-C).
-    """
+    """``write(tmp)`` to a temporary name beside ``path``, then rename; no half files."""
     ext = os.path.splitext(str(path))[1].lower()
     what = "snapshot" if ext in SNAPSHOT_FORMATS else "video"
     atomic_write(path, write, what, VideoError)
@@ -854,26 +816,6 @@ def _interrupted(exc: BaseException) -> bool:
     return False
 
 
-def _ffmpeg_reason(exc: subprocess.CalledProcessError) -> str:
-    lines = [ln.strip() for ln in str(exc.stderr or "").splitlines() if ln.strip()]
-    return lines[-1] if lines else f"exit status {exc.returncode}"
-
-
-def make_writer(output: str, fps: int, frame_source, ffmpeg: str | None = None):
-    """The movie writer for ``output``'s extension and the rcParams it needs.
-
-    MP4: ffmpeg (the binary at ``ffmpeg``, default :func:`find_ffmpeg`), codec h264
-    with ``-pix_fmt yuv420p`` (browsers reject yuv444p) and the index at the front
-    (``+faststart``) so browsers start playing at once. GIF: :class:`StreamingGifWriter`.
-    """
-    if output.lower().endswith(".mp4"):
-        writer = PipeFFMpegWriter(frame_source, fps=fps, codec="h264",
-                                  extra_args=["-pix_fmt", "yuv420p",
-                                              "-movflags", "+faststart"])
-        return writer, {"animation.ffmpeg_path": ffmpeg or find_ffmpeg()}
-    return StreamingGifWriter(frame_source, fps=fps), {}
-
-
 def _prepare(output, speed, fps, snapshot, size, ffmpeg):
     if output is not None:
         output = str(output)
@@ -882,7 +824,10 @@ def _prepare(output, speed, fps, snapshot, size, ffmpeg):
         snapshot = str(snapshot)
         check_snapshot(snapshot)
     speed, fps = check_rates(output, speed, fps)
-    return output, speed, fps, snapshot, _even_size(size)
+    w, h = (int(v) for v in size)
+    if w < 16 or h < 16:
+        raise VideoError(f"size: {size} is too small, need at least 16 x 16 px")
+    return output, speed, fps, snapshot, (w + w % 2, h + h % 2)
 
 
 def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snapshot=None,
@@ -948,41 +893,3 @@ def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=Fals
                                     else "snapshot", quiet, on_frame))
     return frames.film(len(index), output, fps, ffmpeg)
 
-
-def _film(frames: _Frames, frame_source, output, fps: int, ffmpeg=None) -> None:
-    """FuncAnimation of ``frames`` streamed to ``output`` through a temporary file.
-
-    ``frame_source`` is FuncAnimation's ``frames``: a frame count or a generator
-    function. With no ``output`` the same callbacks run without a writer; ``ffmpeg``
-    as :func:`make_writer`.
-    """
-    if output is None:
-        frames.init()
-        for frame in (frame_source() if callable(frame_source) else range(frame_source)):
-            frames.update(frame)
-        return
-    fig = frames.fig
-    anim = animation.FuncAnimation(fig, frames.update, frames=frame_source,
-                                   init_func=frames.init, cache_frame_data=False,
-                                   repeat=False, interval=1000.0 / fps)
-    writer, rc = make_writer(output, fps, frames.renderer.rgba, ffmpeg)
-
-    def write(tmp):
-        # matplotlib logs ffmpeg's whole stderr when it fails; the one-line error
-        # below (or "interrupted") says it, with ffmpeg's last line.
-        log = logging.getLogger("matplotlib.animation")
-        log.addFilter(_drop_writer_output)
-        try:
-            with mpl.rc_context(rc):
-                anim.save(tmp, writer=writer, dpi=fig.dpi)
-        except (subprocess.CalledProcessError, BrokenPipeError) as exc:
-            if _interrupted(exc):   # Ctrl-C reached ffmpeg too: an interruption, not an error
-                raise KeyboardInterrupt from None
-            if isinstance(exc, BrokenPipeError):
-                raise VideoError(f"{output}: ffmpeg stopped before the end of the video"
-                                 ) from None
-            raise VideoError(f"{output}: ffmpeg failed: {_ffmpeg_reason(exc)}") from None
-        finally:
-            log.removeFilter(_drop_writer_output)
-
-    _atomic_write(output, write)
