@@ -90,9 +90,8 @@ class State:
         the metrics' turn rates compare the two)
 
     A batch of B runs (:class:`batch.BatchLayout`) has the same fields with a
-    leading axis B, and ``min_separation``, ``min_clearance`` of shape (B,).
-    ``pair_dist`` and ``env`` are what the safety check measured at ``pos``; the
-    next step's behaviours reuse them, so each step measures pairs once.
+    leading axis B. ``pair_dist`` and ``env`` are what the safety check measured at
+    ``pos``; the next step's behaviours reuse them, so each step measures pairs once.
     """
 
     t: float
@@ -295,12 +294,6 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
 _DENSE = DenseLayout()      # the layout of a single dense run stepped without one
 
 
-def sim_time(steps: int, dt: float) -> float:
-    """Simulated time after ``steps`` steps, seconds, rounded to 1 ns so that
-    80.07 does not print as 80.07000000000001."""
-    return round(steps * dt, 9)
-
-
 def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     """Advance the swarm by one time step ``cfg.dt``: ``step(state) -> state``.
 
@@ -328,8 +321,9 @@ def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     clear = env.boundary_dist.min(axis=-1) - cfg.radius
     if not layout.batched:
         clear = float(clear)
-    return State(sim_time(steps, cfg.dt), steps, new, vel, nav, state.speeds, pairs, env,
-                 sep, clear, obstacles, obstacle_vel, state.vel)
+    t = round(steps * cfg.dt, 9)        # [s] to 1 ns: 80.07, not 80.07000000000001
+    return State(t, steps, new, vel, nav, state.speeds, pairs, env, sep, clear, obstacles,
+                 obstacle_vel, state.vel)
 
 
 # --------------------------------------------------------------------------------------
@@ -433,34 +427,6 @@ def arrival_flags(pos: np.ndarray, cfg: Config, target: np.ndarray) -> dict:
     if pos.ndim == 2:
         return {k: bool(v) for k, v in flags.items()}
     return flags
-
-
-def run_summary(cfg: Config, seed: int, arrivals: dict, t: float, steps: int,
-                min_separation: float, min_clearance: float, violations: int,
-                wall_s: float, in_target_region: int) -> dict:
-    """The summary dict of one run (the ``--json`` line); ``in_target_region`` robots
-    are within TARGET_REGION_RADIUS of the target when the run ends (the stragglers
-    are the others)."""
-    success = not math.isnan(arrivals[cfg.completion])
-    return {
-        "robots": cfg.robots,
-        "seed": seed,
-        "strategy": cfg.strategy,
-        "completion": cfg.completion,
-        "success": success,
-        "time_to_target_s": arrivals[cfg.completion] if success else math.nan,
-        "first_arrival_s": arrivals["first"],
-        "centroid_arrival_s": arrivals["centroid"],
-        "fraction_arrival_s": arrivals["fraction"],
-        "all_arrived_s": arrivals["all"],
-        "robots_in_target_region": in_target_region,
-        "sim_time_s": t,
-        "steps": steps,
-        "min_separation_m": min_separation,
-        "min_clearance_m": min_clearance,
-        "violations": violations,
-        "wall_s": wall_s,
-    }
 
 
 @dataclass
@@ -649,15 +615,32 @@ class Runner:
 
     def _result(self, i: int, wall: float) -> RunResult:
         """The RunResult of active run ``i`` at the current state."""
-        s = self.state
+        s, cfg = self.state, self.cfg
         run = int(self.active[i])
         arrivals = dict(zip(ARRIVALS, self._arrivals[run].tolist()))
         pos = s.pos[i] if self.layout.batched else s.pos
-        in_region = int(np.count_nonzero(norms(pos - self.world.target)
-                                         <= self.cfg.target_region_radius))
-        summary = run_summary(self.cfg, self.seeds[run], arrivals, s.t, s.steps,
-                              float(self.min_separation[run]), float(self.min_clearance[run]),
-                              int(self.violations[run]), wall, in_region)
+        success = not math.isnan(arrivals[cfg.completion])
+        summary = {     # the --json line
+            "robots": cfg.robots,
+            "seed": self.seeds[run],
+            "strategy": cfg.strategy,
+            "completion": cfg.completion,
+            "success": success,
+            "time_to_target_s": arrivals[cfg.completion] if success else math.nan,
+            "first_arrival_s": arrivals["first"],
+            "centroid_arrival_s": arrivals["centroid"],
+            "fraction_arrival_s": arrivals["fraction"],
+            "all_arrived_s": arrivals["all"],
+            # within TARGET_REGION_RADIUS at the end; the others are the stragglers
+            "robots_in_target_region": int(np.count_nonzero(
+                norms(pos - self.world.target) <= cfg.target_region_radius)),
+            "sim_time_s": s.t,
+            "steps": s.steps,
+            "min_separation_m": float(self.min_separation[run]),
+            "min_clearance_m": float(self.min_clearance[run]),
+            "violations": int(self.violations[run]),
+            "wall_s": wall,
+        }
         trajectory = None
         if self.record:
             times, positions, velocities, vertices = self._traj[run]
@@ -753,19 +736,15 @@ def save_trajectory(path: str, trajectory: dict) -> None:
 
 
 def load_trajectory(path: str, available: int | None = None) -> dict:
-    """Load and check a trajectory file written by :func:`save_trajectory`.
+    """The arrays of a trajectory file written by :func:`save_trajectory`, by key
+    (``TRAJECTORY_KEYS`` and the optional keys of ``_TRAJECTORY_LAYOUT`` it holds).
 
-    Nothing in the file is trusted. Before any array is unpacked, the sizes in the
-    zip directory must fit in memory (``available`` bytes, default what
-    ``resources.available_memory`` finds), each ``.npy`` header must describe
-    plain numbers (``allow_pickle=False``) of exactly its member's size, and the
-    headers' dtypes and shapes must be those of a trajectory, agreeing between
-    keys. After unpacking, the values: finite, coordinates within the arena, a
-    radius that fits in it, strictly increasing times. Anything wrong is a
-    ConfigError naming the file and the key.
-
-    Returns the arrays by key: ``TRAJECTORY_KEYS`` and the optional keys of
-    ``_TRAJECTORY_LAYOUT`` the file holds (other members are never read).
+    Nothing in the file is trusted. Before any array is unpacked, the zip directory
+    must fit in memory (``available`` bytes, default what the machine has), and the
+    ``.npy`` headers must describe plain numbers of exactly their members' sizes,
+    with a trajectory's dtypes and shapes; after, the values are checked (finite,
+    within the arena, increasing times). Anything wrong is a ConfigError naming the
+    file and the key.
     """
     import zipfile
 
@@ -812,7 +791,7 @@ def _trajectory_members(path: str, zf, available: int | None) -> dict:
     if members:
         total = sum(info.file_size for info in members.values())
         largest = max(members, key=lambda k: members[k].file_size)
-        resources.check_fits(resources.replay_bytes(total), path,
+        resources.check_fits(resources.BASE_BYTES + total, path,
                              f"its arrays unpack to {resources.gib(total)} ({largest} "
                              f"{resources.gib(members[largest].file_size)})", available)
     return members
@@ -1016,6 +995,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _json_value(v):
+    """A summary value as JSON has it: numpy scalars as Python's, NaN and inf as null."""
     if isinstance(v, (np.floating, np.integer, np.bool_)):
         v = v.item()
     return None if isinstance(v, float) and not math.isfinite(v) else v
@@ -1029,18 +1009,42 @@ _SIMULATION_OPTIONS = (("--robots", "robots"), ("--seed", "seed"), ("--scenario"
                        ("--record-every", "record_every"),
                        ("--save-trajectory", "save_trajectory"),
                        ("--save-metrics", "save_metrics"), ("--json", "json"))
+_PATH_OPTIONS = (("--output", "output"), ("--replay", "replay"), ("--snapshot", "snapshot"),
+                 ("--save-trajectory", "save_trajectory"), ("--save-metrics", "save_metrics"))
 
 
 def check_options(args) -> None:
-    """Refuse options that contradict each other or shape an output that is not made
-    (the one place for these rules; each message says why)."""
+    """Refuse empty paths, bad rates and options that contradict each other or shape
+    an output that is not made (the one place for these rules; each message says why)."""
+    for flag, name in _PATH_OPTIONS:
+        value = getattr(args, name)
+        if value is not None and not value.strip():
+            raise ConfigError(f"{flag}: the path is empty")
+    if args.snapshot_at is not None and not (math.isfinite(args.snapshot_at)
+                                             and args.snapshot_at >= 0):
+        raise ConfigError(f"--snapshot-at: must be a finite time >= 0 s, got {args.snapshot_at}")
+    if args.snapshot or not args.no_video:
+        import render
+
+        # --speed and --fps shape the video and the snapshot's time: check them before
+        # simulating, not after.
+        render.check_rates(None if args.no_video else (args.output or "flocking.mp4"),
+                           args.speed, args.fps)
     if args.replay:
         for flag, name in _SIMULATION_OPTIONS:
             if getattr(args, name) not in (None, False, []):
                 raise ConfigError(f"--replay: {flag} does not apply (a replay renders the saved "
                                   f"trajectory; it simulates nothing)")
     if args.scaled:
-        _check_scaled(args)
+        if args.scenario is not None:
+            raise ConfigError(f"--scaled: grows config.py's default layout with --robots; it "
+                              f"cannot be combined with --scenario {args.scenario}")
+        grown = set(config_module.scaled_overrides(1)) - {"robots"}     # the layout it sets
+        for assignment in args.sets:
+            name = config_module.set_name(assignment)
+            if name in grown:
+                raise ConfigError(f"--set {assignment}: --scaled sets {name} from --robots; "
+                                  f"drop one of the two")
     if args.no_video:
         for flag, value in (("--output", args.output), ("--speed", args.speed),
                             ("--fps", args.fps)):
@@ -1061,18 +1065,6 @@ def check_options(args) -> None:
                                              or args.save_metrics):
         raise ConfigError("--quiet with --no-video: nothing to show or write; add --json, "
                           "--snapshot, --save-trajectory or --save-metrics")
-
-
-def _check_scaled(args) -> None:
-    if args.scenario is not None:
-        raise ConfigError(f"--scaled: grows config.py's default layout with --robots; it "
-                          f"cannot be combined with --scenario {args.scenario}")
-    grown = set(config_module.scaled_overrides(1)) - {"robots"}     # the layout it sets
-    for assignment in args.sets:
-        name = config_module.set_name(assignment)
-        if name in grown:
-            raise ConfigError(f"--set {assignment}: --scaled sets {name} from --robots; "
-                              f"drop one of the two")
 
 
 def config_from_args(args) -> Config:
@@ -1107,38 +1099,9 @@ def summary_text(s: dict) -> str:
             f"{s['min_clearance_m']:.3f} m, violations {s['violations']}")
 
 
-def _print_summary(summary: dict, args) -> None:
-    with cli.writing_stdout():
-        if args.json:
-            print(json.dumps({k: _json_value(v) for k, v in summary.items()}, allow_nan=False))
-        elif not args.quiet:
-            print(summary_text(summary))
-
-
 def _check_suffix(flag: str, path, suffix: str) -> None:
     if not str(path).endswith(suffix):
         raise ConfigError(f"{flag} {path}: the file name must end in {suffix}")
-
-
-_PATH_OPTIONS = (("--output", "output"), ("--replay", "replay"), ("--snapshot", "snapshot"),
-                 ("--save-trajectory", "save_trajectory"), ("--save-metrics", "save_metrics"))
-
-
-def _check_video_options(args) -> None:
-    for flag, name in _PATH_OPTIONS:
-        value = getattr(args, name)
-        if value is not None and not value.strip():
-            raise ConfigError(f"{flag}: the path is empty")
-    if args.snapshot_at is not None and not (math.isfinite(args.snapshot_at)
-                                             and args.snapshot_at >= 0):
-        raise ConfigError(f"--snapshot-at: must be a finite time >= 0 s, got {args.snapshot_at}")
-    if args.snapshot or not args.no_video:
-        import render
-
-        # --speed and --fps shape the video and the snapshot's time: check them before
-        # simulating, not after.
-        render.check_rates(None if args.no_video else (args.output or "flocking.mp4"),
-                           args.speed, args.fps)
 
 
 def _check_run_fits(cfg: Config, record: bool, metrics: bool,
@@ -1153,7 +1116,6 @@ def _check_run_fits(cfg: Config, record: bool, metrics: bool,
 
 
 def _main(args) -> int:
-    _check_video_options(args)
     check_options(args)
     if args.replay:
         traj = load_trajectory(args.replay)
@@ -1198,7 +1160,12 @@ def _main(args) -> int:
         save_trajectory(args.save_trajectory, result.trajectory)
     if recorder is not None:
         recorder.write_csv(args.save_metrics)
-    _print_summary(result.summary, args)
+    with cli.writing_stdout():
+        if args.json:
+            print(json.dumps({k: _json_value(v) for k, v in result.summary.items()},
+                             allow_nan=False))
+        elif not args.quiet:
+            print(summary_text(result.summary))
     if not args.json:
         _print_wrote(args, output, args.snapshot, args.save_trajectory, args.save_metrics)
     return 0

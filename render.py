@@ -626,13 +626,14 @@ class _Progress:
 
 
 class _Frames:
-    """What both kinds of video share: a figure of ``size`` px showing ``background``,
-    whose ``init()`` draws the background once. Each frame shown is counted by
-    ``progress``; the one nearest ``snapshot_at`` s (else the last) is saved as the
-    PNG ``snapshot``."""
+    """FuncAnimation's callbacks: ``init()`` draws ``background`` once on a figure of
+    ``size`` px, ``update(frame)`` shows one frame (:meth:`show`). Each frame shown is
+    counted by ``progress``; the one nearest ``snapshot_at`` s (else the last) is saved
+    as the PNG ``snapshot``."""
 
     def __init__(self, background: Background, size, moving_obstacles: bool, snapshot,
                  snapshot_at, frame_dt: float, progress: _Progress):
+        self.update = None          # set by render_run and render_replay
         self.fig = make_figure(size)
         self.scene = Scene(self.fig.axes[0], background, moving_obstacles=moving_obstacles)
         self.renderer = FrameRenderer(self.fig)
@@ -644,8 +645,9 @@ class _Frames:
         self.renderer.reset(self.scene.moving_artists())
         return artists
 
-    def _show(self, t: float, pos, arrival: float, finished: bool, polygons,
-              last: bool) -> list:
+    def show(self, t: float, pos, arrival: float, finished: bool, polygons,
+             last: bool) -> list:
+        """Draw the moment ``t`` s (:meth:`Scene.draw`); ``last``: the video's last frame."""
         artists = self.scene.draw(t, pos, arrival, finished, polygons)
         at = self.snapshot_at
         if self.snapshot is not None and (
@@ -658,11 +660,12 @@ class _Frames:
         self.progress.frame(t)
         return artists
 
-    def film(self, frame_source, output, fps: int, ffmpeg) -> int:
-        """Show every frame, streamed to ``output`` through a temporary file if given;
-        returns the frame count. ``frame_source`` is FuncAnimation's ``frames``: a
-        frame count or a generator function; ``ffmpeg`` the binary for an MP4 (default
-        :func:`find_ffmpeg`)."""
+    def film(self, update, frame_source, output, fps: int, ffmpeg) -> int:
+        """Show every frame with ``update(frame)``, streamed to ``output`` through a
+        temporary file if given; returns the frame count. ``frame_source`` is
+        FuncAnimation's ``frames``: a frame count or a generator function; ``ffmpeg``
+        the binary for an MP4 (default :func:`find_ffmpeg`)."""
+        self.update = update
         try:
             if output is None:
                 self.init()
@@ -714,33 +717,6 @@ class _Frames:
         _atomic_write(output, write)
 
 
-class LiveFrames(_Frames):
-    """FuncAnimation callbacks for a run in progress: ``update(frame)`` advances the
-    runner by ``k`` steps (none for frame 0, the initial state); ``frames()`` yields
-    frame numbers until the runner is done."""
-
-    def __init__(self, runner, k: int, *args):
-        super().__init__(Background.from_runner(runner), *args)
-        self.runner = runner
-        self.k = k
-
-    def frames(self):
-        frame = 0
-        yield frame
-        while not self.runner.done:
-            frame += 1
-            yield frame
-
-    def update(self, frame: int) -> list:
-        runner = self.runner
-        if frame:
-            runner.advance(self.k)
-        state = runner.state
-        arrival = runner.arrivals[runner.cfg.completion]
-        polygons = state.obstacles.polygons if self.scene.moving_obstacles else None
-        return self._show(state.t, state.pos, arrival, runner.done, polygons, runner.done)
-
-
 def live_frame_cap(max_steps: int, k: int) -> int:
     """Most frames a live run takes: the initial state, then one per ``k`` steps (the
     last possibly shorter) up to ``max_steps``."""
@@ -767,27 +743,6 @@ def frame_indices(t: np.ndarray, frame_dt: float) -> np.ndarray:
     if j[-1] != len(t) - 1:
         j = np.append(j, len(t) - 1)
     return j
-
-
-class ReplayFrames(_Frames):
-    """FuncAnimation callbacks for a recorded trajectory: frame i shows sample index[i]."""
-
-    def __init__(self, traj: dict, index: np.ndarray, *args):
-        super().__init__(Background.from_trajectory(traj), *args)
-        self.t = np.asarray(traj["t"], dtype=float)
-        self.positions = traj["positions"]
-        self.arrival = float(traj.get("time_to_target", math.nan))
-        self.moving = traj.get("obstacle_vertices_t")
-        self.sizes = np.asarray(traj["obstacle_sizes"], dtype=np.int64)
-        self.index = index
-
-    def update(self, frame: int) -> list:
-        j = int(self.index[frame])
-        polygons = None
-        if self.moving is not None:
-            polygons = split_vertices(np.asarray(self.moving[j]), self.sizes)
-        return self._show(float(self.t[j]), self.positions[j], self.arrival,
-                          j == len(self.t) - 1, polygons, frame == len(self.index) - 1)
 
 
 # --------------------------------------------------------------------------------------
@@ -855,12 +810,27 @@ def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snap
     output, speed, fps, snapshot, size = _prepare(output, speed, fps, snapshot, size, ffmpeg)
     dt = runner.cfg.dt
     k = steps_per_frame(speed, dt, fps)
-    frames = LiveFrames(runner, k, size, bool(getattr(runner.cfg, "moving_obstacles", ())),
-                        snapshot, snapshot_at, k * dt,
-                        _Progress(live_frame_cap(runner.max_steps, k),
-                                  os.path.basename(output) if output else "simulating", quiet,
-                                  on_frame, cap=runner.max_steps * dt))
-    return frames.film(frames.frames, output, fps, ffmpeg)
+    moving = bool(getattr(runner.cfg, "moving_obstacles", ()))
+    frames = _Frames(Background.from_runner(runner), size, moving, snapshot, snapshot_at,
+                     k * dt, _Progress(live_frame_cap(runner.max_steps, k),
+                                       os.path.basename(output) if output else "simulating",
+                                       quiet, on_frame, cap=runner.max_steps * dt))
+
+    def update(frame: int) -> list:     # k steps further; frame 0 is the initial state
+        if frame:
+            runner.advance(k)
+        s = runner.state
+        return frames.show(s.t, s.pos, runner.arrivals[runner.cfg.completion], runner.done,
+                           s.obstacles.polygons if moving else None, runner.done)
+
+    def frame_numbers():                # until the run is done: the count is not known
+        frame = 0
+        yield frame
+        while not runner.done:
+            frame += 1
+            yield frame
+
+    return frames.film(update, frame_numbers, output, fps, ffmpeg)
 
 
 def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=False,
@@ -887,9 +857,19 @@ def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=Fals
         index, snapshot_at, quiet = np.array([pick]), None, True
     else:
         index = frame_indices(t, frame_dt)
-    frames = ReplayFrames(traj, index, size, "obstacle_vertices_t" in traj, snapshot,
-                          snapshot_at, frame_dt,
-                          _Progress(len(index), os.path.basename(output) if output
-                                    else "snapshot", quiet, on_frame))
-    return frames.film(len(index), output, fps, ffmpeg)
+    moving = traj.get("obstacle_vertices_t")
+    sizes = np.asarray(traj["obstacle_sizes"], dtype=np.int64)
+    arrival = float(traj.get("time_to_target", math.nan))
+    frames = _Frames(Background.from_trajectory(traj), size, moving is not None, snapshot,
+                     snapshot_at, frame_dt,
+                     _Progress(len(index), os.path.basename(output) if output
+                               else "snapshot", quiet, on_frame))
+
+    def update(frame: int) -> list:     # frame i shows sample index[i]
+        j = int(index[frame])
+        polygons = None if moving is None else split_vertices(np.asarray(moving[j]), sizes)
+        return frames.show(float(t[j]), traj["positions"][j], arrival, j == len(t) - 1,
+                           polygons, frame == len(index) - 1)
+
+    return frames.film(update, len(index), output, fps, ffmpeg)
 

@@ -58,12 +58,6 @@ def run_bytes(n_robots: int, sparse: bool, batch: int = 1, recorded_steps: int =
     return BASE_BYTES + int(batch) * per_run
 
 
-def replay_bytes(array_bytes: int) -> int:
-    """Estimated peak bytes of replaying a trajectory whose arrays unpack to
-    ``array_bytes``: the arrays, once, and the interpreter with its libraries."""
-    return BASE_BYTES + int(array_bytes)
-
-
 def gib(b: float) -> str:
     """Bytes as GiB for messages: ``'1.5 GiB'``."""
     return f"{b / 2**30:.1f} GiB"
