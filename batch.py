@@ -1,15 +1,12 @@
 """Batched replicates: many independent runs of one scenario stepped as one array.
 
-A sweep runs hundreds of replicates of the same population. Stepping them one
-at a time pays numpy's per-call overhead once per run and step; stepping B runs
-together as arrays of shape (B, n, 2) pays it once per step for all of them.
-This module is that data layout, :class:`BatchLayout`, behind the interface of
-:mod:`layouts`: the step and the run loop are :func:`flocking_sim.step` and
-:class:`flocking_sim.Runner`, the same as for one run. Each run keeps its own
-random generator, finished runs drop out of the batch, and every run gives bitwise
-the same result as :func:`flocking_sim.run` with the same seed (the behaviours use
-the same element-wise arithmetic at any batch size; tests/test_batch.py checks
-success, arrival times and trajectories).
+Stepping B replicates together as arrays of shape (B, n, 2) pays numpy's per-call
+overhead once per step for all of them instead of once per run. This module is
+that data layout, :class:`BatchLayout`, behind the interface of :mod:`layouts`;
+the step and the run loop are those of one run (:func:`flocking_sim.step`,
+:class:`flocking_sim.Runner`). Each run keeps its own random generator, finished
+runs drop out, and every run gives bitwise the result of :func:`flocking_sim.run`
+with its seed (tests/test_batch.py checks).
 
     results = run_batch(cfg, seeds=[11, 12, 13, 14])    # list of RunResult
 
@@ -20,6 +17,7 @@ replicate's navigation separately but still share the batched behaviours.
 from __future__ import annotations
 
 import math
+from dataclasses import fields, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -78,26 +76,13 @@ class BatchPairs(NamedTuple):
     nearest_dist: np.ndarray
 
 
-def _stack_env(envs) -> Surroundings:
-    return Surroundings(*(np.stack([getattr(e, f) for e in envs]) for f in
-                          ("walls", "obstacle_dist", "obstacle_normal", "boundary_dist",
-                           "boundary_normal")))
-
-
-def _take_env(env: Surroundings, keep: np.ndarray) -> Surroundings:
-    return Surroundings(env.walls[keep], env.obstacle_dist[keep], env.obstacle_normal[keep],
-                        env.boundary_dist[keep], env.boundary_normal[keep])
-
-
 class BatchLayout:
     """B runs of n robots as (B, n, ...) arrays, pairs as (B, n, n) matrices.
 
     Squared distances are kept (the square roots are taken only where a behaviour
-    needs a distance, and give the single run's bits). Four reusable (B, n, n)
-    buffers (:class:`behaviors.DenseBuffers`) hold them: the step's distances are
-    dead once the behaviours are computed, so the safety check measures the next
-    ones over them. Runs that finish drop out; the batch then uses the buffers'
-    first rows.
+    needs a distance, and give the single run's bits), in reusable buffers
+    (:class:`behaviors.DenseBuffers`) of which the batch uses the first rows as runs
+    finish.
     """
 
     batched = True
@@ -152,15 +137,14 @@ class BatchLayout:
                else [s.nav for s in states])
         return State(first.t, first.steps, pos, np.stack([s.vel for s in states]), nav,
                      np.stack([s.speeds for s in states]), self.measure(pos),
-                     _stack_env([s.env for s in states]),
+                     Surroundings(*(np.stack([getattr(s.env, f.name) for s in states])
+                                    for f in fields(Surroundings))),
                      np.array([s.min_separation for s in states]),
                      np.array([s.min_clearance for s in states]),
                      first.obstacles, first.obstacle_vel)
 
     def keep(self, state, keep: np.ndarray):
         """The batched State of the runs where ``keep`` is True."""
-        from dataclasses import replace
-
         k = int(keep.sum())
         squares = self.buffers.dist[:k]
         squares[:] = state.pair_dist.squares[keep]     # stay in the buffer: its first k runs
@@ -170,7 +154,8 @@ class BatchLayout:
         previous = None if state.previous_vel is None else state.previous_vel[keep]
         return replace(state, pos=state.pos[keep], vel=state.vel[keep], previous_vel=previous,
                        speeds=state.speeds[keep], nav=nav, pair_dist=pairs,
-                       env=_take_env(state.env, keep),
+                       env=Surroundings(*(getattr(state.env, f.name)[keep]
+                                          for f in fields(Surroundings))),
                        min_separation=state.min_separation[keep],
                        min_clearance=state.min_clearance[keep])
 

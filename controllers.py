@@ -12,14 +12,8 @@ Either way the engine's safe move then enforces the safety invariant (no overlap
 no contact with walls or obstacles), whatever the controller asks for.
 
 The paper's weighted sum of behaviours is the controller ``paper``, the
-default (``CONTROLLER`` in config, ``--controller NAME`` on the command line).
-A plugin file registers more::
-
-    from controllers import CONTROLLERS
-
-    @CONTROLLERS.register("still", help="every robot stays where it is")
-    def still(sensed, cfg, rng):
-        return 0.0 * sensed.vel
+default (``CONTROLLER`` in config, ``--controller NAME`` on the command line);
+a plugin file registers more (:mod:`plugins` shows one).
 """
 
 from __future__ import annotations
@@ -35,10 +29,8 @@ CONTROLLERS = Registry("controller")
 
 
 class Sensed(NamedTuple):
-    """What every robot senses and knows of itself at one step (immutable, and
-    cheap to build every step).
-
-    Shapes are for one run of n robots; a batch of B runs adds a leading axis B.
+    """What every robot senses and knows of itself at one step; a batch of B runs adds
+    a leading axis B to every shape.
 
     Attributes
     ----------

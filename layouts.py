@@ -35,10 +35,17 @@ from scipy.spatial import cKDTree
 from behaviors import neighbourhood, pdist, sparse_neighbourhood
 
 
-class DenseLayout:
-    """One run, pairs as the condensed ``pdist`` vector (n (n - 1) / 2,), metres."""
+class _OneRun:
+    """What the layouts of one run share: positions (n, 2), strategies asked as is."""
 
     batched = False
+
+    def attractors(self, strategy, pos: np.ndarray, nav):
+        return strategy.attractors(pos, nav)
+
+
+class DenseLayout(_OneRun):
+    """One run, pairs as the condensed ``pdist`` vector (n (n - 1) / 2,), metres."""
 
     def __init__(self):
         # The pairs mark_overlaps last checked and their smallest distance: the
@@ -70,9 +77,6 @@ class DenseLayout:
     def neighbourhood(self, pos: np.ndarray, pairs: np.ndarray, cfg):
         return neighbourhood(pos, cfg.sensing_range, cfg.avoidance_distance, pairs)
 
-    def attractors(self, strategy, pos: np.ndarray, nav):
-        return strategy.attractors(pos, nav)
-
 
 class SparsePairs(NamedTuple):
     """A big swarm's pairs: the k-d tree of the positions and the pairs closer than
@@ -84,10 +88,8 @@ class SparsePairs(NamedTuple):
     d: np.ndarray
 
 
-class SparseLayout:
+class SparseLayout(_OneRun):
     """One run, pairs from a ``scipy.spatial.cKDTree``: memory O(pairs), not O(n^2)."""
-
-    batched = False
 
     def __init__(self, diameter: float):
         # Pairs a little beyond contact, so the smallest separation comes for free.
@@ -114,9 +116,6 @@ class SparseLayout:
 
     def neighbourhood(self, pos: np.ndarray, pairs: SparsePairs, cfg):
         return sparse_neighbourhood(pos, cfg.sensing_range, cfg.avoidance_distance, pairs.tree)
-
-    def attractors(self, strategy, pos: np.ndarray, nav):
-        return strategy.attractors(pos, nav)
 
 
 def uses_sparse(cfg) -> bool:

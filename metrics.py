@@ -66,19 +66,9 @@ TURNING_SPEED = AT_REST
 # One-instant metrics
 # --------------------------------------------------------------------------------------
 def order(vel: np.ndarray) -> float:
-    """Polarisation of the swarm, in [0, 1].
-
-    Parameters
-    ----------
-    vel : (n, 2) float, m/s
-
-    Returns
-    -------
-    float
-        ``|sum of unit velocities| / m`` over the ``m`` robots that move (speed
-        above :data:`STOPPED_SPEED`); NaN when no robot moves, since stopped robots
-        have no heading.
-    """
+    """Polarisation of velocities ``vel`` (n, 2), m/s: ``|sum of unit velocities| / m``
+    over the ``m`` robots faster than :data:`STOPPED_SPEED`, in [0, 1]; NaN when no
+    robot moves, since stopped robots have no heading."""
     vel = np.asarray(vel, dtype=float).reshape(-1, 2)
     speed = np.hypot(vel[:, 0], vel[:, 1])
     moving = speed > STOPPED_SPEED
@@ -91,12 +81,8 @@ def order(vel: np.ndarray) -> float:
 
 
 def cohesion_radius(pos: np.ndarray) -> float:
-    """Largest distance of a robot from the centroid, metres (0 for one robot).
-
-    Parameters
-    ----------
-    pos : (n, 2) float, metres
-    """
+    """Largest distance of a robot from the centroid of ``pos`` (n, 2), metres (0 for
+    one robot, NaN for none)."""
     pos = np.asarray(pos, dtype=float).reshape(-1, 2)
     if len(pos) == 0:
         return math.nan
@@ -112,15 +98,9 @@ def _pairs(n: int):
 
 
 def fragments(pos: np.ndarray, sensing_range: float, dist: np.ndarray | None = None) -> int:
-    """Number of connected components of the sensing graph.
-
-    Parameters
-    ----------
-    pos : (n, 2) float, metres
-    sensing_range : float, metres; robots this close or closer sense each other
-    dist : (n (n - 1) / 2,) float, optional
-        Condensed distances ``pdist(pos)``, when already computed.
-    """
+    """Number of connected components of the sensing graph of ``pos`` (n, 2), metres:
+    robots ``sensing_range`` metres apart or closer sense each other. ``dist`` may
+    pass the condensed distances ``pdist(pos)``, (n (n - 1) / 2,), when computed."""
     pos = np.asarray(pos, dtype=float).reshape(-1, 2)
     n = len(pos)
     if n < 2:
@@ -139,13 +119,8 @@ def fragments(pos: np.ndarray, sensing_range: float, dist: np.ndarray | None = N
 
 
 def min_separation(pos: np.ndarray, dist: np.ndarray | None = None) -> float:
-    """Smallest centre-to-centre distance, metres (inf for fewer than two robots).
-
-    Parameters
-    ----------
-    pos : (n, 2) float, metres
-    dist : condensed ``pdist(pos)``, optional
-    """
+    """Smallest centre-to-centre distance of ``pos`` (n, 2), metres (inf for fewer
+    than two robots); ``dist`` as for :func:`fragments`."""
     pos = np.asarray(pos, dtype=float).reshape(-1, 2)
     if len(pos) < 2:
         return math.inf
@@ -173,20 +148,10 @@ class Geometry:
 
 
 def clearance(pos: np.ndarray, geometry, radius: float) -> float:
-    """Smallest gap between a robot's edge and a wall or obstacle, metres.
-
-    Parameters
-    ----------
-    pos : (n, 2) float, metres
-    geometry : anything with ``.arena`` and ``.obstacles`` (a :class:`Geometry`,
-        or the simulator's ``World``)
-    radius : float, metres, robot body radius
-
-    Returns
-    -------
-    float
-        Negative when a robot overlaps a wall or an obstacle; inf for no robots.
-    """
+    """Smallest gap between the edge of a robot at ``pos`` (n, 2), metres, of body
+    ``radius`` m and a wall or obstacle of ``geometry`` (anything with ``.arena`` and
+    ``.obstacles``: a :class:`Geometry` or the simulator's ``World``), metres:
+    negative when a robot overlaps one, inf for no robots."""
     pos = np.asarray(pos, dtype=float).reshape(-1, 2)
     if len(pos) == 0:
         return math.inf
@@ -197,10 +162,8 @@ def clearance(pos: np.ndarray, geometry, radius: float) -> float:
 
 
 def lattice_deviation(pos: np.ndarray, spacing: float, sensing_range: float) -> float:
-    """Mean squared deviation ``(d_ij - spacing)^2`` over neighbour pairs, square metres.
-
-    NaN when no two robots are within ``sensing_range``.
-    """
+    """Mean squared deviation ``(d_ij - spacing)^2`` over neighbour pairs, square metres
+    (NaN when no two robots are within ``sensing_range``)."""
     pos = np.asarray(pos, dtype=float).reshape(-1, 2)
     if len(pos) < 2:
         return math.nan
@@ -236,12 +199,10 @@ def flock_metrics(pos: np.ndarray, vel: np.ndarray, sensing_range: float,
         clearance is NaN
     radius : float, metres, robot body radius (for clearance)
     target : (2,) float, metres, optional; without it ``centroid_to_target_m`` is NaN
-    min_clearance : float, metres, optional; the clearance when the caller already
-        knows it (the simulator's state carries it), instead of recomputing it
+    min_clearance : float, metres, optional; the clearance if the caller knows it
 
-    Returns
-    -------
-    dict with the keys of :data:`COLUMNS` except ``t_s`` and ``step``
+    Returns a dict with the keys of :data:`COLUMNS` except ``t_s``, ``step`` and the
+    turn rates.
     """
     pos = np.asarray(pos, dtype=float).reshape(-1, 2)
     vel = np.asarray(vel, dtype=float).reshape(-1, 2)
@@ -301,7 +262,6 @@ class MetricsRecorder:
         self.target = np.asarray(cfg.target, dtype=float)
         self.geometry = Geometry.from_config(cfg)
         self.dt = float(cfg.dt)
-        self._previous_vel = None   # velocities of the state before the latest
         self._rows: list[dict] = []
         self._last = None   # (t, steps, pos, vel, clearance, previous vel) of the latest state
         self._last_recorded = None  # steps of the latest recorded row
@@ -325,8 +285,7 @@ class MetricsRecorder:
         row["median_turn_rate_radps"] = float(np.median(rates)) if len(rates) else math.nan
         # A robot turning at the limit turns at it up to rounding: 1e-9 relative slack.
         row["turning_within_limit"] = (float(np.mean(rates <= TURN_LIMIT * (1 + 1e-9)))
-                                       if len(rates)
-                                       else math.nan)
+                                       if len(rates) else math.nan)
         self._rows.append(row)
         self._last_recorded = steps
 
@@ -380,12 +339,17 @@ class MetricsRecorder:
         }
 
     def write_csv(self, path) -> None:
-        """Write the series as CSV (header :data:`COLUMNS`), atomically.
+        """Write the series as CSV (header :data:`COLUMNS`), atomically: no half file."""
+        rows = self.rows
 
-        The rows go to a temporary file in the same folder, which then replaces
-        ``path``, so a crash never leaves a half-written file under that name.
-        """
-        write_rows_csv(path, self.rows)
+        def write(tmp):
+            with open(tmp, "w", newline="") as fh:
+                writer = csv.writer(fh)
+                writer.writerow(COLUMNS)
+                for row in rows:
+                    writer.writerow([_cell(row.get(c, math.nan)) for c in COLUMNS])
+
+        atomic_write(path, write, "metrics")
 
 
 def _nanmean(values: np.ndarray) -> float:
@@ -397,18 +361,6 @@ def _cell(value) -> str:
     if isinstance(value, float):
         return "" if math.isnan(value) else repr(value)
     return str(value)
-
-
-def write_rows_csv(path, rows, columns=COLUMNS) -> None:
-    """Write metric rows to ``path`` through a temporary file and ``os.replace``."""
-    def write(tmp):
-        with open(tmp, "w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(columns)
-            for row in rows:
-                writer.writerow([_cell(row.get(c, math.nan)) for c in columns])
-
-    atomic_write(path, write, "metrics")
 
 
 def read_csv(path) -> dict:

@@ -26,13 +26,9 @@ class ObstacleError(ConfigError):
 # --------------------------------------------------------------------------------------
 # Segment and polygon primitives
 # --------------------------------------------------------------------------------------
-def _cross(ax, ay, bx, by):
-    return ax * by - ay * bx
-
-
 def _orient(p, q, r):
     """Sign of the turn p -> q -> r: +1 left, -1 right, 0 collinear."""
-    v = _cross(q[0] - p[0], q[1] - p[1], r[0] - p[0], r[1] - p[1])
+    v = (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
     return int(v > 1e-12) - int(v < -1e-12)
 
 
@@ -106,14 +102,9 @@ def point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray):
     dist : (n, E) float, metres
     closest : (n, E, 2) float, the closest point on each segment
     """
-    dist, cx, cy = _segment_distance_xy(points, a[:, 0], a[:, 1], b[:, 0] - a[:, 0],
-                                        b[:, 1] - a[:, 1])
-    return dist, np.stack([cx, cy], axis=-1)
-
-
-def _segment_distance_xy(points, ax, ay, dx, dy):
-    """Core of :func:`point_segment_distance` on coordinate columns, (n, E) arrays."""
     px, py = points[:, 0:1], points[:, 1:2]
+    ax, ay = a[:, 0], a[:, 1]
+    dx, dy = b[:, 0] - ax, b[:, 1] - ay
     length2 = dx * dx + dy * dy
     inv = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0)
     t = ((px - ax) * dx + (py - ay) * dy) * inv
@@ -122,7 +113,7 @@ def _segment_distance_xy(points, ax, ay, dx, dy):
     cy = ay + t * dy
     ex = px - cx
     ey = py - cy
-    return np.sqrt(ex * ex + ey * ey), cx, cy
+    return np.sqrt(ex * ex + ey * ey), np.stack([cx, cy], axis=-1)
 
 
 # --------------------------------------------------------------------------------------
@@ -202,11 +193,8 @@ class ObstacleSet:
             return np.full(n, np.inf), np.zeros((n, 2))
         px = np.ascontiguousarray(points[:, 0])
         py = np.ascontiguousarray(points[:, 1])
-        found = None
-        if n >= EdgeGrid.MIN_POINTS:
-            grid = self._edge_grid(n)
-            if grid is not None:
-                found = grid.nearest(px, py)
+        grid = self._edge_grid(n)
+        found = None if grid is None else grid.nearest(px, py)
         if found is None:
             # Edges along the first axis, points along the second (contiguous): every
             # operation runs long inner loops over the points.
@@ -317,7 +305,7 @@ class EdgeGrid:
         keep = np.empty((len(centres), E), dtype=bool)
         chunk = max(1, 2 ** 18 // E)
         for s in range(0, len(centres), chunk):
-            d, _, _ = _segment_distance_xy(centres[s:s + chunk], *self.edges[:4])
+            d, _ = point_segment_distance(centres[s:s + chunk], obstacles.seg_a, obstacles.seg_b)
             keep[s:s + chunk] = d <= d.min(axis=1, keepdims=True) + (h * math.sqrt(2) + slack)
         count = keep.sum(axis=1)
         self.width = int(count.max())
@@ -413,7 +401,11 @@ def validate_obstacles(obstacles, arena, start_region=None, target=None, radius=
         t = np.asarray([target], dtype=float)
         clear = obs.clearance(t)[0]
         if clear < radius:
-            which = _which_contains(polys, t[0]) if clear < 0 else _nearest_index(obs, t)
+            if clear < 0:       # inside one
+                which = next(i for i, p in enumerate(polys) if points_in_polygon(t, p)[0])
+            else:
+                dist, _ = point_segment_distance(t, obs.seg_a, obs.seg_b)
+                which = int(obs.seg_owner[np.argmin(dist[0])])
             raise ObstacleError(f"{label}[{which}]: covers the target {tuple(target)} "
                                 f"(a robot of radius {radius:g} m cannot stand there)")
     if start_region is not None and len(polys):
@@ -433,18 +425,6 @@ def polygons_touch(p, q) -> bool:
             if segments_intersect(a, b, q[j], q[(j + 1) % len(q)]):
                 return True
     return bool(points_in_polygon(p[:1], q)[0] or points_in_polygon(q[:1], p)[0])
-
-
-def _which_contains(polys, point) -> int:
-    for i, p in enumerate(polys):
-        if points_in_polygon(point[None, :], p)[0]:
-            return i
-    return 0
-
-
-def _nearest_index(obs: ObstacleSet, pts) -> int:
-    dist, _ = point_segment_distance(pts, obs.seg_a, obs.seg_b)
-    return int(obs.seg_owner[np.argmin(dist[0])])
 
 
 # --------------------------------------------------------------------------------------
@@ -522,12 +502,11 @@ EDITOR_HELP = ("left click: add vertex   right click: remove last vertex   Enter
 class ObstacleEditor:
     """Draw obstacles with the mouse on a matplotlib axes showing the arena.
 
-    The clicks and keys are ``EDITOR_HELP``'s (rectangle mode: two clicks give
-    opposite corners). A new obstacle is kept only if :func:`validate_obstacles`
-    accepts it together with the others; otherwise its message is shown and the
-    vertices stay, to be fixed with right clicks.
-    Built on ``mpl_connect`` callbacks, so it works with synthetic events
-    headless (``plt.ginput`` hangs without a display).
+    The clicks and keys are ``EDITOR_HELP``'s. A new obstacle is kept only if
+    :func:`validate_obstacles` accepts it with the others; otherwise its message is
+    shown and the vertices stay, to be fixed with right clicks. ``mpl_connect``
+    callbacks, not ``plt.ginput`` (which hangs without a display), so synthetic
+    events work headless.
 
     Parameters
     ----------
@@ -543,7 +522,6 @@ class ObstacleEditor:
     ----------
     specs : list of dict, the obstacles as the file will hold them
     vertices : list of (x, y), the polygon being drawn
-    rect_mode : bool
     message : str, the last message
     """
 

@@ -69,21 +69,15 @@ def load_plugin(path) -> object:
         raise PluginError(f"{path}:{exc.lineno}: syntax error: {exc.msg}") from None
     except Exception as exc:  # noqa: BLE001 - any failure of user code is reported
         del sys.modules[name]
-        line = _line_in(exc, path)
+        line = None     # the plugin's last line in the traceback: where it failed
+        for frame in traceback.extract_tb(exc.__traceback__):
+            if os.path.realpath(frame.filename) == path:
+                line = frame.lineno
         where = f"{path}:{line}" if line else path
         message = " ".join(str(exc).split()) or type(exc).__name__
         raise PluginError(f"{where}: {type(exc).__name__}: {message}") from None
     _LOADED[path] = module
     return module
-
-
-def _line_in(exc: BaseException, path: str) -> int | None:
-    """The last line of ``path`` in the traceback of ``exc`` (where the plugin failed)."""
-    line = None
-    for frame in traceback.extract_tb(exc.__traceback__):
-        if os.path.realpath(frame.filename) == path:
-            line = frame.lineno
-    return line
 
 
 def load_plugins(paths) -> None:

@@ -103,18 +103,14 @@ _TUNED: list = []
 
 
 def tune_allocator() -> bool:
-    """Let glibc keep freed memory for reuse instead of handing it back to the kernel.
+    """Let glibc keep freed memory for reuse instead of handing it back to the kernel;
+    returns whether the allocator is tuned (a no-op off glibc).
 
-    numpy makes a fresh array for every intermediate result. glibc serves arrays
-    above 128 KiB with ``mmap`` and returns them on free, so in a big swarm every
-    such array costs page faults again at every step. This raises the mmap
-    threshold to 32 MiB and keeps up to 256 MiB of freed heap. Only speed and the
-    process's resident memory change, never a result. Nothing calls it on import:
-    the command lines call it when ``FLOCKING_MALLOC=tuned`` is set (see
-    :func:`tune_allocator_if_asked`), the benchmarks of big swarms call it, and so
-    may a user's script. A no-op off glibc.
-
-    Returns whether the allocator is tuned.
+    glibc serves arrays above 128 KiB with ``mmap`` and returns them on free, so in a
+    big swarm every fresh numpy temporary costs page faults again at every step. This
+    raises the mmap threshold to 32 MiB and keeps up to 256 MiB of freed heap: speed
+    and resident memory change, never a result. Not called on import: the command
+    lines call it with ``FLOCKING_MALLOC=tuned``, the big-swarm benchmarks always.
     """
     if _TUNED:
         return _TUNED[0]

@@ -30,11 +30,8 @@ SCENARIO_TABLE = "scenario"
 # Reading
 # --------------------------------------------------------------------------------------
 def _read_text(path) -> str:
-    """The UTF-8 text of the scenario file ``path``; ConfigError naming it otherwise.
-
-    Only a regular file of at most MAX_SCENARIO_BYTES is read (never a device, a pipe
-    or a FIFO, which may never end), and never more than that many bytes.
-    """
+    """The UTF-8 text of the scenario file ``path``, a regular file (a device or a pipe
+    may never end) of at most MAX_SCENARIO_BYTES; ConfigError naming it otherwise."""
     label = _shown(path)
     try:
         info = os.stat(path)
@@ -68,10 +65,8 @@ def _parse(text: str, path) -> dict:
 
 
 def _table(data: dict) -> str | None:
-    """``SCENARIO_TABLE`` if the file's constants sit in that table, else None (top level).
-
-    They do when the file holds that table and nothing else but a description.
-    """
+    """``SCENARIO_TABLE`` if the file's constants sit in that table (the file holds it
+    and nothing else but a description), else None (top level)."""
     if (isinstance(data.get(SCENARIO_TABLE), dict)
             and set(data) <= {SCENARIO_TABLE, "description"}):
         return SCENARIO_TABLE
@@ -79,12 +74,9 @@ def _table(data: dict) -> str | None:
 
 
 def read_scenario(path) -> dict:
-    """Parse a TOML scenario file into a dict of overrides (data only, never executed).
-
-    Returns {lower-case config name: value}, without the description. Raises
-    ConfigError naming the file when it cannot be read (a directory, a device, a
-    pipe, more than MAX_SCENARIO_BYTES, not UTF-8), is empty or is not valid TOML.
-    """
+    """The overrides of a TOML scenario file, {lower-case config name: value}, without
+    the description; ConfigError naming the file when it cannot be read
+    (:func:`_read_text`), is empty or is not valid TOML."""
     text = _read_text(path)
     if not text.strip():
         raise ConfigError(f"{_shown(path)}: scenario file is empty")
@@ -183,7 +175,7 @@ def _value_end(text: str, pos: int) -> int:
             depth -= 1
             if depth == 0:
                 return i + 1
-        elif ch == "\n" and depth == 0 and started is False and text[pos:i].strip():
+        elif ch == "\n" and depth == 0 and not started and text[pos:i].strip():
             return i
         i += 1
     return n
@@ -224,13 +216,11 @@ def set_scenario_value(path, key: str, value, description: str | None = None) ->
     """Set ``key`` to ``value`` in the scenario file ``path``, or create the file.
 
     An existing file keeps its other keys and its comments: only the ``key``
-    assignment is rewritten, in the ``[scenario]`` table if the file keeps its
-    constants there (:func:`read_scenario` then reads the new value). If that edit
-    does not read back as intended, the file is rewritten whole from its data,
-    which keeps every key but drops the comments. A new file gets ``description``
-    (if given) and ``key``. Written atomically: ``path`` is its old or its new
-    content. Returns True when an existing file was rewritten whole. Raises
-    ConfigError naming the file when it cannot be read or written.
+    assignment is rewritten (in ``[scenario]`` if its constants are there). If that
+    edit does not read back as intended, the file is rewritten whole from its data,
+    without comments; returns True then. A new file gets ``description`` (if given)
+    and ``key``. Written atomically; ConfigError naming the file when it cannot be
+    read or written.
     """
     if os.path.exists(path):
         text = _read_text(path)
