@@ -39,7 +39,7 @@ from controllers import CONTROLLERS, Sensed, desired_velocity
 from layouts import DenseLayout, SparseLayout, SparsePairs, single_layout, uses_sparse
 from motion import inertia
 from navigation import make_strategy, print_strategy_help, strategy_names
-from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clearance
+from obstacles import ObstacleSet, clearance_at, polygons_touch, validate_obstacles
 from outputs import atomic_write, check_writable
 from parameters import Config, ConfigError
 
@@ -135,10 +135,7 @@ def make_world(cfg: Config) -> World:
 
 def _clearances(pos: np.ndarray, world: World, radius: float) -> np.ndarray:
     """Gap between each robot's edge and the nearest wall or obstacle, (n,) metres."""
-    gap = wall_clearance(pos, world.arena) - radius
-    if len(world.obstacles):
-        gap = np.minimum(gap, world.obstacles.clearance(pos) - radius)
-    return gap
+    return clearance_at(pos, world.obstacles, world.arena) - radius
 
 
 def place_robots(cfg: Config, world: World, rng: np.random.Generator) -> np.ndarray:
@@ -207,10 +204,8 @@ def _place_on_lattice(cfg: Config, world: World, rng: np.random.Generator) -> np
 
 
 def init_state(cfg: Config, world: World, rng: np.random.Generator, layout=None) -> State:
-    """Initial positions and velocities of one run, random within the configured ranges.
-
-    ``layout`` (:mod:`layouts`) measures the robot pairs; default the run's own.
-    """
+    """The initial State of one run, random within the configured ranges; ``layout``
+    (:mod:`layouts`) measures the robot pairs (default: the run's own)."""
     layout = single_layout(cfg) if layout is None else layout
     pos = place_robots(cfg, world, rng)
     n = len(pos)
@@ -260,18 +255,13 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
 
     A robot whose move would bring its centre within 2 x radius of another robot,
     or within radius of a wall or obstacle boundary, has its move halved, and if
-    that still fails, cancelled. Robots that stay put were safe before the step,
-    so the loop ends with every robot safe. (Config validation keeps a step
-    shorter than the radius, so no robot can hop across a boundary unseen.)
+    that still fails, cancelled: robots that stay put were safe before, so every
+    robot ends safe. (Config validation keeps a step shorter than the radius, so no
+    robot can hop across a boundary unseen.) ``pos``, ``vel``: (n, 2), or (B, n, 2)
+    for a batch, metres and m/s; ``layout`` (default dense) measures the pairs.
 
-    ``pos``, ``vel`` are (n, 2) for one run or (B, n, 2) for a batch; ``layout``
-    (:mod:`layouts`, default dense) measures the robot pairs.
-
-    Returns
-    -------
-    new : positions like ``pos``, metres
-    pairs : the layout's pairs of ``new`` (the next step's neighbourhood reuses them)
-    env : behaviors.Surroundings of ``new``
+    Returns ``(new, pairs, env)``: the new positions, metres, the layout's pairs of
+    them (the next step's neighbourhood reuses them) and their Surroundings.
     """
     layout = _DENSE if layout is None else layout
     scale = None
@@ -298,10 +288,9 @@ def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     """Advance the swarm by one time step ``cfg.dt``: ``step(state) -> state``.
 
     The one step of every run: sense (the layout's neighbourhood, the strategy's
-    attractors), decide (the controller), move safely. ``layout`` (:mod:`layouts`)
-    says how the robots are stored: one run dense or sparse (inferred from
-    ``state`` when not given) or a batch of runs (:class:`batch.BatchLayout`,
-    with one Generator per run in ``rng``).
+    attractors), decide (the controller), move safely. ``layout`` (:mod:`layouts`):
+    one run dense or sparse (by default as ``state`` holds it) or a batch of runs
+    (:class:`batch.BatchLayout`, with one Generator per run in ``rng``).
     """
     if layout is None:          # the single-run layout whose pairs state holds
         sparse = isinstance(state.pair_dist, SparsePairs)
@@ -409,10 +398,8 @@ ARRIVALS = ("centroid", "first", "fraction", "all")
 
 
 def arrival_flags(pos: np.ndarray, cfg: Config, target: np.ndarray) -> dict:
-    """Which completion rules hold for positions ``pos`` (n, 2): dict of bool.
-
-    For a batch (B, n, 2) each value is a (B,) bool array instead.
-    """
+    """Which completion rules hold for positions ``pos`` (n, 2): dict of bool; for a
+    batch (B, n, 2), of (B,) bool arrays."""
     n = pos.shape[-2]
     d = norms(pos - target)
     inside = d <= cfg.target_region_radius
@@ -454,9 +441,8 @@ class Runner:
 
     The one run loop: it steps the active runs with :func:`step`, keeps each run's
     arrivals, safety record and trajectory, and retires a run when its completion
-    rule holds or its time is up. ``run()`` drives a Runner to the end; the video
-    renderer advances one by a few steps per frame, so a rendered run and a plain
-    run are the same run.
+    rule holds or its time is up. The video renderer advances a Runner a few steps
+    per frame, so a rendered run and a plain run are the same run.
 
     Parameters
     ----------
@@ -712,10 +698,8 @@ def trajectory_dict(cfg: Config, world: World, times, positions, velocities, sum
 
 def run(cfg: Config, seed: int | None = None, record: bool = True, record_every: int | None = None,
         max_time: float | None = None, on_step=None) -> RunResult:
-    """Simulate one run until the task is complete or the time cap is reached.
-
-    Same parameters as :class:`Runner`. Returns a :class:`RunResult`.
-    """
+    """Simulate one run until the task is complete or the time cap is reached; the
+    parameters are :class:`Runner`'s."""
     return Runner(cfg, seed, record, record_every, max_time, on_step).run()[0]
 
 

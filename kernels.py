@@ -1,17 +1,15 @@
 """Vectorisation kernels for the behaviours: exact numpy forms of plain formulas.
 
-Each kernel computes numbers a behaviour could compute the obvious way, with the
-same bits, and exists because the obvious way costs more numpy calls, more memory
-or more square roots. Each docstring says what it computes and why the result is
-exact; tests/test_kernels.py checks every one against the obvious form.
+Each kernel computes what a behaviour could compute the obvious way, with the same
+bits, in fewer numpy calls, less memory or fewer square roots; each docstring says
+why the result is exact, and tests/test_kernels.py checks it against the obvious
+form. Shapes: ``(..., n, 2)`` positions or vectors in metres, with an optional
+leading batch axis B (``(B, n, 2)``); ``(..., n, n)`` pair matrices.
 
-Shapes: ``(..., n, 2)`` positions or vectors in metres, with an optional leading
-batch axis B for independent runs (``(B, n, 2)``); ``(..., n, n)`` pair matrices.
-
-Here and in :mod:`behaviors`, the per-step code calls array methods (``a.take``,
+Here and in :mod:`behaviors`, per-step code calls array methods (``a.take``,
 ``a.argmin``, ``a.nonzero()``) and ``np.count_nonzero`` rather than ``np.take``,
-``np.argmin``, ``np.flatnonzero`` or ``a.any()``: the same operations without
-numpy's Python-level wrappers, which at swarm sizes cost as much as the work.
+``np.argmin``, ``np.flatnonzero`` or ``a.any()``: numpy's Python-level wrappers
+cost as much as the work at swarm sizes.
 """
 
 from __future__ import annotations
@@ -41,15 +39,12 @@ def _pair_index(n: int) -> np.ndarray:
 
 def pdist(pos: np.ndarray) -> np.ndarray:
     """Condensed Euclidean distances of positions ``pos`` (n, 2), metres:
-    ``scipy.spatial.distance.pdist(pos)``, (n (n - 1) / 2,), the same bits.
+    ``scipy.spatial.distance.pdist(pos)``, (n (n - 1) / 2,), without its array-API
+    dispatch, which costs more than the arithmetic at swarm sizes.
 
-    For float (n, 2) positions this is numpy's sqrt(dx * dx + dy * dy) over the pairs
-    i < j in pdist's order, because the public ``pdist``'s array-API dispatch costs
-    more than the arithmetic at swarm sizes. Exact: pdist computes, per pair, the two
-    differences x_i - x_j and y_i - y_j, their squares and their sum (each rounded
-    once, the sum starting from 0, which is exact), then the correctly rounded square
-    root: the same four IEEE operations on the same operands as here. Other inputs
-    (other dimensions or dtypes) go to scipy's ``pdist``.
+    Exact: pdist computes, per pair i < j, x_i - x_j and y_i - y_j, their squares,
+    their sum (from 0, exactly) and the correctly rounded square root: the same IEEE
+    operations on the same operands as here. Other dimensions or dtypes go to scipy.
     """
     pos = np.asarray(pos)
     if pos.ndim != 2 or pos.shape[1] != 2 or pos.dtype != np.float64:
@@ -78,11 +73,9 @@ OUTER_BY_MATMUL = 16        # robots from which differences() replaces broadcast
 def differences(x: np.ndarray, out: np.ndarray) -> np.ndarray:
     """out[..., i, j] = x[..., i] - x[..., j] for coordinates x (..., n): (..., n, n).
 
-    One matrix product, [x_i, 1] . [1, -x_j] = x_i * 1 + 1 * (-x_j), instead of a
-    broadcast subtraction, which is slower for many robots. Exact: both products
-    are exact and the sum is rounded once, so every entry is exactly x_i - x_j (up
-    to the sign of a zero difference), with or without fused multiply-add, in any
-    BLAS.
+    One matrix product, [x_i, 1] . [1, -x_j], faster than a broadcast subtraction for
+    many robots. Exact: both products are exact and the sum is rounded once, so every
+    entry is x_i - x_j (up to the sign of a zero), with or without FMA, in any BLAS.
     """
     left = np.empty(x.shape + (2,))
     left[..., 0] = x
@@ -98,12 +91,10 @@ def pair_squares(pos: np.ndarray, out: np.ndarray | None = None,
     """Squared distance matrices dx * dx + dy * dy of positions (..., n, 2):
     (..., n, n), square metres.
 
-    ``out`` and ``scratch`` (both (..., n, n), C-contiguous) may pass reusable
-    buffers, since for a batch of big runs a fresh matrix is most of the cost.
-    The differences are exact either way (:func:`differences` from
-    ``OUTER_BY_MATMUL`` robots, a broadcast subtraction below), so the square root
-    of every entry is bitwise ``pdist``'s distance; the square root is left to
-    the caller, which may need it for a few entries only.
+    ``out`` and ``scratch`` ((..., n, n), C-contiguous) may pass reusable buffers: for
+    a batch of big runs a fresh matrix is most of the cost. The differences are exact
+    (:func:`differences` from ``OUTER_BY_MATMUL`` robots, a broadcast below), so each
+    entry's square root, left to the caller, is bitwise ``pdist``'s distance.
     """
     n = pos.shape[-2]
     shape = pos.shape[:-1] + (n,)
@@ -134,13 +125,12 @@ def pair_distances(pos: np.ndarray, out: np.ndarray | None = None,
 
 @functools.lru_cache(maxsize=64)
 def square_threshold(limit: float, strict: bool = False) -> float:
-    """The largest double s with sqrt(s) <= limit (sqrt(s) < limit when ``strict``).
+    """The largest double s with sqrt(s) <= limit (sqrt(s) < limit when ``strict``),
+    square metres for ``limit`` in metres.
 
-    Comparing squared distances with it decides exactly as comparing distances
-    with ``limit``, without taking the square roots: the square root is correctly
-    rounded and monotone, so for every square s >= 0, ``s <= square_threshold(r)``
-    exactly when ``sqrt(s) <= r``, and ``s <= square_threshold(r, strict=True)``
-    exactly when ``sqrt(s) < r``. ``limit`` in metres, the result in square metres.
+    The square root is correctly rounded and monotone, so for every square s >= 0,
+    ``s <= square_threshold(r)`` exactly when ``sqrt(s) <= r`` (``< r`` when strict):
+    squared distances decide as distances would, without the square roots.
     """
     limit = float(limit)
     if math.isnan(limit):
@@ -169,11 +159,10 @@ def nearest_by_squares(squares: np.ndarray):
     (..., n) metres, exactly, with n square roots instead of n x n.
 
     Exact: the square root is monotone, so the smallest square has the smallest
-    distance. But it maps a few neighbouring squares to the same distance, and
-    argmin over distances takes the first of equal ones, which may come before
-    the smallest square. So each row's second-smallest square is looked at too; in
-    the rare row where it has the same distance (a tie to the last bit), the row is
-    decided on its distances. ``squares`` is written and restored.
+    distance; but neighbouring squares may share a distance, and argmin over
+    distances takes the first of equal ones. So a row whose second-smallest square
+    has the same distance is decided on its distances. ``squares`` is written and
+    restored.
     """
     if not squares.flags.c_contiguous:
         raise ValueError("nearest_by_squares: squares must be C-contiguous")
@@ -199,25 +188,20 @@ def _ones(n: int) -> np.ndarray:
 
 
 def row_counts(mask: np.ndarray) -> np.ndarray:
-    """Row sums of a 0/1 float matrix (..., n, n): (..., n) float.
-
-    A matrix-vector product instead of ``sum(axis=-1)``, which is slower. Exact:
-    every partial sum is a whole number below 2^53, so any order of summation, with
-    or without fused multiply-add, gives the same count.
-    """
+    """Row sums of a 0/1 float matrix (..., n, n): (..., n) float, as a matrix-vector
+    product (faster than ``sum(axis=-1)``). Exact: every partial sum is a whole number
+    below 2^53, so any order of summation gives the same count."""
     return mask @ _ones(mask.shape[-1])
 
 
 class DenseBuffers:
-    """Reusable (B, n, n) arrays for the batched engine, sized for its first batch.
+    """Reusable (B, n, n) arrays for the batched engine, sized for its first batch; a
+    batch that shrinks as runs finish uses the first rows (C-contiguous prefixes).
 
-    The batch uses views of the first ``B`` runs (``buffers.dist[:B]``: C-contiguous
-    prefixes), so a batch that shrinks as runs finish keeps using the same memory.
-    Four matrices in all, because a batch step is bound by memory traffic: the
-    step's distances are dead once the behaviours are computed, so the safety check
-    writes the next ones over them, and the neighbour matrix, dead by then too, is
-    its scratch. ``zeros`` stays all zero between uses (close pushes fill and clear
-    their few entries).
+    Four matrices, as a batch step is bound by memory traffic: the step's distances
+    are dead once the behaviours are computed, so the safety check writes the next
+    ones over them, with the (dead) neighbour matrix as scratch. ``zeros`` stays all
+    zero between uses (close pushes fill and clear their few entries).
     """
 
     def __init__(self, batch: int, n: int):
@@ -279,11 +263,9 @@ def _wall_offsets(arena: tuple) -> np.ndarray:
 
 def wall_distances(pos: np.ndarray, arena) -> np.ndarray:
     """Distances from positions (..., 2) to the left, right, bottom and top wall of
-    ``arena`` (xmin, xmax, ymin, ymax): (..., 4), metres (negative outside).
-
-    Three numpy calls instead of nine. Exact: x * 1 + (-xmin) and x * -1 + xmax are
-    exactly x - xmin and xmax - x (the products are exact, the sum rounded once).
-    """
+    ``arena`` (xmin, xmax, ymin, ymax): (..., 4), metres (negative outside), in three
+    numpy calls. Exact: x * 1 + (-xmin) and x * -1 + xmax are x - xmin and xmax - x
+    (exact products, one rounding)."""
     return pos[..., WALL_AXES] * WALL_SIGNS + _wall_offsets(tuple(float(v) for v in arena))
 
 
@@ -291,12 +273,8 @@ def wall_distances(pos: np.ndarray, arena) -> np.ndarray:
 # Vectors
 # --------------------------------------------------------------------------------------
 def norms(vectors: np.ndarray) -> np.ndarray:
-    """Lengths of (..., 2) vectors: (...,), sqrt(x * x + y * y).
-
-    Bitwise ``np.linalg.norm(vectors, axis=-1)``, which for two components computes
-    the same two squares, their sum and the correctly rounded square root, at a
-    higher cost per call.
-    """
+    """Lengths of (..., 2) vectors: (...,), sqrt(x * x + y * y), bitwise
+    ``np.linalg.norm(vectors, axis=-1)`` (the same operations) at a lower cost."""
     squares = vectors * vectors
     return np.sqrt(squares[..., 0] + squares[..., 1])
 
@@ -309,11 +287,9 @@ def unit(vectors: np.ndarray, norm: np.ndarray | None = None) -> np.ndarray:
     (...,) may pass ``norms(vectors)`` when the caller has it.
 
     The divisor is max(norm, 1e-300), one call instead of a masked ``np.divide``.
-    Exact for every non-zero norm: a non-zero norm of doubles is at least
-    sqrt(5e-324) ~ 2e-162, so the maximum leaves it unchanged and the result is
-    plain vectors / norm. A zero vector stays zero (keeping its signs of zero); one
-    whose squares both underflow to zero (components below about 1e-162) is
-    divided by 1e-300: finite, but not of unit length.
+    Exact: a non-zero norm is at least sqrt(5e-324) ~ 2e-162, which the maximum leaves
+    unchanged. A zero vector stays zero; one whose squares both underflow (components
+    below about 1e-162) comes out finite, but not of unit length.
     """
     if norm is None:
         norm = norms(vectors)

@@ -43,7 +43,7 @@ from scipy.spatial.distance import pdist
 
 from config import PROFILES
 from motion import AT_REST
-from obstacles import ObstacleSet, wall_clearance
+from obstacles import ObstacleSet, clearance_at
 from outputs import atomic_write
 
 # A robot slower than this has no heading: its (cancelled or zero) move says
@@ -155,10 +155,7 @@ def clearance(pos: np.ndarray, geometry, radius: float) -> float:
     pos = np.asarray(pos, dtype=float).reshape(-1, 2)
     if len(pos) == 0:
         return math.inf
-    gap = wall_clearance(pos, geometry.arena)
-    if len(geometry.obstacles):
-        gap = np.minimum(gap, geometry.obstacles.clearance(pos))
-    return float(gap.min()) - radius
+    return float(clearance_at(pos, geometry.obstacles, geometry.arena).min()) - radius
 
 
 def lattice_deviation(pos: np.ndarray, spacing: float, sensing_range: float) -> float:

@@ -353,6 +353,15 @@ def wall_clearance(points: np.ndarray, arena) -> np.ndarray:
     return np.minimum(np.minimum(x - xmin, xmax - x), np.minimum(y - ymin, ymax - y))
 
 
+def clearance_at(points: np.ndarray, obstacles: ObstacleSet, arena) -> np.ndarray:
+    """Distance from each point (n, 2) to the nearest wall or obstacle boundary, (n,)
+    metres, negative outside the arena or inside an obstacle."""
+    clear = wall_clearance(points, arena)
+    if len(obstacles):
+        clear = np.minimum(clear, obstacles.clearance(points))
+    return clear
+
+
 def split_vertices(vertices: np.ndarray, sizes: np.ndarray) -> list:
     """Inverse of :meth:`ObstacleSet.vertex_arrays`: a list of (k_i, 2) arrays."""
     ends = np.cumsum(sizes)
