@@ -90,18 +90,8 @@ def points_in_polygon(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
 
 
 def point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray):
-    """Distances from points to segments.
-
-    Parameters
-    ----------
-    points : (n, 2) float, metres
-    a, b : (E, 2) float, metres, segment ends
-
-    Returns
-    -------
-    dist : (n, E) float, metres
-    closest : (n, E, 2) float, the closest point on each segment
-    """
+    """Distances ``dist`` (n, E), metres, from points (n, 2) to the segments with ends
+    ``a``, ``b`` (E, 2), metres, and the ``closest`` point on each, (n, E, 2)."""
     px, py = points[:, 0:1], points[:, 1:2]
     ax, ay = a[:, 0], a[:, 1]
     dx, dy = b[:, 0] - ax, b[:, 1] - ay
@@ -181,13 +171,8 @@ class ObstacleSet:
         return inside
 
     def nearest(self, points: np.ndarray):
-        """Distance from each point to the nearest obstacle boundary and that point.
-
-        Returns
-        -------
-        dist : (n,) float, metres (np.inf when there are no obstacles)
-        closest : (n, 2) float, metres
-        """
+        """Distance ``dist`` (n,), metres (inf without obstacles), from each point (n, 2)
+        to the nearest obstacle boundary, and that ``closest`` point (n, 2)."""
         n = len(points)
         if len(self.seg_a) == 0:
             return np.full(n, np.inf), np.zeros((n, 2))
@@ -274,7 +259,7 @@ class EdgeGrid:
     the cell keeps those, in ascending order. A query evaluates each point's
     candidates with the same arithmetic as against all edges, and argmin over them
     in ascending order gives the same edge (the first of equal squares), so the
-    results are bitwise those of the full query (tests/test_obstacles.py checks).
+    results are bitwise those of the full query (tests/test_geometry.py checks).
 
     Most cells keep one or two edges (two where a corner is nearest: both edges end
     there). Points in cells that keep more are redone with the full candidate

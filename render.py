@@ -440,11 +440,8 @@ class Scene:
 
 
 class _FrameCanvas(FigureCanvasAgg):
-    """Agg canvas that draws only when asked: ``draw_idle`` does nothing.
-
-    ``FuncAnimation.save`` calls ``draw_idle`` after every ``update()``, which on Agg
-    is a full redraw; frames here are drawn by :class:`FrameRenderer` instead.
-    """
+    """Agg canvas whose ``draw_idle`` (a full redraw, which ``FuncAnimation.save`` asks
+    after every ``update()``) does nothing: :class:`FrameRenderer` draws the frames."""
 
     def draw_idle(self, *args, **kwargs):
         pass
@@ -464,14 +461,9 @@ def make_figure(size=DEFAULT_SIZE) -> Figure:
 # Fast frames: the background once, then only what moves
 # --------------------------------------------------------------------------------------
 class FrameRenderer:
-    """Renders frames of a figure whose background never changes (blitting).
-
-    The first frame draws the whole figure with the moving artists hidden and
-    keeps that picture; every frame restores it and draws only the moving
-    artists, so a frame costs the robots and two labels rather than the axes,
-    ticks, grid, legend and obstacles again. Anything not in ``moving`` must stay
-    as ``init()`` drew it.
-    """
+    """Renders frames of a figure whose background never changes (blitting): the first
+    frame draws the figure without the ``moving`` artists and keeps that picture;
+    every frame restores it and draws only those. Anything else must stay as drawn."""
 
     def __init__(self, fig, moving=()):
         self.fig = fig
@@ -791,21 +783,18 @@ def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snap
 
     Parameters
     ----------
-    runner : flocking_sim.Runner; ``update()`` advances it until ``runner.done``
+    runner : flocking_sim.Runner, advanced until ``runner.done``; ask
+        ``runner.result()`` afterwards
     output : str, ``.mp4`` or ``.gif`` path, or None to write only the snapshot
     speed : float, simulated seconds per video second (default ``DEFAULT_SPEED``);
-        a frame is taken every ``steps_per_frame(speed, dt, fps)`` steps
-    fps : int, video frames per second (default ``DEFAULT_FPS``)
+        a frame every ``steps_per_frame(speed, dt, fps)`` steps
+    fps : int, video frames per second
     quiet : bool, no progress bar
-    snapshot : str, optional, ``.png`` path for one frame
-    snapshot_at : float, optional, seconds: the frame nearest this time (default the
-        last frame, also used when the run ends earlier)
+    snapshot : str, optional, ``.png`` path of the frame nearest ``snapshot_at``
+        seconds (default, or if the run ends sooner: the last frame)
     size : (width, height), pixels, rounded up to even numbers
     on_frame : callable(t), optional, called after each frame with its time [s]
-    ffmpeg : str, optional, path of the ffmpeg binary that writes an MP4 (default
-        :func:`find_ffmpeg`)
-
-    The caller asks ``runner.result()`` afterwards.
+    ffmpeg : str, optional, the ffmpeg binary for an MP4 (default :func:`find_ffmpeg`)
     """
     output, speed, fps, snapshot, size = _prepare(output, speed, fps, snapshot, size, ffmpeg)
     dt = runner.cfg.dt
