@@ -181,12 +181,9 @@ LATTICE_ABOVE = 2000
 
 
 def _place_on_lattice(cfg: Config, world: World, rng: np.random.Generator) -> np.ndarray:
-    """Big swarms: random free sites of a jittered square lattice, (n, 2) metres.
-
-    Sites are 2 x radius + 2 x jitter apart, so jittered robots never overlap; the
-    robots take a random subset of the free sites. O(n), where random sequential
-    addition is O(n^2).
-    """
+    """Big swarms: a random subset of the free sites of a square lattice, jittered,
+    (n, 2) metres. Sites are 2 x (radius + jitter) apart, so robots never overlap;
+    O(n), where random sequential addition is O(n^2)."""
     n, r = cfg.robots, cfg.radius
     sx0, sx1, sy0, sy1 = cfg.start_region
     free_area = (sx1 - sx0) * (sy1 - sy0)
@@ -235,11 +232,9 @@ def init_state(cfg: Config, world: World, rng: np.random.Generator, layout=None)
 def back_off(scale: np.ndarray | None, bad: np.ndarray) -> np.ndarray | None:
     """One round of the safety check: the move of each robot in ``bad`` is halved, and
     if it was halved already, cancelled (a cancelled robot stays where it was safe).
-
-    ``scale`` is the fraction of its move each robot makes (None: all whole moves);
-    ``bad`` (modified) marks the robots whose move at that scale is unsafe. Returns
-    the next scales, or None when no robot with a move left is unsafe.
-    """
+    ``scale``: the fraction of its move each robot makes (None: whole moves); ``bad``
+    (modified): the robots unsafe at that scale. Returns the next scales, or None
+    when no robot with a move left is unsafe."""
     if scale is None:
         scale = np.ones(bad.shape)
     bad &= scale > 0.0
@@ -325,12 +320,9 @@ MOVING_OBSTACLE_MARGIN = 0.5
 
 def obstacle_fits(polygon: np.ndarray, index: int, polygons, pos: np.ndarray, cfg: Config,
                   target: np.ndarray) -> bool:
-    """Whether obstacle ``index`` may stand at ``polygon`` (k, 2) given robots at ``pos``.
-
-    It must lie inside the arena, stay disjoint from every other obstacle, leave
-    a gap of at least ``MOVING_OBSTACLE_MARGIN`` x radius between its boundary and
-    every robot's edge (and the same room round a robot standing at the target).
-    """
+    """Whether obstacle ``index`` may stand at ``polygon`` (k, 2) given robots at ``pos``:
+    inside the arena, disjoint from the other obstacles, and ``MOVING_OBSTACLE_MARGIN``
+    x radius or more from every robot's edge and from a robot standing at the target."""
     xmin, xmax, ymin, ymax = cfg.arena
     if (polygon[:, 0].min() < xmin or polygon[:, 0].max() > xmax
             or polygon[:, 1].min() < ymin or polygon[:, 1].max() > ymax):
@@ -376,8 +368,8 @@ def move_obstacles(state: State, cfg: Config, world: World, rng: np.random.Gener
                 continue
             xmin, xmax, ymin, ymax = cfg.arena
             poly = polygons[i]
-            low, high = poly.min(axis=0), poly.max(axis=0)
-            size = high - low
+            low = poly.min(axis=0)
+            size = poly.max(axis=0) - low
             for _ in range(50):
                 corner = np.array([rng.uniform(xmin, xmax - size[0]),
                                    rng.uniform(ymin, ymax - size[1])])
