@@ -73,8 +73,8 @@ OUTER_BY_MATMUL = 16        # robots from which differences() replaces broadcast
 def differences(x: np.ndarray, out: np.ndarray) -> np.ndarray:
     """out[..., i, j] = x[..., i] - x[..., j] for coordinates x (..., n): (..., n, n).
 
-    One matrix product, [x_i, 1] . [1, -x_j], faster than a broadcast subtraction for
-    many robots. Exact: both products are exact and the sum is rounded once, so every
+    One matrix product, [x_i, 1] . [1, -x_j], instead of a broadcast subtraction, which
+    is slower for many robots. Exact: both products are exact and the sum is rounded once, so every
     entry is x_i - x_j (up to the sign of a zero), with or without FMA, in any BLAS.
     """
     left = np.empty(x.shape + (2,))
@@ -189,7 +189,7 @@ def _ones(n: int) -> np.ndarray:
 
 def row_counts(mask: np.ndarray) -> np.ndarray:
     """Row sums of a 0/1 float matrix (..., n, n): (..., n) float, as a matrix-vector
-    product (faster than ``sum(axis=-1)``). Exact: every partial sum is a whole number
+    product instead of the slower ``sum(axis=-1)``. Exact: every partial sum is a whole number
     below 2^53, so any order of summation gives the same count."""
     return mask @ _ones(mask.shape[-1])
 
