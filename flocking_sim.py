@@ -39,7 +39,7 @@ from controllers import CONTROLLERS, Sensed, desired_velocity
 from layouts import DenseLayout, SparseLayout, SparsePairs, single_layout, uses_sparse
 from motion import inertia
 from navigation import make_strategy, print_strategy_help, strategy_names
-from obstacles import ObstacleSet, polygons_touch, validate_obstacles, wall_clearance
+from obstacles import ObstacleSet, clearance_at, polygons_touch, validate_obstacles
 from outputs import atomic_write, check_writable
 from parameters import Config, ConfigError
 
@@ -90,9 +90,8 @@ class State:
         the metrics' turn rates compare the two)
 
     A batch of B runs (:class:`batch.BatchLayout`) has the same fields with a
-    leading axis B, and ``min_separation``, ``min_clearance`` of shape (B,).
-    ``pair_dist`` and ``env`` are what the safety check measured at ``pos``; the
-    next step's behaviours reuse them, so each step measures pairs once.
+    leading axis B. ``pair_dist`` and ``env`` are what the safety check measured at
+    ``pos``; the next step's behaviours reuse them, so each step measures pairs once.
     """
 
     t: float
@@ -136,10 +135,7 @@ def make_world(cfg: Config) -> World:
 
 def _clearances(pos: np.ndarray, world: World, radius: float) -> np.ndarray:
     """Gap between each robot's edge and the nearest wall or obstacle, (n,) metres."""
-    gap = wall_clearance(pos, world.arena) - radius
-    if len(world.obstacles):
-        gap = np.minimum(gap, world.obstacles.clearance(pos) - radius)
-    return gap
+    return clearance_at(pos, world.obstacles, world.arena) - radius
 
 
 def place_robots(cfg: Config, world: World, rng: np.random.Generator) -> np.ndarray:
@@ -186,12 +182,9 @@ LATTICE_ABOVE = 2000
 
 
 def _place_on_lattice(cfg: Config, world: World, rng: np.random.Generator) -> np.ndarray:
-    """Big swarms: random free sites of a jittered square lattice, (n, 2) metres.
-
-    Sites are 2 x radius + 2 x jitter apart, so jittered robots never overlap; the
-    robots take a random subset of the free sites. O(n), where random sequential
-    addition is O(n^2).
-    """
+    """Big swarms: a random subset of the free sites of a square lattice, jittered,
+    (n, 2) metres. Sites are 2 x (radius + jitter) apart, so robots never overlap;
+    O(n), where random sequential addition is O(n^2)."""
     n, r = cfg.robots, cfg.radius
     sx0, sx1, sy0, sy1 = cfg.start_region
     free_area = (sx1 - sx0) * (sy1 - sy0)
@@ -209,10 +202,8 @@ def _place_on_lattice(cfg: Config, world: World, rng: np.random.Generator) -> np
 
 
 def init_state(cfg: Config, world: World, rng: np.random.Generator, layout=None) -> State:
-    """Initial positions and velocities of one run, random within the configured ranges.
-
-    ``layout`` (:mod:`layouts`) measures the robot pairs; default the run's own.
-    """
+    """The initial State of one run, random within the configured ranges; ``layout``
+    (:mod:`layouts`) measures the robot pairs (default: the run's own)."""
     layout = single_layout(cfg) if layout is None else layout
     pos = place_robots(cfg, world, rng)
     n = len(pos)
@@ -242,11 +233,9 @@ def init_state(cfg: Config, world: World, rng: np.random.Generator, layout=None)
 def back_off(scale: np.ndarray | None, bad: np.ndarray) -> np.ndarray | None:
     """One round of the safety check: the move of each robot in ``bad`` is halved, and
     if it was halved already, cancelled (a cancelled robot stays where it was safe).
-
-    ``scale`` is the fraction of its move each robot makes (None: all whole moves);
-    ``bad`` (modified) marks the robots whose move at that scale is unsafe. Returns
-    the next scales, or None when no robot with a move left is unsafe.
-    """
+    ``scale``: the fraction of its move each robot makes (None: whole moves); ``bad``
+    (modified): the robots unsafe at that scale. Returns the next scales, or None
+    when no robot with a move left is unsafe."""
     if scale is None:
         scale = np.ones(bad.shape)
     bad &= scale > 0.0
@@ -262,18 +251,13 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
 
     A robot whose move would bring its centre within 2 x radius of another robot,
     or within radius of a wall or obstacle boundary, has its move halved, and if
-    that still fails, cancelled. Robots that stay put were safe before the step,
-    so the loop ends with every robot safe. (Config validation keeps a step
-    shorter than the radius, so no robot can hop across a boundary unseen.)
+    that still fails, cancelled: robots that stay put were safe before, so every
+    robot ends safe. (Config validation keeps a step shorter than the radius, so no
+    robot can hop across a boundary unseen.) ``pos``, ``vel``: (n, 2), or (B, n, 2)
+    for a batch, metres and m/s; ``layout`` (default dense) measures the pairs.
 
-    ``pos``, ``vel`` are (n, 2) for one run or (B, n, 2) for a batch; ``layout``
-    (:mod:`layouts`, default dense) measures the robot pairs.
-
-    Returns
-    -------
-    new : positions like ``pos``, metres
-    pairs : the layout's pairs of ``new`` (the next step's neighbourhood reuses them)
-    env : behaviors.Surroundings of ``new``
+    Returns ``(new, pairs, env)``: the new positions, metres, the layout's pairs of
+    them (the next step's neighbourhood reuses them) and their Surroundings.
     """
     layout = _DENSE if layout is None else layout
     scale = None
@@ -296,20 +280,13 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
 _DENSE = DenseLayout()      # the layout of a single dense run stepped without one
 
 
-def sim_time(steps: int, dt: float) -> float:
-    """Simulated time after ``steps`` steps, seconds, rounded to 1 ns so that
-    80.07 does not print as 80.07000000000001."""
-    return round(steps * dt, 9)
-
-
 def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     """Advance the swarm by one time step ``cfg.dt``: ``step(state) -> state``.
 
     The one step of every run: sense (the layout's neighbourhood, the strategy's
-    attractors), decide (the controller), move safely. ``layout`` (:mod:`layouts`)
-    says how the robots are stored: one run dense or sparse (inferred from
-    ``state`` when not given) or a batch of runs (:class:`batch.BatchLayout`,
-    with one Generator per run in ``rng``).
+    attractors), decide (the controller), move safely. ``layout`` (:mod:`layouts`):
+    one run dense or sparse (by default as ``state`` holds it) or a batch of runs
+    (:class:`batch.BatchLayout`, with one Generator per run in ``rng``).
     """
     if layout is None:          # the single-run layout whose pairs state holds
         sparse = isinstance(state.pair_dist, SparsePairs)
@@ -329,8 +306,9 @@ def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     clear = env.boundary_dist.min(axis=-1) - cfg.radius
     if not layout.batched:
         clear = float(clear)
-    return State(sim_time(steps, cfg.dt), steps, new, vel, nav, state.speeds, pairs, env,
-                 sep, clear, obstacles, obstacle_vel, state.vel)
+    t = round(steps * cfg.dt, 9)        # [s] to 1 ns: 80.07, not 80.07000000000001
+    return State(t, steps, new, vel, nav, state.speeds, pairs, env, sep, clear, obstacles,
+                 obstacle_vel, state.vel)
 
 
 # --------------------------------------------------------------------------------------
@@ -343,12 +321,9 @@ MOVING_OBSTACLE_MARGIN = 0.5
 
 def obstacle_fits(polygon: np.ndarray, index: int, polygons, pos: np.ndarray, cfg: Config,
                   target: np.ndarray) -> bool:
-    """Whether obstacle ``index`` may stand at ``polygon`` (k, 2) given robots at ``pos``.
-
-    It must lie inside the arena, stay disjoint from every other obstacle, leave
-    a gap of at least ``MOVING_OBSTACLE_MARGIN`` x radius between its boundary and
-    every robot's edge (and the same room round a robot standing at the target).
-    """
+    """Whether obstacle ``index`` may stand at ``polygon`` (k, 2) given robots at ``pos``:
+    inside the arena, disjoint from the other obstacles, and ``MOVING_OBSTACLE_MARGIN``
+    x radius or more from every robot's edge and from a robot standing at the target."""
     xmin, xmax, ymin, ymax = cfg.arena
     if (polygon[:, 0].min() < xmin or polygon[:, 0].max() > xmax
             or polygon[:, 1].min() < ymin or polygon[:, 1].max() > ymax):
@@ -394,8 +369,8 @@ def move_obstacles(state: State, cfg: Config, world: World, rng: np.random.Gener
                 continue
             xmin, xmax, ymin, ymax = cfg.arena
             poly = polygons[i]
-            low, high = poly.min(axis=0), poly.max(axis=0)
-            size = high - low
+            low = poly.min(axis=0)
+            size = poly.max(axis=0) - low
             for _ in range(50):
                 corner = np.array([rng.uniform(xmin, xmax - size[0]),
                                    rng.uniform(ymin, ymax - size[1])])
@@ -416,10 +391,8 @@ ARRIVALS = ("centroid", "first", "fraction", "all")
 
 
 def arrival_flags(pos: np.ndarray, cfg: Config, target: np.ndarray) -> dict:
-    """Which completion rules hold for positions ``pos`` (n, 2): dict of bool.
-
-    For a batch (B, n, 2) each value is a (B,) bool array instead.
-    """
+    """Which completion rules hold for positions ``pos`` (n, 2): dict of bool; for a
+    batch (B, n, 2), of (B,) bool arrays."""
     n = pos.shape[-2]
     d = norms(pos - target)
     inside = d <= cfg.target_region_radius
@@ -434,34 +407,6 @@ def arrival_flags(pos: np.ndarray, cfg: Config, target: np.ndarray) -> dict:
     if pos.ndim == 2:
         return {k: bool(v) for k, v in flags.items()}
     return flags
-
-
-def run_summary(cfg: Config, seed: int, arrivals: dict, t: float, steps: int,
-                min_separation: float, min_clearance: float, violations: int,
-                wall_s: float, in_target_region: int) -> dict:
-    """The summary dict of one run (the ``--json`` line); ``in_target_region`` robots
-    are within TARGET_REGION_RADIUS of the target when the run ends (the stragglers
-    are the others)."""
-    success = not math.isnan(arrivals[cfg.completion])
-    return {
-        "robots": cfg.robots,
-        "seed": seed,
-        "strategy": cfg.strategy,
-        "completion": cfg.completion,
-        "success": success,
-        "time_to_target_s": arrivals[cfg.completion] if success else math.nan,
-        "first_arrival_s": arrivals["first"],
-        "centroid_arrival_s": arrivals["centroid"],
-        "fraction_arrival_s": arrivals["fraction"],
-        "all_arrived_s": arrivals["all"],
-        "robots_in_target_region": in_target_region,
-        "sim_time_s": t,
-        "steps": steps,
-        "min_separation_m": min_separation,
-        "min_clearance_m": min_clearance,
-        "violations": violations,
-        "wall_s": wall_s,
-    }
 
 
 @dataclass
@@ -489,9 +434,8 @@ class Runner:
 
     The one run loop: it steps the active runs with :func:`step`, keeps each run's
     arrivals, safety record and trajectory, and retires a run when its completion
-    rule holds or its time is up. ``run()`` drives a Runner to the end; the video
-    renderer advances one by a few steps per frame, so a rendered run and a plain
-    run are the same run.
+    rule holds or its time is up. The video renderer advances a Runner a few steps
+    per frame, so a rendered run and a plain run are the same run.
 
     Parameters
     ----------
@@ -650,15 +594,32 @@ class Runner:
 
     def _result(self, i: int, wall: float) -> RunResult:
         """The RunResult of active run ``i`` at the current state."""
-        s = self.state
+        s, cfg = self.state, self.cfg
         run = int(self.active[i])
         arrivals = dict(zip(ARRIVALS, self._arrivals[run].tolist()))
         pos = s.pos[i] if self.layout.batched else s.pos
-        in_region = int(np.count_nonzero(norms(pos - self.world.target)
-                                         <= self.cfg.target_region_radius))
-        summary = run_summary(self.cfg, self.seeds[run], arrivals, s.t, s.steps,
-                              float(self.min_separation[run]), float(self.min_clearance[run]),
-                              int(self.violations[run]), wall, in_region)
+        success = not math.isnan(arrivals[cfg.completion])
+        summary = {     # the --json line
+            "robots": cfg.robots,
+            "seed": self.seeds[run],
+            "strategy": cfg.strategy,
+            "completion": cfg.completion,
+            "success": success,
+            "time_to_target_s": arrivals[cfg.completion] if success else math.nan,
+            "first_arrival_s": arrivals["first"],
+            "centroid_arrival_s": arrivals["centroid"],
+            "fraction_arrival_s": arrivals["fraction"],
+            "all_arrived_s": arrivals["all"],
+            # within TARGET_REGION_RADIUS at the end; the others are the stragglers
+            "robots_in_target_region": int(np.count_nonzero(
+                norms(pos - self.world.target) <= cfg.target_region_radius)),
+            "sim_time_s": s.t,
+            "steps": s.steps,
+            "min_separation_m": float(self.min_separation[run]),
+            "min_clearance_m": float(self.min_clearance[run]),
+            "violations": int(self.violations[run]),
+            "wall_s": wall,
+        }
         trajectory = None
         if self.record:
             times, positions, velocities, vertices = self._traj[run]
@@ -730,10 +691,8 @@ def trajectory_dict(cfg: Config, world: World, times, positions, velocities, sum
 
 def run(cfg: Config, seed: int | None = None, record: bool = True, record_every: int | None = None,
         max_time: float | None = None, on_step=None) -> RunResult:
-    """Simulate one run until the task is complete or the time cap is reached.
-
-    Same parameters as :class:`Runner`. Returns a :class:`RunResult`.
-    """
+    """Simulate one run until the task is complete or the time cap is reached; the
+    parameters are :class:`Runner`'s."""
     return Runner(cfg, seed, record, record_every, max_time, on_step).run()[0]
 
 
@@ -754,19 +713,15 @@ def save_trajectory(path: str, trajectory: dict) -> None:
 
 
 def load_trajectory(path: str, available: int | None = None) -> dict:
-    """Load and check a trajectory file written by :func:`save_trajectory`.
+    """The arrays of a trajectory file written by :func:`save_trajectory`, by key
+    (``TRAJECTORY_KEYS`` and the optional keys of ``_TRAJECTORY_LAYOUT`` it holds).
 
-    Nothing in the file is trusted. Before any array is unpacked, the sizes in the
-    zip directory must fit in memory (``available`` bytes, default what
-    ``resources.available_memory`` finds), each ``.npy`` header must describe
-    plain numbers (``allow_pickle=False``) of exactly its member's size, and the
-    headers' dtypes and shapes must be those of a trajectory, agreeing between
-    keys. After unpacking, the values: finite, coordinates within the arena, a
-    radius that fits in it, strictly increasing times. Anything wrong is a
-    ConfigError naming the file and the key.
-
-    Returns the arrays by key: ``TRAJECTORY_KEYS`` and the optional keys of
-    ``_TRAJECTORY_LAYOUT`` the file holds (other members are never read).
+    Nothing in the file is trusted. Before any array is unpacked, the zip directory
+    must fit in memory (``available`` bytes, default what the machine has), and the
+    ``.npy`` headers must describe plain numbers of exactly their members' sizes,
+    with a trajectory's dtypes and shapes; after, the values are checked (finite,
+    within the arena, increasing times). Anything wrong is a ConfigError naming the
+    file and the key.
     """
     import zipfile
 
@@ -813,7 +768,7 @@ def _trajectory_members(path: str, zf, available: int | None) -> dict:
     if members:
         total = sum(info.file_size for info in members.values())
         largest = max(members, key=lambda k: members[k].file_size)
-        resources.check_fits(resources.replay_bytes(total), path,
+        resources.check_fits(resources.BASE_BYTES + total, path,
                              f"its arrays unpack to {resources.gib(total)} ({largest} "
                              f"{resources.gib(members[largest].file_size)})", available)
     return members
@@ -1017,6 +972,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _json_value(v):
+    """A summary value as JSON has it: numpy scalars as Python's, NaN and inf as null."""
     if isinstance(v, (np.floating, np.integer, np.bool_)):
         v = v.item()
     return None if isinstance(v, float) and not math.isfinite(v) else v
@@ -1030,18 +986,42 @@ _SIMULATION_OPTIONS = (("--robots", "robots"), ("--seed", "seed"), ("--scenario"
                        ("--record-every", "record_every"),
                        ("--save-trajectory", "save_trajectory"),
                        ("--save-metrics", "save_metrics"), ("--json", "json"))
+_PATH_OPTIONS = (("--output", "output"), ("--replay", "replay"), ("--snapshot", "snapshot"),
+                 ("--save-trajectory", "save_trajectory"), ("--save-metrics", "save_metrics"))
 
 
 def check_options(args) -> None:
-    """Refuse options that contradict each other or shape an output that is not made
-    (the one place for these rules; each message says why)."""
+    """Refuse empty paths, bad rates and options that contradict each other or shape
+    an output that is not made (the one place for these rules; each message says why)."""
+    for flag, name in _PATH_OPTIONS:
+        value = getattr(args, name)
+        if value is not None and not value.strip():
+            raise ConfigError(f"{flag}: the path is empty")
+    if args.snapshot_at is not None and not (math.isfinite(args.snapshot_at)
+                                             and args.snapshot_at >= 0):
+        raise ConfigError(f"--snapshot-at: must be a finite time >= 0 s, got {args.snapshot_at}")
+    if args.snapshot or not args.no_video:
+        import render
+
+        # --speed and --fps shape the video and the snapshot's time: check them before
+        # simulating, not after.
+        render.check_rates(None if args.no_video else (args.output or "flocking.mp4"),
+                           args.speed, args.fps)
     if args.replay:
         for flag, name in _SIMULATION_OPTIONS:
             if getattr(args, name) not in (None, False, []):
                 raise ConfigError(f"--replay: {flag} does not apply (a replay renders the saved "
                                   f"trajectory; it simulates nothing)")
     if args.scaled:
-        _check_scaled(args)
+        if args.scenario is not None:
+            raise ConfigError(f"--scaled: grows config.py's default layout with --robots; it "
+                              f"cannot be combined with --scenario {args.scenario}")
+        grown = set(config_module.scaled_overrides(1)) - {"robots"}     # the layout it sets
+        for assignment in args.sets:
+            name = config_module.set_name(assignment)
+            if name in grown:
+                raise ConfigError(f"--set {assignment}: --scaled sets {name} from --robots; "
+                                  f"drop one of the two")
     if args.no_video:
         for flag, value in (("--output", args.output), ("--speed", args.speed),
                             ("--fps", args.fps)):
@@ -1062,18 +1042,6 @@ def check_options(args) -> None:
                                              or args.save_metrics):
         raise ConfigError("--quiet with --no-video: nothing to show or write; add --json, "
                           "--snapshot, --save-trajectory or --save-metrics")
-
-
-def _check_scaled(args) -> None:
-    if args.scenario is not None:
-        raise ConfigError(f"--scaled: grows config.py's default layout with --robots; it "
-                          f"cannot be combined with --scenario {args.scenario}")
-    grown = set(config_module.scaled_overrides(1)) - {"robots"}     # the layout it sets
-    for assignment in args.sets:
-        name = config_module.set_name(assignment)
-        if name in grown:
-            raise ConfigError(f"--set {assignment}: --scaled sets {name} from --robots; "
-                              f"drop one of the two")
 
 
 def config_from_args(args) -> Config:
@@ -1108,38 +1076,9 @@ def summary_text(s: dict) -> str:
             f"{s['min_clearance_m']:.3f} m, violations {s['violations']}")
 
 
-def _print_summary(summary: dict, args) -> None:
-    with cli.writing_stdout():
-        if args.json:
-            print(json.dumps({k: _json_value(v) for k, v in summary.items()}, allow_nan=False))
-        elif not args.quiet:
-            print(summary_text(summary))
-
-
 def _check_suffix(flag: str, path, suffix: str) -> None:
     if not str(path).endswith(suffix):
         raise ConfigError(f"{flag} {path}: the file name must end in {suffix}")
-
-
-_PATH_OPTIONS = (("--output", "output"), ("--replay", "replay"), ("--snapshot", "snapshot"),
-                 ("--save-trajectory", "save_trajectory"), ("--save-metrics", "save_metrics"))
-
-
-def _check_video_options(args) -> None:
-    for flag, name in _PATH_OPTIONS:
-        value = getattr(args, name)
-        if value is not None and not value.strip():
-            raise ConfigError(f"{flag}: the path is empty")
-    if args.snapshot_at is not None and not (math.isfinite(args.snapshot_at)
-                                             and args.snapshot_at >= 0):
-        raise ConfigError(f"--snapshot-at: must be a finite time >= 0 s, got {args.snapshot_at}")
-    if args.snapshot or not args.no_video:
-        import render
-
-        # --speed and --fps shape the video and the snapshot's time: check them before
-        # simulating, not after.
-        render.check_rates(None if args.no_video else (args.output or "flocking.mp4"),
-                           args.speed, args.fps)
 
 
 def _check_run_fits(cfg: Config, record: bool, metrics: bool,
@@ -1154,7 +1093,6 @@ def _check_run_fits(cfg: Config, record: bool, metrics: bool,
 
 
 def _main(args) -> int:
-    _check_video_options(args)
     check_options(args)
     if args.replay:
         traj = load_trajectory(args.replay)
@@ -1199,7 +1137,12 @@ def _main(args) -> int:
         save_trajectory(args.save_trajectory, result.trajectory)
     if recorder is not None:
         recorder.write_csv(args.save_metrics)
-    _print_summary(result.summary, args)
+    with cli.writing_stdout():
+        if args.json:
+            print(json.dumps({k: _json_value(v) for k, v in result.summary.items()},
+                             allow_nan=False))
+        elif not args.quiet:
+            print(summary_text(result.summary))
     if not args.json:
         _print_wrote(args, output, args.snapshot, args.save_trajectory, args.save_metrics)
     return 0
