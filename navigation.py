@@ -44,7 +44,7 @@ import numpy as np
 
 from parameters import ConfigError, naming_sources, suggest
 from registry import Registry
-from obstacles import ObstacleSet, point_segment_distance, wall_clearance
+from obstacles import ObstacleSet, clearance_at, point_segment_distance, wall_clearance
 
 
 class NavigationError(ConfigError):
@@ -256,17 +256,6 @@ def _distance(pos: np.ndarray, points: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------------------
 _SQRT2 = math.sqrt(2.0)
 _MAX_CELLS = 4_000_000           # a finer grid than this is a configuration mistake
-
-
-def clearance_at(points: np.ndarray, obstacles: ObstacleSet, arena) -> np.ndarray:
-    """Distance from each point to the nearest obstacle boundary or wall, (k,) metres.
-
-    Negative inside an obstacle or outside the arena.
-    """
-    clear = wall_clearance(points, arena)
-    if len(obstacles):
-        clear = np.minimum(clear, obstacles.clearance(points))
-    return clear
 
 
 @dataclass(frozen=True)
