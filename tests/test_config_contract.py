@@ -288,10 +288,13 @@ def test_a_bad_route_point_is_one_error_line_naming_point_and_obstacle():
     one_error(err, "--set route: route[1]: (8.2, 5.6) lies inside obstacles[2]")
 
 
-def test_a_reactive_leg_longer_than_the_sensing_range_warns_once():
+def test_a_reactive_leg_longer_than_the_landmark_range_warns_once():
+    """5.81 m on: the next landmark's intensity there, 1 / 5.81^2 = 0.0296, is below the
+    threshold 1 / 3.5^2 = 0.0816."""
     cfg = config.default_config().replace(route=[(2.6, 8.2), (8.4, 8.6)])
-    with pytest.warns(navigation.RouteWarning, match=r"route\[0\] -> route\[1\]: 5.81 m, longer "
-                                                    r"than the sensing range 3.5 m") as caught:
+    with pytest.warns(navigation.RouteWarning, match=r"route\[0\] -> route\[1\]: 5.81 m, the "
+                                                    r"next landmark's intensity there 0.0296 is "
+                                                    r"below landmark_threshold 0.0816") as caught:
         fs.make_world(cfg)
     assert len(caught) == 1
     with pytest.warns(navigation.RouteWarning, match=r"route\[2\] -> the target: 5.91 m"):
