@@ -233,9 +233,11 @@ def test_lone_robot_json_is_strict_json(capsys):
 # Moving obstacles stop short of robots
 # --------------------------------------------------------------------------------------
 def test_a_moving_obstacle_keeps_a_margin_from_every_robot():
-    # A block sweeping left at 0.5 m/s through the start region of 10 robots.
+    # A block sweeping left at 0.5 m/s through the start region of 10 robots (the
+    # band y = 7.0 .. 8.5 that it sweeps).
     cfg = config.load_config(overrides={
         "robots": 10, "max_time": 20.0, "obstacles": [[6.0, 7.0, 1.0, 1.5]],
+        "start_region": [0.3, 5.8, 6.8, 8.7],
         "moving_obstacles": [{"index": 0, "rule": "bounce", "velocity": [-0.5, 0.0]}]})
     gaps = []
 
