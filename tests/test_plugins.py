@@ -56,9 +56,9 @@ def test_controller_help_lists_plugin_controllers():
 
 def test_a_sixth_behaviour_adds_to_the_weighted_sum_with_its_own_weight():
     """Only centring weighted: robots move towards the arena's centre; weight 0: they stay."""
-    base = {"robots": 4, "max_time": 5.0, "weight_homing": 0.0, "weight_aggregation": 0.0,
-            "weight_dispersion": 0.0, "weight_following": 0.0, "weight_safe_wandering": 0.0,
-            "weight_wandering": 0.0}
+    base = {"robots": 4, "max_time": 5.0, "obstacles": [],    # the centre is free
+            "weight_homing": 0.0, "weight_aggregation": 0.0, "weight_dispersion": 0.0,
+            "weight_following": 0.0, "weight_safe_wandering": 0.0, "weight_wandering": 0.0}
     pulled = config.load_config(overrides={**base, "weight_centring": 1.0}, plugins=[CENTRING])
     still = config.load_config(overrides={**base, "weight_centring": 0.0}, plugins=[CENTRING])
     centre = np.array([5.0, 5.0])
