@@ -49,15 +49,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     p.add_argument("--max-time", type=float, default=400.0, metavar="SECONDS",
                    help="simulated-time cap per run (default 400)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override one config constant in every run (repeatable)")
     p.add_argument("--workers", type=int, default=sweep_lib.cpu_cores())
     p.add_argument("--docs", action="store_true", help=f"write {DOCS_OUT.relative_to(ROOT)}")
     return p
 
 
 def _run(task) -> dict:
-    scenario, strategy, seed, max_time = task
+    scenario, strategy, seed, max_time, sets = task
     warnings.simplefilter("ignore")          # stall and route warnings: the table says it
-    cfg = load_config(SCENARIOS / f"{scenario}.toml",
+    cfg = load_config(SCENARIOS / f"{scenario}.toml", sets,
                       overrides={"strategy": strategy, "max_time": max_time})
     summary = fs.run(cfg, seed=seed, record=False).summary
     return {"scenario": scenario, "strategy": strategy, "seed": seed,
@@ -93,8 +95,10 @@ def _main(args) -> int:
             raise ConfigError(f"--scenarios: no scenario {name!r} in {SCENARIOS}")
     if args.max_time <= 0 or args.workers < 1 or not args.seeds:
         raise ConfigError("--max-time and --workers must be > 0, --seeds not empty")
-    tasks = [(sc, st, seed, args.max_time) for sc in args.scenarios for st in strategies
-             for seed in args.seeds]
+    for name in args.scenarios:        # bad --set values: one error before any run
+        load_config(SCENARIOS / f"{name}.toml", args.set)
+    tasks = [(sc, st, seed, args.max_time, args.set) for sc in args.scenarios
+             for st in strategies for seed in args.seeds]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(_run, tasks))
     text = table(rows)
