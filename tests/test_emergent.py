@@ -13,28 +13,29 @@ every test through a module-scoped fixture; seed 0's run also by tests/test_sim.
 * nothing collides: the run's own count of violations is zero, and separation and
   clearance recomputed here from the trajectory never go below the limits.
 
-Measured before choosing the thresholds (quarter start, 30 robots, seeds 0-7, one
-sample every 10 steps = 0.1 s):
+Measured at the current weights (following 6, aggregation 2.5; quarter start, 30
+robots, seeds 0-7, one sample every 10 steps = 0.1 s; docs/checks/statistical_checks.md):
 
 ====  ===============  =========  =====================================
 seed  time to target   fragments  mean order, 10 s to arrival
 ====  ===============  =========  =====================================
-0     63.61 s          1 always   0.850
-1     63.46 s          1 always   0.855
-2     64.87 s          1 always   0.849
-3     66.38 s          1 always   0.832
-4     61.88 s          1 always   0.858
-5     66.05 s          1 always   0.867
-6     64.36 s          1 always   0.853
-7     63.45 s          1 always   0.856
+0     124.2 s          1 always   0.900
+1     57.71 s          1 always   0.912
+2     -                2 from 131 s (the flock split: the test fails)
+3     70.61 s          1 always   0.853
+4     68.73 s          1 always   0.842
+5     91.25 s          1 always   0.875
+6     80.22 s          1 always   0.846
+7     52.47 s          1 always   0.867
 ====  ===============  =========  =====================================
 
-Lowest mean order 0.832 (seed 3); the seeds spread over 0.035. The threshold is
-0.77, about 0.06 below the lowest value (30 robots heading at random would give
-about 1 / sqrt(30) = 0.18). Arrival took 62-67 s; the test allows up to 200 s, so it
-flags a flock that stalls, not a small slowdown.
+Lowest mean order 0.842 (seed 4). The threshold is 0.77, about 0.07 below it (30
+robots heading at random would give about 1 / sqrt(30) = 0.18). Arrival took 52-124 s;
+the test allows up to 200 s, so it flags a flock that stalls, not a slowdown. Seed 2's
+flock splits in two at 131 s (the strongly aligned flock's halves pass O3 on either
+side and one drifts off): a real failure of one seed in eight, kept in the report.
 
-The suite runs seed 3 (the lowest order) and seed 0; ``python
+The suite runs seeds 0 and 3; ``python
 experiments/statistical_checks.py`` runs these tests on seeds 0-7 and writes the table
 again, measured, in docs/checks/statistical_checks.md.
 """
@@ -51,11 +52,11 @@ import config
 import metrics
 from obstacles import ObstacleSet, wall_clearance
 
-SEEDS = (0, 3)                 # 3 has the lowest measured order
-ORDER_THRESHOLD = 0.77         # lowest measured mean transit order: 0.832 (seed 3)
+SEEDS = (0, 3)                 # the slowest arrival (0) and a low order (3)
+ORDER_THRESHOLD = 0.77         # lowest measured mean transit order: 0.842 (seed 4)
 TRANSIT_START = 10.0           # [s] the random initial headings have aligned by then
 SAMPLE_EVERY = 10              # steps between samples of fragments and order (0.1 s)
-MAX_ARRIVAL = 200.0            # [s] measured 62-67 s
+MAX_ARRIVAL = 200.0            # [s] measured 52-124 s
 QUARTER_START = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                              "experiments", "scenarios", "quarter_start.toml")
 
