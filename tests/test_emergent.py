@@ -32,8 +32,7 @@ seed  time to target   fragments  mean order, 10 s to arrival
 Lowest mean order 0.842 (seed 4). The threshold is 0.77, about 0.07 below it (30
 robots heading at random would give about 1 / sqrt(30) = 0.18). Arrival took 52-124 s;
 the test allows up to 200 s, so it flags a flock that stalls, not a slowdown. Seed 2's
-flock splits in two at 131 s (the strongly aligned flock's halves pass O3 on either
-side and one drifts off): a real failure of one seed in eight, kept in the report.
+flock splits in two at 131 s: a real failure of one seed in eight, kept in the report.
 
 The suite runs seeds 0 and 3; ``python
 experiments/statistical_checks.py`` runs these tests on seeds 0-7 and writes the table
