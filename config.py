@@ -63,9 +63,10 @@ SPEED_MULTIPLIER_MIN: "float >= 0 | lower bound for SPEED_MODE random" = 0.5
 # limited to length 1 and scaled by the robot's speed. Homing alone moves a robot at
 # full speed and avoidance (dispersion, safe wandering) outweighs it three to one.
 # Following (velocity alignment) at 6 and aggregation at 2.5 were chosen by
-# measurement from the paper's random start: order in transit 0.81 at 30 robots
-# against 0.60 at the earlier 1.5 and 0.5, and shorter runs from 30 robots up
-# (docs/measurements/flocking_weights.md).
+# measurement from the paper's random start: order in transit at 30 robots 0.81 over
+# 20 runs (0.79 over the reproduction's 100) against 0.60 at the earlier 1.5 and 0.5,
+# and shorter runs from 30 robots up (docs/measurements/flocking_weights.md). Tight
+# places want less alignment (the trap scenarios set 1.5 and 0.5).
 # --------------------------------------------------------------------------------------
 WEIGHT_SAFE_WANDERING: "float >= 0 | walls, obstacles, random escape" = 3.0
 WEIGHT_FOLLOWING: "float >= 0 | match neighbours' velocity" = 6.0
