@@ -988,11 +988,11 @@ class FieldState:
 
     Attributes
     ----------
-    best : (n,) float, metres, closest approach to the target in this attempt
+    best : (n,) float, metres, least way still to go to the target in this attempt
     since : (n,) float, seconds since ``best`` last improved
     follow_left : (n,) float, seconds of boundary following left; 0 while following
         the field
-    hit : (n,) float, metres from the target where the boundary following began
+    hit : (n,) float, metres of way still to go where the boundary following began
     escapes : (n,) int, boundary followings so far (a run never stalls silently: this
         counts them)
     """
