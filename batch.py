@@ -104,6 +104,19 @@ class BatchLayout:
         squares[..., np.arange(n), np.arange(n)] = np.inf     # never one's own neighbour
         return BatchPairs(squares, *nearest_by_squares(squares))
 
+    def remeasure(self, pairs: BatchPairs, pos: np.ndarray, moved: np.ndarray) -> BatchPairs:
+        runs = moved.any(axis=-1)
+        if runs.all():
+            return self.measure(pos)
+        n = pos.shape[1]
+        squares = pair_squares(pos[runs])
+        squares[..., np.arange(n), np.arange(n)] = np.inf
+        nearest, nearest_dist = nearest_by_squares(squares)
+        pairs.squares[runs] = squares
+        pairs.nearest[runs] = nearest
+        pairs.nearest_dist[runs] = nearest_dist
+        return pairs
+
     def mark_overlaps(self, pairs: BatchPairs, pos: np.ndarray, diameter: float,
                       bad: np.ndarray) -> None:
         if pos.shape[-2] > 1:

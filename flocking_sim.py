@@ -24,7 +24,7 @@ import os
 import sys
 import time
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from types import SimpleNamespace
 from typing import NamedTuple
 
@@ -264,10 +264,10 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
     diameter = 2.0 * radius
     move = vel * dt
     obstacles = world.obstacles if obstacles is None else obstacles
+    new = pos + move
+    env = surroundings(new, obstacles, world.arena)
+    pairs = layout.measure(new)
     while True:
-        new = pos + move if scale is None else pos + scale[..., None] * move
-        env = surroundings(new, obstacles, world.arena)
-        pairs = layout.measure(new)
         bad = env.boundary_dist < radius
         layout.mark_overlaps(pairs, new, diameter, bad)
         if not bad.any():                       # the usual case: every move is safe
@@ -275,6 +275,13 @@ def safe_move(pos: np.ndarray, vel: np.ndarray, dt: float, world: World, radius:
         scale = back_off(scale, bad)
         if scale is None:
             return new, pairs, env
+        # Only the robots in ``bad`` moved back: their surroundings are sensed again,
+        # and the layout measures again the pairs their new places can change.
+        new = pos + scale[..., None] * move
+        redo = surroundings(new[bad], obstacles, world.arena)
+        for f in fields(Surroundings):
+            getattr(env, f.name)[bad] = getattr(redo, f.name)
+        pairs = layout.remeasure(pairs, new, bad)
 
 
 _DENSE = DenseLayout()      # the layout of a single dense run stepped without one

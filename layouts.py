@@ -10,6 +10,9 @@ methods the step uses:
     as the next step's neighbourhood (each step measures pairs once);
 ``mark_overlaps(pairs, pos, diameter, bad)``
     set ``bad`` for every robot closer than ``diameter`` to another;
+``remeasure(pairs, pos, moved)``
+    the pairs again after the robots in ``moved`` took new places ``pos`` (the
+    safety check's retries; a batch measures only the runs where a robot moved);
 ``separation(pairs, pos)``
     the smallest centre distance of each run (inf for a lone robot);
 ``neighbourhood(pos, pairs, cfg)``
@@ -42,6 +45,9 @@ class _OneRun:
 
     def attractors(self, strategy, pos: np.ndarray, nav):
         return strategy.attractors(pos, nav)
+
+    def remeasure(self, pairs, pos: np.ndarray, moved: np.ndarray):
+        return self.measure(pos)
 
 
 class DenseLayout(_OneRun):
