@@ -23,8 +23,9 @@ from typing import NamedTuple
 import numpy as np
 
 from behaviors import DenseBuffers, Surroundings, nearest_by_squares, neighbourhood, pair_squares
-from parameters import Config, ConfigError
 from layouts import DenseLayout, uses_sparse
+from motion import Drive
+from parameters import Config, ConfigError
 from navigation import STRATEGIES
 
 
@@ -154,7 +155,9 @@ class BatchLayout:
                                     for f in fields(Surroundings))),
                      np.array([s.min_separation for s in states]),
                      np.array([s.min_clearance for s in states]),
-                     first.obstacles, first.obstacle_vel)
+                     first.obstacles, first.obstacle_vel,
+                     drive=None if first.drive is None else
+                     Drive(*(np.stack(a) for a in zip(*(s.drive for s in states)))))
 
     def keep(self, state, keep: np.ndarray):
         """The batched State of the runs where ``keep`` is True."""
@@ -165,8 +168,9 @@ class BatchLayout:
                            state.pair_dist.nearest_dist[keep])
         nav = state.nav[keep] if self.flat_nav else [v for v, k in zip(state.nav, keep) if k]
         previous = None if state.previous_vel is None else state.previous_vel[keep]
+        drive = None if state.drive is None else Drive(*(a[keep] for a in state.drive))
         return replace(state, pos=state.pos[keep], vel=state.vel[keep], previous_vel=previous,
-                       speeds=state.speeds[keep], nav=nav, pair_dist=pairs,
+                       drive=drive, speeds=state.speeds[keep], nav=nav, pair_dist=pairs,
                        env=Surroundings(*(getattr(state.env, f.name)[keep]
                                           for f in fields(Surroundings))),
                        min_separation=state.min_separation[keep],

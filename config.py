@@ -43,6 +43,15 @@ MAX_SPEED: "m/s > 0 | maximum forward speed" = PROFILES[ROBOT_PROFILE]["max_spee
 # half a second, and it keeps the flock from vibrating between switching rules.
 MAX_ACCELERATION: "m/s^2 >= 0 | largest change of velocity per second (0: none)" = 0.5
 MAX_TURN_RATE: "rad/s >= 0 | fastest turn of the heading (0: none)" = PROFILES[ROBOT_PROFILE]["max_turn_rate"]
+# How a robot moves: "holonomic", the paper's disc that moves in any direction at once,
+# or "unicycle", a differential-drive TurtleBot3 that drives along its heading and turns
+# at most MAX_TURN_RATE (motion.py: a heading controller, each step an exact arc). The
+# angular limit 3.2 rad/s^2 is ROBOTIS's navigation stack's for a Burger (acc_lim_theta,
+# turtlebot3_navigation2 burger.yaml); a unicycle's forward speed changes by at most
+# MAX_ACCELERATION.
+KINEMATICS: "one of holonomic, unicycle | holonomic discs (the paper) or differential drive" = "holonomic"
+MAX_ANGULAR_ACCELERATION: "rad/s^2 >= 0 | unicycle: largest change of turn rate per second (0: none)" = 3.2
+HEADING_GAIN: "1/s > 0 | unicycle: turn rate per radian of heading error" = 4.0
 SENSING_RANGE: "m > 0 | 360 degree LiDAR range" = 3.5
 AVOIDANCE_DISTANCE: "m > 0 | distance that starts the avoidance policy" = 0.5
 TARGET_TOLERANCE: "m > 0 | final distance to the target" = 0.5

@@ -37,7 +37,8 @@ import resources
 from behaviors import Surroundings, norms, surroundings
 from controllers import CONTROLLERS, Sensed, desired_velocity
 from layouts import DenseLayout, SparseLayout, SparsePairs, single_layout, uses_sparse
-from motion import inertia
+from motion import (Drive, arc_velocity, drive_after, inertia, motion_headings,
+                    unicycle_command, wrap)
 from navigation import make_strategy, print_strategy_help, strategy_names
 from obstacles import ObstacleSet, clearance_at, polygons_touch, validate_obstacles
 from outputs import atomic_write, check_writable
@@ -88,6 +89,8 @@ class State:
     min_clearance : float, metres, smallest gap from a robot's edge to a wall or obstacle
     previous_vel : (n, 2) float, m/s, the velocity of the move before (None at the start;
         the metrics' turn rates compare the two)
+    drive : motion.Drive of unicycle robots (heading, forward speed, turn rate), None
+        for holonomic ones
 
     A batch of B runs (:class:`batch.BatchLayout`) has the same fields with a
     leading axis B. ``pair_dist`` and ``env`` are what the safety check measured at
@@ -107,6 +110,7 @@ class State:
     obstacles: ObstacleSet
     obstacle_vel: np.ndarray
     previous_vel: np.ndarray | None = None
+    drive: Drive | None = None
 
 
 def make_world(cfg: Config) -> World:
@@ -223,8 +227,11 @@ def init_state(cfg: Config, world: World, rng: np.random.Generator, layout=None)
     for m in cfg.moving_obstacles:
         if m["rule"] == "bounce":
             obstacle_vel[m["index"]] = m["velocity"]
+    drive = None
+    if cfg.kinematics == "unicycle":
+        drive = Drive(wrap(heading), norms(vel), np.zeros(n))
     return State(0.0, 0, pos, vel, nav, speeds, pairs, env, sep, clear,
-                 world.obstacles, obstacle_vel)
+                 world.obstacles, obstacle_vel, drive=drive)
 
 
 # --------------------------------------------------------------------------------------
@@ -304,10 +311,18 @@ def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     attractor, nav = layout.attractors(world.strategy, state.pos, state.nav)
     nb = layout.neighbourhood(state.pos, state.pair_dist, cfg)
     sensed = Sensed(state.pos, state.vel, state.speeds, attractor, nb, state.env)
-    desired = inertia(state.vel, desired_velocity(world.controller, sensed, cfg, rng), cfg)
-    new, pairs, env = safe_move(state.pos, desired, cfg.dt, world, cfg.radius, obstacles,
+    desired = desired_velocity(world.controller, sensed, cfg, rng)
+    drive = state.drive
+    if drive is None:                   # holonomic: the velocity follows under inertia
+        planned = inertia(state.vel, desired, cfg)
+    else:                               # unicycle: an arc along the heading
+        forward, turn = unicycle_command(drive, desired, cfg)
+        planned = arc_velocity(drive.heading, forward, turn, cfg.dt)
+    new, pairs, env = safe_move(state.pos, planned, cfg.dt, world, cfg.radius, obstacles,
                                 layout)
     vel = (new - state.pos) / cfg.dt
+    if drive is not None:
+        drive = drive_after(drive, forward, turn, vel, planned, cfg.dt)
     steps = state.steps + 1
     sep = layout.separation(pairs, new)
     clear = env.boundary_dist.min(axis=-1) - cfg.radius
@@ -315,7 +330,7 @@ def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
         clear = float(clear)
     t = round(steps * cfg.dt, 9)        # [s] to 1 ns: 80.07, not 80.07000000000001
     return State(t, steps, new, vel, nav, state.speeds, pairs, env, sep, clear, obstacles,
-                 obstacle_vel, state.vel)
+                 obstacle_vel, state.vel, drive)
 
 
 # --------------------------------------------------------------------------------------
@@ -509,7 +524,7 @@ class Runner:
         self.min_clearance = np.full(B, math.inf)
         self.violations = np.zeros(B, dtype=np.int64)
         self.results: list[RunResult | None] = [None] * B
-        self._traj = [([], [], [], []) for _ in range(B)]
+        self._traj = [([], [], [], [], []) for _ in range(B)]
         self._check(self.state)
         if record:
             self._keep_all(self.state)
@@ -550,14 +565,18 @@ class Runner:
 
     def _keep(self, i: int, s: State) -> None:
         """Record the state of active run ``i`` (its position in the batch)."""
-        times, positions, velocities, vertices = self._traj[int(self.active[i])]
+        times, positions, velocities, vertices, headings = self._traj[int(self.active[i])]
         times.append(s.t)
         if self.layout.batched:
             positions.append(s.pos[i].copy())
             velocities.append(s.vel[i].copy())
+            if s.drive is not None:
+                headings.append(s.drive.heading[i].copy())
         else:
             positions.append(s.pos)
             velocities.append(s.vel)
+            if s.drive is not None:
+                headings.append(s.drive.heading)
             if self.cfg.moving_obstacles:
                 vertices.append(s.obstacles.vertex_arrays()[0])
 
@@ -629,13 +648,13 @@ class Runner:
         }
         trajectory = None
         if self.record:
-            times, positions, velocities, vertices = self._traj[run]
+            times, positions, velocities, vertices, headings = self._traj[run]
             if times[-1] != s.t:
                 self._keep(i, s)
             extra = ({"obstacle_vertices_t": np.asarray(vertices)}
                      if self.cfg.moving_obstacles else None)
             trajectory = trajectory_dict(self.cfg, self.world, times, positions, velocities,
-                                         summary, extra)
+                                         summary, extra, headings or None)
         return RunResult(summary, trajectory, None if self.layout.batched else s)
 
     def step(self) -> None:
@@ -672,15 +691,20 @@ class Runner:
 
 
 def trajectory_dict(cfg: Config, world: World, times, positions, velocities, summary: dict,
-                    extra: dict | None = None) -> dict:
-    """The arrays of a trajectory file (see the README for the format)."""
+                    extra: dict | None = None, headings=None) -> dict:
+    """The arrays of a trajectory file (see the README for the format); ``headings``
+    (T, n) radians of unicycle robots, None for holonomic ones (the direction of each
+    robot's last move)."""
     vertices, sizes = world.obstacles.vertex_arrays()
+    velocities = np.asarray(velocities)
     return {
         **(extra or {}),
         "format": np.array(TRAJECTORY_FORMAT),
         "t": np.asarray(times),
         "positions": np.asarray(positions),
-        "velocities": np.asarray(velocities),
+        "velocities": velocities,
+        "headings": (motion_headings(velocities) if headings is None
+                     else np.asarray(headings)),
         "radius": np.array(cfg.radius),
         "bounds": np.asarray(cfg.arena, dtype=float),
         "obstacle_vertices": vertices,
@@ -814,6 +838,7 @@ def _npy_header(path: str, key: str, zf, info) -> SimpleNamespace:
 _TRAJECTORY_LAYOUT = {
     "bounds": ("iuf", (4,)), "radius": ("iuf", ()), "t": ("iuf", ("T",)),
     "positions": ("iuf", ("T", "n", 2)), "velocities": ("iuf", ("T", "n", 2)),
+    "headings": ("iuf", ("T", "n")),
     "obstacle_vertices": ("iuf", ("V", 2)), "obstacle_sizes": ("iu", (None,)),
     "obstacle_vertices_t": ("iuf", ("T", "V", 2)), "target": ("iuf", (2,)),
     "route": ("iuf", (None, 2)), "target_tolerance": ("iuf", ()),

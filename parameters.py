@@ -39,7 +39,7 @@ class ConfigError(ValueError):
 # --------------------------------------------------------------------------------------
 # The schema: one Parameter per annotated constant of config.py
 # --------------------------------------------------------------------------------------
-UNITS = ("m", "s", "m/s", "m/s^2", "rad/s")      # kinds that are floats in that unit
+UNITS = ("m", "s", "m/s", "m/s^2", "rad/s", "rad/s^2", "1/s")      # kinds that are floats in that unit
 NUMBER_KINDS = ("int", "seed", "float") + UNITS
 # Kinds whose values are names: checked against these choices (None: checked by the
 # module that uses the name, as navigation.make checks the strategy).

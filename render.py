@@ -58,7 +58,7 @@ def _import_matplotlib():
 mpl = _import_matplotlib()
 from matplotlib import animation  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
-from matplotlib.collections import EllipseCollection  # noqa: E402
+from matplotlib.collections import EllipseCollection, LineCollection  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Circle, Patch, Rectangle  # noqa: E402
@@ -66,6 +66,7 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from outputs import atomic_write, check_writable  # noqa: E402
 from parameters import ConfigError  # noqa: E402
+from motion import motion_headings  # noqa: E402
 from obstacles import counted, make_patches, split_vertices  # noqa: E402
 
 VIDEO_FORMATS = (".mp4", ".gif")
@@ -79,6 +80,7 @@ GIF_MAX_FPS = 50             # GIF delays are in 1/100 s; browsers slow down fas
 # The paper's colours: obstacles blue, robots red, boundaries black.
 ROBOT_COLOUR = "red"
 ROBOT_EDGE = "darkred"
+HEADING_COLOUR = "white"     # the tick from a robot's centre to its edge
 BOUNDARY_COLOUR = "black"
 ROUTE_COLOUR = "0.45"
 LANDMARK_COLOUR = "darkorange"
@@ -394,6 +396,10 @@ class Scene:
             offset_transform=ax.transData, facecolors=ROBOT_COLOUR, edgecolors=ROBOT_EDGE,
             linewidths=0.5, zorder=Z_ROBOTS)
         ax.add_collection(self.robots)
+        # Each robot's heading: a tick from its centre to its edge.
+        self.ticks = LineCollection(np.zeros((bg.n_robots, 2, 2)), colors=HEADING_COLOUR,
+                                    linewidths=1.2, zorder=Z_ROBOTS)
+        ax.add_collection(self.ticks)
         # Labels above the plot: time and task status on the left, who and how on
         # the right; two short lines each so nothing overlaps even in small panels.
         size = self.fontsize
@@ -405,25 +411,34 @@ class Scene:
         self.time_label = ax.text(0.0, upper, "", ha="left", fontsize=size + 1,
                                   fontweight="bold", **label)
         self.status_label = ax.text(0.0, lower, "", ha="left", fontsize=size, **label)
-        return [self.robots, self.time_label, self.status_label, *self.obstacle_patches]
+        return [self.robots, self.ticks, self.time_label, self.status_label,
+                *self.obstacle_patches]
 
     def moving_artists(self) -> list:
         """Artists drawn every frame: those that change and the target above the robots;
         everything else is background."""
-        moving = [self.robots, self.time_label, self.status_label, *self.target_artists]
+        moving = [self.robots, self.ticks, self.time_label, self.status_label,
+                  *self.target_artists]
         if self.moving_obstacles:
             moving.extend(self.obstacle_patches)
         return moving
 
     def draw(self, t: float, pos: np.ndarray, arrival: float = math.nan,
-             finished: bool = False, polygons=None) -> list:
+             finished: bool = False, polygons=None, headings=None) -> list:
         """Show the swarm at time ``t`` [s] with positions ``pos`` (n, 2), metres.
 
         ``arrival`` is the task's completion time (NaN if not reached), ``finished``
         whether this is the run's last moment, ``polygons`` the obstacles now if
-        they move. Returns the artists that changed.
+        they move, ``headings`` (n,) radians each robot's heading, drawn as a tick
+        from its centre to its edge (None: no ticks). Returns the artists that changed.
         """
-        self.robots.set_offsets(np.asarray(pos))
+        pos = np.asarray(pos)
+        self.robots.set_offsets(pos)
+        if headings is None:
+            self.ticks.set_segments([])
+        else:
+            tip = self.bg.radius * np.stack([np.cos(headings), np.sin(headings)], axis=-1)
+            self.ticks.set_segments(np.stack([pos, pos + tip], axis=1))
         prefix = f"{self.title}  " if self.title else ""
         self.time_label.set_text(f"{prefix}t = {t:.1f} s")
         reached = math.isfinite(arrival) and t >= arrival - 1e-9
@@ -431,7 +446,7 @@ class Scene:
                                    f"task: target not reached in {t:.0f} s" if finished else
                                    "task: en route to the target")
         self.status_label.set_color(TARGET_COLOUR if reached else "black")
-        changed = [self.robots, self.time_label, self.status_label]
+        changed = [self.robots, self.ticks, self.time_label, self.status_label]
         if polygons is not None:
             for patch, poly in zip(self.obstacle_patches, polygons):
                 patch.set_xy(np.asarray(poly))
@@ -637,10 +652,10 @@ class _Frames:
         self.renderer.reset(self.scene.moving_artists())
         return artists
 
-    def show(self, t: float, pos, arrival: float, finished: bool, polygons,
+    def show(self, t: float, pos, headings, arrival: float, finished: bool, polygons,
              last: bool) -> list:
         """Draw the moment ``t`` s (:meth:`Scene.draw`); ``last``: the video's last frame."""
-        artists = self.scene.draw(t, pos, arrival, finished, polygons)
+        artists = self.scene.draw(t, pos, arrival, finished, polygons, headings)
         at = self.snapshot_at
         if self.snapshot is not None and (
                 last or (at is not None and t >= at - 0.5 * self.frame_dt)):
@@ -805,12 +820,20 @@ def render_run(runner, output, *, speed=None, fps=DEFAULT_FPS, quiet=False, snap
                                        os.path.basename(output) if output else "simulating",
                                        quiet, on_frame, cap=runner.max_steps * dt))
 
+    headings = np.zeros(runner.cfg.robots)
+
     def update(frame: int) -> list:     # k steps further; frame 0 is the initial state
+        nonlocal headings
         if frame:
             runner.advance(k)
         s = runner.state
-        return frames.show(s.t, s.pos, runner.arrivals[runner.cfg.completion], runner.done,
-                           s.obstacles.polygons if moving else None, runner.done)
+        if s.drive is not None:
+            headings = s.drive.heading
+        else:                           # the direction of the last move, kept at rest
+            headings = motion_headings(np.stack([np.stack([np.cos(headings),
+                                                           np.sin(headings)], -1), s.vel]))[1]
+        return frames.show(s.t, s.pos, headings, runner.arrivals[runner.cfg.completion],
+                           runner.done, s.obstacles.polygons if moving else None, runner.done)
 
     def frame_numbers():                # until the run is done: the count is not known
         frame = 0
@@ -849,6 +872,9 @@ def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=Fals
     moving = traj.get("obstacle_vertices_t")
     sizes = np.asarray(traj["obstacle_sizes"], dtype=np.int64)
     arrival = float(traj.get("time_to_target", math.nan))
+    headings = traj.get("headings")
+    if headings is None:                # written before headings were recorded
+        headings = motion_headings(np.asarray(traj["velocities"], dtype=float))
     frames = _Frames(Background.from_trajectory(traj), size, moving is not None, snapshot,
                      snapshot_at, frame_dt,
                      _Progress(len(index), os.path.basename(output) if output
@@ -857,8 +883,8 @@ def render_replay(traj: dict, output, *, speed=None, fps=DEFAULT_FPS, quiet=Fals
     def update(frame: int) -> list:     # frame i shows sample index[i]
         j = int(index[frame])
         polygons = None if moving is None else split_vertices(np.asarray(moving[j]), sizes)
-        return frames.show(float(t[j]), traj["positions"][j], arrival, j == len(t) - 1,
-                           polygons, frame == len(index) - 1)
+        return frames.show(float(t[j]), traj["positions"][j], headings[j], arrival,
+                           j == len(t) - 1, polygons, frame == len(index) - 1)
 
     return frames.film(update, len(index), output, fps, ffmpeg)
 

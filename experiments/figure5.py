@@ -111,8 +111,8 @@ def draw_figure(panels, path: str, seed: int) -> None:
         scene = render.Scene(ax, render.Background.from_trajectory(traj), fontsize=10,
                              legend=False, title=f"({string.ascii_lowercase[k]})")
         scene.init()
-        scene.draw(float(traj["t"][j]), traj["positions"][j],
-                   float(traj["time_to_target"]), finished=False)
+        scene.draw(float(traj["t"][j]), traj["positions"][j], float(traj["time_to_target"]),
+                   finished=False, headings=traj["headings"][j])
     fig.suptitle(f"Default scenario, the same task with {_and([p[0] for p in panels])} "
                  f"robots (seed {seed})", y=1 - 0.18 / fig.get_figheight(), fontsize=13)
     fig.legend(handles=scene.legend_handles, loc="lower center", ncol=len(

@@ -1,0 +1,184 @@
+"""Does the paper's flocking survive a real TurtleBot3? The same task, four robot models.
+
+    python experiments/realism.py --out results/realism
+    python experiments/realism.py --docs          # the committed report, docs/realism/
+
+Runs the default task at populations 5, 20, 50 and 100, 20 runs each (``--populations``,
+``--runs``), for each robot model of :data:`MODELS`: the paper's holonomic disc with
+perfect sensing, a differential-drive (unicycle) robot with perfect sensing, the
+unicycle with the LDS-01 LiDAR model, and the unicycle with the LiDAR and its faults.
+Every model runs the same seeds. The sweeps go to ``OUT/sweeps/<model>/`` (with
+``--docs``: ``results/realism/sweeps/``, outside git) and resume when rerun; the report
+(REPORT.md, summary.csv, boxplot.png) goes to OUT or docs/realism/, with the reading
+in ``--notes FILE`` (Markdown) placed under the tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import cli  # noqa: E402
+import config as config_module  # noqa: E402
+import outputs  # noqa: E402
+from experiments import sweep_analysis, sweep_lib  # noqa: E402
+
+# (folder name, label, config overrides): the robot models compared.
+MODELS = (
+    ("paper", "holonomic, ideal sensing (the paper)", {}),
+    ("unicycle", "unicycle, ideal sensing", {"kinematics": "unicycle"}),
+    ("lidar", "unicycle, LiDAR", {"kinematics": "unicycle", "sensor": "lidar"}),
+    ("faults", "unicycle, LiDAR with faults",
+     {"kinematics": "unicycle", "sensor": "lidar", "lidar_miss_probability": 0.1,
+      "sensing_delay": 0.2, "odometry_noise": 0.01}),
+)
+POPULATIONS = (5, 20, 50, 100)
+RUNS = 20
+DOCS_OUT = ROOT / "docs" / "realism"
+DOCS_SWEEPS = ROOT / "results" / "realism" / "sweeps"
+COLUMNS = ("model", "population", "runs", "successes", "median_s", "q1_s", "q3_s", "max_s",
+           "min_separation_m", "median_transit_order", "violations")
+COLOURS = ("tab:grey", "tab:blue", "tab:orange", "tab:red")
+
+
+def model_config(overrides: dict):
+    return config_module.load_config(overrides=overrides)
+
+
+def run_sweeps(sweeps: Path, populations, runs: int, workers: int, quiet: bool) -> dict:
+    """Each model's sweep rows, by folder name (resumes finished folders)."""
+    rows = {}
+    for name, label, overrides in MODELS:
+        plan = sweep_lib.make_plan(model_config(overrides), populations, runs)
+        if not quiet:
+            print(f"{label}: {sweeps / name}", file=sys.stderr)
+        sweep_lib.execute(plan, sweeps / name, workers=workers, quiet=quiet,
+                          command=sys.argv)
+        rows[name] = sweep_analysis.load(sweeps / name)[2]
+    return rows
+
+
+def summary_rows(rows: dict) -> list[dict]:
+    """One row per model and population: success, time to target, safety, order."""
+    out = []
+    for name, label, _ in MODELS:
+        by_population = {}
+        for r in rows[name]:
+            by_population.setdefault(int(r["population"]), []).append(r)
+        for n, runs in sorted(by_population.items()):
+            times = [float(r["time_to_target_s"]) for r in runs if r["success"]]
+            box = sweep_analysis.box_stats(times) if times else {}
+            orders = sorted(float(r["transit_order"]) for r in runs
+                            if not math.isnan(float(r["transit_order"])))
+            out.append({
+                "model": label, "population": n, "runs": len(runs),
+                "successes": sum(bool(r["success"]) for r in runs),
+                "median_s": box.get("median", math.nan), "q1_s": box.get("q1", math.nan),
+                "q3_s": box.get("q3", math.nan), "max_s": max(times, default=math.nan),
+                "min_separation_m": min(float(r["min_separation_m"]) for r in runs),
+                "median_transit_order": orders[len(orders) // 2] if orders else math.nan,
+                "violations": sum(int(r["violations"]) for r in runs),
+            })
+    return out
+
+
+def plot(rows: dict, populations, path: Path) -> None:
+    """Box plots of time to target, the models side by side at each population."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
+
+    fig = Figure(figsize=(10, 5.2), dpi=100, facecolor="white")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(111)
+    width = 0.8 / len(MODELS)
+    for k, ((name, _, _), colour) in enumerate(zip(MODELS, COLOURS)):
+        data = [[float(r["time_to_target_s"]) for r in rows[name]
+                 if int(r["population"]) == n and r["success"]] for n in populations]
+        where = [i + (k - (len(MODELS) - 1) / 2) * width for i in range(len(populations))]
+        parts = ax.boxplot([d if d else [math.nan] for d in data], positions=where,
+                           widths=width * 0.85, patch_artist=True, manage_ticks=False,
+                           flierprops={"markersize": 3, "markeredgecolor": colour})
+        for box in parts["boxes"]:
+            box.set_facecolor(colour)
+            box.set_alpha(0.75)
+        for median in parts["medians"]:
+            median.set_color("black")
+    ax.set_xticks(range(len(populations)), [str(n) for n in populations])
+    ax.set_xlabel("robots")
+    ax.set_ylabel("time to target [s]")
+    ax.set_title("The default task with four robot models (successful runs)")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(handles=[Patch(facecolor=c, alpha=0.75, label=label)
+                       for (_, label, _), c in zip(MODELS, COLOURS)], loc="upper left",
+              fontsize=9, frameon=False)
+    fig.tight_layout()
+    fig.savefig(path, format="png")
+
+
+def _cell(value) -> str:
+    if isinstance(value, float):
+        return "-" if math.isnan(value) else f"{value:.3g}" if abs(value) < 10 else f"{value:.1f}"
+    return str(value)
+
+
+def report(summary: list[dict], populations, runs: int, notes: str | None) -> str:
+    lines = ["# The paper's flocking on a real TurtleBot3: four robot models", "",
+             f"The default task (random start in E, reactive landmarks, centroid "
+             f"completion), populations {', '.join(map(str, populations))}, {runs} runs "
+             f"each, the same seeds for every model. Made by `python experiments/realism.py "
+             f"--docs`.", "", "Models (config overrides on top of config.py):", ""]
+    for _, label, overrides in MODELS:
+        text = ", ".join(f"`{k} = {v!r}`" for k, v in overrides.items()) or "none"
+        lines.append(f"- **{label}**: {text}")
+    lines += ["", "![time to target](boxplot.png)", "",
+              "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    lines += ["| " + " | ".join(_cell(row[c]) for c in COLUMNS) + " |" for row in summary]
+    lines += ["", "`min_separation_m` is the smallest centre distance in any run (contact is "
+              f"{2 * config_module.RADIUS:.2f} m); `median_transit_order` the median over the "
+              "runs of each run's order in its last 70 %; `violations` counts steps that "
+              "broke the safety invariant."]
+    if notes:
+        lines += ["", "## Reading", "", notes.strip()]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    p = cli.ArgumentParser(prog="realism.py", description=__doc__.split("\n")[0])
+    p.add_argument("--out", type=Path, help="report folder (sweeps in OUT/sweeps)")
+    p.add_argument("--docs", action="store_true", help="write docs/realism/")
+    p.add_argument("--populations", type=int, nargs="+", default=list(POPULATIONS))
+    p.add_argument("--runs", type=int, default=RUNS)
+    p.add_argument("--workers", type=int, default=sweep_lib.cpu_cores())
+    p.add_argument("--notes", type=Path, help="Markdown reading placed under the tables")
+    p.add_argument("--quiet", action="store_true")
+    args = p.parse_args(argv)
+    if (args.out is None) == (not args.docs):
+        p.error("give one of --out DIR and --docs")
+    out = DOCS_OUT if args.docs else args.out
+    sweeps = DOCS_SWEEPS if args.docs else out / "sweeps"
+    notes = args.notes.read_text(encoding="utf-8") if args.notes else None
+    rows = run_sweeps(sweeps, args.populations, args.runs, args.workers, args.quiet)
+    summary = summary_rows(rows)
+    out.mkdir(parents=True, exist_ok=True)
+    populations = sorted(set(args.populations))
+    table = sweep_lib.csv_text([COLUMNS] + [[sweep_lib.format_cell(row[c]) for c in COLUMNS]
+                                            for row in summary])
+    text = report(summary, populations, args.runs, notes)
+    for name, content in (("summary.csv", table), ("REPORT.md", text)):
+        outputs.atomic_write(out / name, lambda tmp, c=content: Path(tmp).write_text(
+            c, encoding="utf-8"), name)
+    outputs.atomic_write(out / "boxplot.png", lambda tmp: plot(rows, populations, tmp),
+                         "box plot")
+    print(f"wrote {out / 'REPORT.md'}, summary.csv, boxplot.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(cli.run_main(main))
