@@ -449,6 +449,7 @@ class RunView(NamedTuple):
     vel: np.ndarray
     min_clearance: float
     previous_vel: np.ndarray | None = None
+    drive: Drive | None = None
 
 
 class Runner:
@@ -594,7 +595,8 @@ class Runner:
         for i in range(len(self.active)) if rows is None else rows:
             self.on_step[self.active[i]](RunView(
                 s.t, s.steps, s.pos[i], s.vel[i], float(s.min_clearance[i]),
-                None if s.previous_vel is None else s.previous_vel[i]))
+                None if s.previous_vel is None else s.previous_vel[i],
+                None if s.drive is None else Drive(*(a[i] for a in s.drive))))
 
     def _retire(self) -> None:
         """Finish the runs whose completion rule holds or whose time is up."""

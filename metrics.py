@@ -260,25 +260,32 @@ class MetricsRecorder:
         self.geometry = Geometry.from_config(cfg)
         self.dt = float(cfg.dt)
         self._rows: list[dict] = []
-        self._last = None   # (t, steps, pos, vel, clearance, previous vel) of the latest state
+        self._last = None   # (t, steps, pos, vel, clearance, previous vel, turn rates) now
         self._last_recorded = None  # steps of the latest recorded row
 
     def __call__(self, state) -> None:
         # The simulator's state already carries its clearance and the velocity before
         # (for turn rates over one step); reuse them when present.
+        drive = getattr(state, "drive", None)
         self._last = (state.t, state.steps, state.pos, state.vel,
                       getattr(state, "min_clearance", None),
-                      getattr(state, "previous_vel", None))
+                      getattr(state, "previous_vel", None),
+                      None if drive is None else drive.turn)
         if self._last_recorded is None or state.steps % self.every == 0:
             self._record(*self._last)
 
-    def _record(self, t, steps, pos, vel, min_clearance=None, previous_vel=None) -> None:
+    def _record(self, t, steps, pos, vel, min_clearance=None, previous_vel=None,
+                turns=None) -> None:
         row = {"t_s": float(t), "step": int(steps)}
         row.update(flock_metrics(pos, vel, self.sensing_range, self.geometry, self.radius,
                                  self.target, min_clearance))
-        rates = (turn_rates(np.asarray(previous_vel).reshape(-1, 2),
-                            np.asarray(vel).reshape(-1, 2), self.dt)
-                 if previous_vel is not None else np.empty(0))
+        if turns is not None:       # unicycle robots: their own turn rates (rad/s)
+            rates = np.abs(np.asarray(turns, dtype=float).reshape(-1))
+        elif previous_vel is not None:
+            rates = turn_rates(np.asarray(previous_vel).reshape(-1, 2),
+                               np.asarray(vel).reshape(-1, 2), self.dt)
+        else:
+            rates = np.empty(0)
         row["median_turn_rate_radps"] = float(np.median(rates)) if len(rates) else math.nan
         # A robot turning at the limit turns at it up to rounding: 1e-9 relative slack.
         row["turning_within_limit"] = (float(np.mean(rates <= TURN_LIMIT * (1 + 1e-9)))

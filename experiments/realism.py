@@ -51,10 +51,19 @@ def model_config(overrides: dict):
     return config_module.load_config(overrides=overrides)
 
 
+def built(overrides: dict) -> bool:
+    """Whether this framework has every parameter a model sets."""
+    from parameters import Config
+
+    return all(name in Config.__dataclass_fields__ for name in overrides)
+
+
 def run_sweeps(sweeps: Path, populations, runs: int, workers: int, quiet: bool) -> dict:
-    """Each model's sweep rows, by folder name (resumes finished folders)."""
+    """Each built model's sweep rows, by folder name (resumes finished folders)."""
     rows = {}
     for name, label, overrides in MODELS:
+        if not built(overrides):
+            continue
         plan = sweep_lib.make_plan(model_config(overrides), populations, runs)
         if not quiet:
             print(f"{label}: {sweeps / name}", file=sys.stderr)
@@ -68,19 +77,21 @@ def summary_rows(rows: dict) -> list[dict]:
     """One row per model and population: success, time to target, safety, order."""
     out = []
     for name, label, _ in MODELS:
+        if name not in rows:
+            continue
         by_population = {}
         for r in rows[name]:
             by_population.setdefault(int(r["population"]), []).append(r)
         for n, runs in sorted(by_population.items()):
             times = [float(r["time_to_target_s"]) for r in runs if r["success"]]
-            box = sweep_analysis.box_stats(times) if times else {}
+            box = sweep_analysis.box_stats(times)
             orders = sorted(float(r["transit_order"]) for r in runs
                             if not math.isnan(float(r["transit_order"])))
             out.append({
                 "model": label, "population": n, "runs": len(runs),
                 "successes": sum(bool(r["success"]) for r in runs),
-                "median_s": box.get("median", math.nan), "q1_s": box.get("q1", math.nan),
-                "q3_s": box.get("q3", math.nan), "max_s": max(times, default=math.nan),
+                "median_s": box["median_s"], "q1_s": box["q1_s"], "q3_s": box["q3_s"],
+                "max_s": box["max_s"],
                 "min_separation_m": min(float(r["min_separation_m"]) for r in runs),
                 "median_transit_order": orders[len(orders) // 2] if orders else math.nan,
                 "violations": sum(int(r["violations"]) for r in runs),
@@ -99,6 +110,8 @@ def plot(rows: dict, populations, path: Path) -> None:
     ax = fig.add_subplot(111)
     width = 0.8 / len(MODELS)
     for k, ((name, _, _), colour) in enumerate(zip(MODELS, COLOURS)):
+        if name not in rows:
+            continue
         data = [[float(r["time_to_target_s"]) for r in rows[name]
                  if int(r["population"]) == n and r["success"]] for n in populations]
         where = [i + (k - (len(MODELS) - 1) / 2) * width for i in range(len(populations))]
@@ -113,10 +126,11 @@ def plot(rows: dict, populations, path: Path) -> None:
     ax.set_xticks(range(len(populations)), [str(n) for n in populations])
     ax.set_xlabel("robots")
     ax.set_ylabel("time to target [s]")
-    ax.set_title("The default task with four robot models (successful runs)")
+    ax.set_title("The default task, robot models side by side (successful runs)")
     ax.grid(axis="y", alpha=0.3)
     ax.legend(handles=[Patch(facecolor=c, alpha=0.75, label=label)
-                       for (_, label, _), c in zip(MODELS, COLOURS)], loc="upper left",
+                       for (name, label, _), c in zip(MODELS, COLOURS) if name in rows],
+              loc="upper left",
               fontsize=9, frameon=False)
     fig.tight_layout()
     fig.savefig(path, format="png")
@@ -136,7 +150,8 @@ def report(summary: list[dict], populations, runs: int, notes: str | None) -> st
              f"--docs`.", "", "Models (config overrides on top of config.py):", ""]
     for _, label, overrides in MODELS:
         text = ", ".join(f"`{k} = {v!r}`" for k, v in overrides.items()) or "none"
-        lines.append(f"- **{label}**: {text}")
+        missing = "" if built(overrides) else " (not built yet: no runs)"
+        lines.append(f"- **{label}**: {text}{missing}")
     lines += ["", "![time to target](boxplot.png)", "",
               "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     lines += ["| " + " | ".join(_cell(row[c]) for c in COLUMNS) + " |" for row in summary]

@@ -159,3 +159,18 @@ def test_the_default_task_completes_with_unicycle_robots(robots, seed):
 def test_bad_values_are_errors(name, value):
     with pytest.raises(config.ConfigError, match=name):
         config.load_config(overrides={name: value})
+
+
+def test_the_metrics_take_a_unicycles_own_turn_rate():
+    # A unicycle that backs up reverses its velocity in one step without turning: its
+    # turn rate is the drive's, always within the profile's limit.
+    import metrics
+
+    cfg = _cfg(robots=20, max_time=30.0)
+    recorder = metrics.MetricsRecorder(cfg, every=5)
+    fs.run(cfg, seed=3, record=False, on_step=recorder)
+    rows = recorder.rows
+    assert len(rows) > 100
+    assert all(r["turning_within_limit"] == 1.0 for r in rows)
+    assert max(r["median_turn_rate_radps"] for r in rows) <= cfg.max_turn_rate
+    assert recorder.summary()["transit_turning_within_limit"] == 1.0
