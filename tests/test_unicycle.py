@@ -174,3 +174,20 @@ def test_the_metrics_take_a_unicycles_own_turn_rate():
     assert all(r["turning_within_limit"] == 1.0 for r in rows)
     assert max(r["median_turn_rate_radps"] for r in rows) <= cfg.max_turn_rate
     assert recorder.summary()["transit_turning_within_limit"] == 1.0
+
+
+def test_the_sweep_varies_the_kinematics(tmp_path):
+    from experiments import sweep_analysis, sweep_lib
+
+    base = config.load_config(overrides={"max_time": 5.0})
+    vary = [sweep_lib.parse_vary("kinematics=holonomic,unicycle", base)]
+    sweep_lib.execute(sweep_lib.make_plan(base, [4], 2, vary), tmp_path / "s", quiet=True)
+    rows = sweep_analysis.load(tmp_path / "s")[2]
+    by_model = {}
+    for r in rows:
+        by_model.setdefault(r["kinematics"], []).append(r)
+    assert sorted(by_model) == ["holonomic", "unicycle"]
+    holonomic, unicycle = ([(r["seed"], r["transit_order"]) for r in sorted(
+        by_model[k], key=lambda r: r["run"])] for k in ("holonomic", "unicycle"))
+    assert [s for s, _ in holonomic] == [s for s, _ in unicycle]      # the same seeds
+    assert [o for _, o in holonomic] != [o for _, o in unicycle]      # other robots
