@@ -227,13 +227,13 @@ def safe_wandering_velocity(nb: NeighbourhoodProtocol, env: Surroundings, radius
         return push + np.where(danger[..., None], _escape(angle, away), 0.0)
     # Only the robots in danger, by flat index (rows of pos.reshape(-1, 2)).
     at = danger.reshape(-1).nonzero()[0]
-    pos = nb.pos.reshape(-1, 2)
     away = env.boundary_normal.reshape(-1, 2).take(at, axis=0)
     if n > 1:
         first = robot_first.reshape(-1).take(at).nonzero()[0]
         robots = at.take(first)
-        other = flat_rows(nb.nearest, n).reshape(-1).take(robots)
-        away[first] = unit(pos.take(robots, axis=0) - pos.take(other, axis=0),
+        # -(p_nearest - p_i) is p_i - p_nearest exactly (rounding is symmetric).
+        offsets = nb.offsets_to(nb.nearest).reshape(-1, 2)
+        away[first] = unit(-offsets.take(robots, axis=0),
                            robot_dist.reshape(-1).take(robots))
     # push + 0 is push (push holds no -0), so only the escaping rows change.
     push = np.ascontiguousarray(push)          # a view of it by flat rows, not a copy
@@ -281,7 +281,7 @@ def _away_from_nearest(nb: NeighbourhoodProtocol, robot_dist: np.ndarray | None)
     ``robot_dist`` (n,) metres, the distances to them."""
     if robot_dist is None:
         return np.zeros(nb.pos.shape)
-    return unit(nb.pos - rows_at(nb.pos, nb.nearest), robot_dist)
+    return unit(-nb.offsets_to(nb.nearest), robot_dist)
 
 
 def _escape(angle: np.ndarray, away: np.ndarray) -> np.ndarray:
