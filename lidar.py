@@ -567,9 +567,10 @@ def nearest_boundary(ranges, angles, headings, origins, robot_mask):
     ranges = np.asarray(ranges, dtype=float)
     robot_mask = np.asarray(robot_mask, dtype=bool)
     shape = headings.shape + angles.shape
-    if ranges.shape != shape or robot_mask.shape != shape:
-        raise ValueError(f"ranges, robot_mask: need shape {shape}, got {ranges.shape} and "
-                         f"{robot_mask.shape}")
+    for name, value in (("ranges", ranges), ("robot_mask", robot_mask)):
+        if value.shape != shape:
+            raise ValueError(f"{name}: need shape {shape} (headings + angles), got "
+                             f"{value.shape}")
     free = np.where(robot_mask, np.inf, ranges)
     ray = np.argmin(free, axis=-1)
     distance = np.take_along_axis(free, ray[..., None], axis=-1)[..., 0]
