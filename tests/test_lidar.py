@@ -324,19 +324,22 @@ def test_robots_in_the_open_are_found_within_a_few_centimetres_with_noise(seed):
     assert np.median(err[err < 0.5]) < 0.015 and np.all(err[err < 0.5] < 0.05)
 
 
-def test_a_stretch_of_wall_seen_through_a_gap_is_no_robot():
-    # Robots 1 and 2 leave a gap; through it robot 0 sees about 0.2 m of the wall at
-    # x = 3, framed by nearer returns on both sides: background, not a robot.
-    pos = np.array([[1.0, 2.0], [2.0, 1.84], [2.0, 2.16]])
+@pytest.mark.parametrize("noisy", [False, True])
+def test_a_stretch_of_wall_seen_through_a_gap_is_no_robot(noisy):
+    # Robots 1 and 2 leave a gap; through it robot 0 sees 0.14 m of the wall at x = 3
+    # (five returns, as wide as a robot and flat within the noisy tolerances), framed
+    # by nearer returns on both sides: background, not a robot.
+    pos = np.array([[1.0, 2.0], [2.0, 1.85], [2.0, 2.15]])
     headings = np.zeros(3)
     ranges, hits = lidar.cast(pos, headings, ANGLES, R_BURGER,
                               *lidar.arena_edges((0.0, 3.0, 0.0, 4.0)))
     ahead = np.r_[350:360, 0:11]                     # rays within 10 degrees of +x
-    through = ahead[hits[0, ahead] == -1]
-    assert 3 <= len(through) <= 8
-    found = lidar.detect_robots(ranges, ANGLES, headings, pos, R_BURGER, sigma=0.0)
+    assert np.sum(hits[0, ahead] == -1) == 5
+    if noisy:
+        ranges = lidar.add_noise(ranges, 0.01, np.random.default_rng(4))
+    found = lidar.detect_robots(ranges, ANGLES, headings, pos, R_BURGER, sigma=0.01)
     seen = found.centre[found.owner == 0]
-    assert len(seen) == 2 and np.allclose(np.sort(seen[:, 1]), [1.84, 2.16], atol=0.01)
+    assert len(seen) == 2 and np.allclose(np.sort(seen[:, 1]), [1.85, 2.15], atol=0.03)
 
 
 @pytest.mark.parametrize("sigma", [0.0, 0.01])
