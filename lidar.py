@@ -412,7 +412,10 @@ def detect_robots(ranges, angles, headings, origins, radius: float,
         default 3 sqrt(2) sigma + 1e-6 (three standard deviations of the difference of
         two noisy ranges, the segment's ends)
     max_residual : float, metres, largest RMS distance of the returns from the fitted
-        circle; default 3 sigma + 0.005
+        circle; default 2 sigma + 0.002 (the RMS of the noise alone exceeds 2 sigma
+        with probability below 1e-3 even on three returns, a chi-square of one degree
+        of freedom; a flat stretch fits the circle with an RMS of 0.004 m when 0.1 m
+        wide, 0.017 m when 2 radius wide, so only the noise-free tolerance rejects it)
 
     Returns
     -------
@@ -461,7 +464,7 @@ def detect_robots(ranges, angles, headings, origins, radius: float,
         raise ValueError(f"breakpoint_angle: must lie above the largest angle between rays "
                          f"({step.max():.4g} rad) and below pi / 2, got {breakpoint_angle}")
     tol = 3 * math.sqrt(2) * sigma + 1e-6 if width_tolerance is None else width_tolerance
-    fit_tol = 3 * sigma + 0.005 if max_residual is None else max_residual
+    fit_tol = 2 * sigma + 0.002 if max_residual is None else max_residual
 
     n, R = origins.shape[-2], len(angles)
     rg = ranges.reshape(-1, R)
