@@ -53,7 +53,7 @@ _DENSE_PAIRS = 1 << 22
 # at less than this angle of incidence.
 BREAKPOINT_ANGLE = math.radians(10.0)
 MIN_RETURNS = 3          # returns a segment needs to be a robot
-_FIT_ITERATIONS = 6      # Gauss-Newton steps of the circle fit
+_FIT_ITERATIONS = 4      # Gauss-Newton steps of the circle fit (converged by then)
 
 
 def _check_ranges(min_range: float, max_range: float) -> None:
@@ -140,13 +140,20 @@ class _Candidates(NamedTuple):
     """What each observer must test, one row per (observer, disc or edge) pair.
 
     ``observer`` is the flat robot index over the batch, ``target`` the run-local index
-    of the disc's robot or the index of the edge, ``start`` and ``count`` the rays of the
-    observer's scan in the angular window the disc or edge covers (wrapping past R).
+    of the disc's robot (-1 for an edge), ``start`` and ``count`` the rays of the
+    observer's scan in the angular window the disc or edge covers (wrapping past R),
+    ``geometry`` a tuple of (rows,) float columns, the disc or edge seen from the
+    observer (see :func:`_disc_candidates` and :func:`_edge_candidates`).
     """
     observer: np.ndarray
     target: np.ndarray
     start: np.ndarray
     count: np.ndarray
+    geometry: tuple
+
+    def part(self, rows: slice) -> "_Candidates":
+        return _Candidates(self.observer[rows], self.target[rows], self.start[rows],
+                           self.count[rows], tuple(g[rows] for g in self.geometry))
 
 
 def _window(angles: np.ndarray, lo: np.ndarray, width: np.ndarray):
@@ -155,20 +162,30 @@ def _window(angles: np.ndarray, lo: np.ndarray, width: np.ndarray):
     R = len(angles)
     lo = np.mod(lo - _WINDOW_MARGIN, 2 * np.pi)
     hi = lo + np.minimum(width + 2 * _WINDOW_MARGIN, 2 * np.pi)
-    doubled = np.concatenate([angles, angles + 2 * np.pi])
-    start = np.searchsorted(doubled, lo, side="left")
-    stop = np.searchsorted(doubled, hi, side="right")
-    return start % R, np.minimum(stop - start, R)
+    if np.array_equal(angles, scan_angles(R)):
+        # Evenly spaced rays: ray k lies at k * step, its index found by division.
+        step = 2 * np.pi / R
+        start = np.ceil(lo / step).astype(np.intp)
+        stop = np.floor(hi / step).astype(np.intp) + 1
+    else:
+        doubled = np.concatenate([angles, angles + 2 * np.pi])
+        start = np.searchsorted(doubled, lo, side="left")
+        stop = np.searchsorted(doubled, hi, side="right")
+    return start % R, np.clip(stop - start, 0, R)
 
 
 def _disc_candidates(pos: np.ndarray, head: np.ndarray, angles: np.ndarray, radius: float,
                      max_range: float) -> _Candidates:
-    """Discs whose centre lies within max_range + radius of the observer (same run)."""
+    """Discs whose centre lies within max_range + radius of the observer (same run);
+    geometry (cx, cy, q, target): the centre from the observer [m], |c|^2 - radius^2
+    [m^2] and the run-local index of the disc's robot."""
     B, n, _ = pos.shape
     reach = max_range + radius
+    x, y = pos[..., 0], pos[..., 1]
     if B * n * n <= _DENSE_PAIRS:
-        delta = pos[:, None, :, :] - pos[:, :, None, :]          # (B, i, j, 2): j - i
-        near = np.einsum("bijk,bijk->bij", delta, delta) <= reach * reach
+        cx_all = x[:, None, :] - x[:, :, None]                  # (B, i, j): j seen from i
+        cy_all = y[:, None, :] - y[:, :, None]
+        near = cx_all * cx_all + cy_all * cy_all <= reach * reach
         near[:, np.arange(n), np.arange(n)] = False
         run, i, j = np.nonzero(near)
     else:
@@ -177,26 +194,31 @@ def _disc_candidates(pos: np.ndarray, head: np.ndarray, angles: np.ndarray, radi
             pairs = cKDTree(pos[k]).query_pairs(reach, output_type="ndarray")
             both = np.concatenate([pairs, pairs[:, ::-1]])
             parts.append(np.column_stack([np.full(len(both), k), both]))
-        run, i, j = np.concatenate(parts).T if parts else (np.zeros(0, int),) * 3
-    c = pos[run, j] - pos[run, i]
-    dist = np.hypot(c[:, 0], c[:, 1])
+        run, i, j = np.concatenate(parts).T
+    observer, seen = run * n + i, run * n + j
+    fx, fy = x.ravel(), y.ravel()
+    cx, cy = fx[seen] - fx[observer], fy[seen] - fy[observer]
+    dist2 = cx * cx + cy * cy
     # The disc covers bearings within asin(r / |c|) of its centre's; an observer inside
     # it (overlapping robots) sees it all round.
-    half = np.arcsin(np.minimum(1.0, radius / np.maximum(dist, 1e-300)))
-    half[dist <= radius] = np.pi
-    bearing = np.arctan2(c[:, 1], c[:, 0]) - head[run, i]
+    inside = dist2 <= radius * radius
+    half = np.where(inside, np.pi,
+                    np.arcsin(radius / np.sqrt(np.where(inside, 1.0, dist2))))
+    bearing = np.arctan2(cy, cx) - head.ravel()[observer]
     start, count = _window(angles, bearing - half, 2 * half)
-    return _Candidates(run * n + i, j, start, count)
+    return _Candidates(observer, j, start, count, (cx, cy, dist2 - radius * radius, j))
 
 
 def _edge_candidates(pos: np.ndarray, head: np.ndarray, angles: np.ndarray,
                      seg_a: np.ndarray, seg_b: np.ndarray, max_range: float) -> _Candidates:
-    """Edges within max_range of the observer, with the bearings they span."""
+    """Edges within max_range of the observer, with the bearings they span; geometry
+    (wx, wy, ex, ey, w x e): the edge's start from the observer, the edge [m], and the
+    cross product [m^2], the numerator of every ray's distance to it."""
     flat = pos.reshape(-1, 2)
     N, E = len(flat), len(seg_a)
     if E == 0:
         empty = np.zeros(0, dtype=np.intp)
-        return _Candidates(empty, empty, empty, empty)
+        return _Candidates(empty, empty, empty, empty, (np.zeros(0),) * 5)
     e = seg_b - seg_a
     length2 = np.einsum("ek,ek->e", e, e)
     observers, edges = [], []
@@ -210,22 +232,27 @@ def _edge_candidates(pos: np.ndarray, head: np.ndarray, angles: np.ndarray,
         observers.append(o + s)
         edges.append(k)
     o, k = np.concatenate(observers), np.concatenate(edges)
-    wa = seg_a[k] - flat[o]
-    wb = seg_b[k] - flat[o]
+    fx, fy = flat[:, 0][o], flat[:, 1][o]
+    wx, wy = seg_a[:, 0][k] - fx, seg_a[:, 1][k] - fy
+    ex, ey = e[:, 0][k], e[:, 1][k]
     # The segment spans the shorter turn from the bearing of one end to the other's.
-    phi_a = np.arctan2(wa[:, 1], wa[:, 0])
-    turn = np.mod(np.arctan2(wb[:, 1], wb[:, 0]) - phi_a + np.pi, 2 * np.pi) - np.pi
+    phi_a = np.arctan2(wy, wx)
+    turn = np.mod(np.arctan2(wy + ey, wx + ex) - phi_a + np.pi, 2 * np.pi) - np.pi
     lo = np.where(turn >= 0, phi_a, phi_a + turn) - head.reshape(-1)[o]
     start, count = _window(angles, lo, np.abs(turn))
-    return _Candidates(o, k, start, count)
+    return _Candidates(o, np.full(len(o), -1), start, count,
+                       (wx, wy, ex, ey, wx * ey - wy * ex))
 
 
 def _expand(cand: _Candidates, R: int):
-    """(row, ray) of every ray each candidate row must test, rows in order."""
-    row = np.repeat(np.arange(len(cand.count)), cand.count)
+    """The rays each candidate row must test, rows in order: ``key``, the flat index
+    observer * R + ray in the (N, R) scans, and the candidate's geometry columns
+    repeated for each of its rays."""
+    total = int(cand.count.sum())
     first = np.cumsum(cand.count) - cand.count
-    ray = (cand.start[row] + np.arange(len(row)) - first[row]) % R
-    return row, ray
+    ray = (np.repeat(cand.start - first, cand.count) + np.arange(total)) % R
+    key = np.repeat(cand.observer * R, cand.count) + ray
+    return key, [np.repeat(g, cand.count) for g in cand.geometry]
 
 
 def _chunks(count: np.ndarray):
@@ -235,6 +262,14 @@ def _chunks(count: np.ndarray):
                           side="right")
     bounds = np.unique(np.concatenate([[0], cut, [len(count)]]))
     return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+
+
+def _directions(headings: np.ndarray, angles: np.ndarray):
+    """(N R,) x and y of the unit ray directions, heading + angle, robot by robot: the
+    angle-sum formulas on (N,) and (R,) cosines, cheaper than (N, R) trigonometry."""
+    ch, sh = np.cos(headings)[:, None], np.sin(headings)[:, None]
+    ca, sa = np.cos(angles), np.sin(angles)
+    return (ch * ca - sh * sa).ravel(), (sh * ca + ch * sa).ravel()
 
 
 def cast(origins, headings, angles, radius: float, seg_a, seg_b,
@@ -278,52 +313,35 @@ def cast(origins, headings, angles, radius: float, seg_a, seg_b,
     lead, n, R = origins.shape[:-2], origins.shape[-2], len(angles)
     pos = origins.reshape(-1, n, 2)
     head = headings.reshape(-1, n)
-    flat = pos.reshape(-1, 2)
-    theta = head.reshape(-1, 1) + angles                  # (N, R) world ray angles
-    dx, dy = np.cos(theta).ravel(), np.sin(theta).ravel()
-    ranges = np.full(flat.shape[0] * R, np.inf)
-    hits = np.full(flat.shape[0] * R, -2, dtype=np.intp)
+    dx, dy = _directions(head.reshape(-1), angles)
+    ranges = np.full(dx.size, np.inf)
+    hits = np.full(dx.size, -2, dtype=np.intp)
 
     def record(key, t, target):
         # Keep the nearest return per ray; a later candidate equal to the nearest so far
-        # takes the ray, so ties go to discs (tested after edges), then to higher rows.
+        # takes the ray, so ties go to discs (tested after edges), then to later rows.
         np.minimum.at(ranges, key, t)
         won = t == ranges[key]
         hits[key[won]] = target[won]
 
     edges = _edge_candidates(pos, head, angles, seg_a, seg_b, max_range)
-    e = seg_b - seg_a
     for part in _chunks(edges.count):
-        cand = _Candidates(*(v[part] for v in edges))
-        row, ray = _expand(cand, R)
-        obs = cand.observer[row]
-        key = obs * R + ray
-        edge = cand.target[row]
-        wx = seg_a[edge, 0] - flat[obs, 0]
-        wy = seg_a[edge, 1] - flat[obs, 1]
-        ex, ey = e[edge, 0], e[edge, 1]
+        cand = edges.part(part)
+        key, (wx, wy, ex, ey, cross) = _expand(cand, R)
         rx, ry = dx[key], dy[key]
         den = rx * ey - ry * ex
         ok = den != 0
         safe = np.where(ok, den, 1.0)
-        t = (wx * ey - wy * ex) / safe
+        t = cross / safe
         s = (wx * ry - wy * rx) / safe
         ok &= (t > 0) & (t <= max_range) & (s >= 0) & (s <= 1)
         record(key[ok], t[ok], np.full(int(ok.sum()), -1))
 
     discs = _disc_candidates(pos, head, angles, radius, max_range)
-    r2 = radius * radius
     for part in _chunks(discs.count):
-        cand = _Candidates(*(v[part] for v in discs))
-        row, ray = _expand(cand, R)
-        obs = cand.observer[row]
-        key = obs * R + ray
-        target = cand.target[row]
-        centre = pos.reshape(-1, 2)[(obs // n) * n + target]
-        cx = centre[:, 0] - flat[obs, 0]
-        cy = centre[:, 1] - flat[obs, 1]
+        cand = discs.part(part)
+        key, (cx, cy, q, target) = _expand(cand, R)
         b = dx[key] * cx + dy[key] * cy
-        q = cx * cx + cy * cy - r2
         disc = b * b - q
         ok = disc >= 0
         root = np.sqrt(np.where(ok, disc, 0.0))
@@ -469,79 +487,81 @@ def detect_robots(ranges, angles, headings, origins, radius: float,
     n, R = origins.shape[-2], len(angles)
     rg = ranges.reshape(-1, R)
     N = len(rg)
-    org = origins.reshape(-1, 2)
-    theta = headings.reshape(-1, 1) + angles
+    ox, oy = origins[..., 0].ravel(), origins[..., 1].ravel()
     ok = np.isfinite(rg)
     r0 = np.where(ok, rg, 0.0)
-    px = org[:, :1] + r0 * np.cos(theta)                  # (N, R) return points, metres
-    py = org[:, 1:] + r0 * np.sin(theta)
+    ux, uy = _directions(headings.reshape(-1), angles)
+    px = ox[:, None] + r0 * ux.reshape(N, R)             # (N, R) return points, metres
+    py = oy[:, None] + r0 * uy.reshape(N, R)
 
     # Breakpoints: link[k] joins ray k and ray k + 1 (the last ray to the first).
-    gap = np.hypot(np.roll(px, -1, axis=1) - px, np.roll(py, -1, axis=1) - py)
+    gx, gy = np.roll(px, -1, axis=1) - px, np.roll(py, -1, axis=1) - py
     nearer = np.minimum(r0, np.roll(r0, -1, axis=1))
     jump = nearer * (np.sin(step) / np.sin(breakpoint_angle - step)) + 3 * sigma
-    link = ok & np.roll(ok, -1, axis=1) & (gap <= jump)
+    link = ok & np.roll(ok, -1, axis=1) & (gx * gx + gy * gy <= jump * jump)
     start = ok & ~np.roll(link, 1, axis=1)
-    mask = np.zeros((N, R), dtype=bool)
+    mask = np.zeros(N * R, dtype=bool)
     empty = Detections(np.zeros(0, dtype=np.intp), np.zeros((0, 2)),
                        mask.reshape(ranges.shape))
     # A scan that is one closed ring of returns has no start: it is no robot.
     rows = np.flatnonzero(start.any(axis=1))
     if len(rows) == 0:
         return empty
-    # Roll each scan to begin at its first segment, so no segment wraps.
-    order = (np.argmax(start[rows], axis=1)[:, None] + np.arange(R)) % R
-    take = (rows[:, None], order)
-    seg = np.cumsum(start[take].ravel()) - 1
-    member = np.flatnonzero(ok[take].ravel())
-    seg = seg[member]
-    row = rows[member // R]
-    ray = order.ravel()[member]
-    r, x, y = rg[row, ray], px[row, ray], py[row, ray]
+    # Roll each scan to begin at its first segment, so no segment wraps; flat indices
+    # ``row * R + ray`` into the (N, R) arrays, scan by scan in that order.
+    order = ((np.argmax(start[rows], axis=1)[:, None] + np.arange(R)) % R
+             + rows[:, None] * R).ravel()
+    seg = np.cumsum(start.ravel()[order]) - 1
+    member = np.flatnonzero(ok.ravel()[order])
+    seg, flat = seg[member], order[member]
+    r, x, y = rg.ravel()[flat], px.ravel()[flat], py.ravel()[flat]
 
     new = np.concatenate([[True], seg[1:] != seg[:-1]])
     first = np.flatnonzero(new)
     last = np.concatenate([first[1:], [len(seg)]]) - 1
     count = last - first + 1
-    chord = np.hypot(x[last] - x[first], y[last] - y[first])
+    chord2 = (x[last] - x[first]) ** 2 + (y[last] - y[first]) ** 2
     # A segment with a nearer return on both sides is background seen through a gap.
-    before_r = rg[row[first], (ray[first] - 1) % R]
-    after_r = rg[row[last], (ray[last] + 1) % R]
+    row_first = flat[first] // R
+    before_r = rg.ravel()[row_first * R + (flat[first] - 1) % R]
+    after_r = rg.ravel()[row_first * R + (flat[last] + 1) % R]
     open_side = (before_r > r[first]) | (after_r > r[last])
-    fits = (count >= min_returns) & (chord <= 2 * radius + tol) & open_side
+    fits = (count >= min_returns) & (chord2 <= (2 * radius + tol) ** 2) & open_side
     if not fits.any():
         return empty
 
     # Circle fit with the known radius, on the candidate segments only.
     keep = fits[seg]
     seg_c = np.cumsum(fits)[seg[keep]] - 1              # candidate number of each return
-    x, y, row_c, ray_c = x[keep], y[keep], row[keep], ray[keep]
-    owner = row[first[fits]]
+    x, y, flat = x[keep], y[keep], flat[keep]
+    owner = row_first[fits]
     m = np.bincount(seg_c).astype(float)
     mx, my = np.bincount(seg_c, x) / m, np.bincount(seg_c, y) / m
-    bx, by = mx - org[owner, 0], my - org[owner, 1]
-    b = np.hypot(bx, by)
+    bx, by = mx - ox[owner], my - oy[owner]
+    b = np.sqrt(bx * bx + by * by)
     cx = mx + radius * np.divide(bx, b, out=np.zeros_like(b), where=b > 0)
     cy = my + radius * np.divide(by, b, out=np.zeros_like(b), where=b > 0)
     for _ in range(_FIT_ITERATIONS):
+        # Residual e = |p - c| - radius; its gradient in c is -u, u the unit vector from
+        # the centre to the return, so the Gauss-Newton step solves (sum u u^T) dc = sum u e.
         dx, dy = x - cx[seg_c], y - cy[seg_c]
-        d = np.maximum(np.hypot(dx, dy), 1e-12)
+        d = np.maximum(np.sqrt(dx * dx + dy * dy), 1e-12)
         e = d - radius
-        jx, jy = -dx / d, -dy / d                        # d(distance)/d(centre)
-        a11, a12 = np.bincount(seg_c, jx * jx), np.bincount(seg_c, jx * jy)
-        a22 = np.bincount(seg_c, jy * jy)
-        g1, g2 = np.bincount(seg_c, jx * e), np.bincount(seg_c, jy * e)
+        vx, vy = dx / d, dy / d
+        a11, a12 = np.bincount(seg_c, vx * vx), np.bincount(seg_c, vx * vy)
+        a22 = m - a11                                    # vx^2 + vy^2 = 1
+        g1, g2 = np.bincount(seg_c, vx * e), np.bincount(seg_c, vy * e)
         det = a11 * a22 - a12 * a12
-        good = det > 1e-12 * (a11 + a22) ** 2
+        good = det > 1e-12 * m * m
         safe = np.where(good, det, 1.0)
-        cx = cx - np.where(good, (a22 * g1 - a12 * g2) / safe, 0.0)
-        cy = cy - np.where(good, (a11 * g2 - a12 * g1) / safe, 0.0)
-    e = np.hypot(x - cx[seg_c], y - cy[seg_c]) - radius
+        cx = cx + np.where(good, (a22 * g1 - a12 * g2) / safe, 0.0)
+        cy = cy + np.where(good, (a11 * g2 - a12 * g1) / safe, 0.0)
+    dx, dy = x - cx[seg_c], y - cy[seg_c]
+    e = np.sqrt(dx * dx + dy * dy) - radius
     rms = np.sqrt(np.bincount(seg_c, e * e) / m)
-    beyond = np.hypot(cx - org[owner, 0], cy - org[owner, 1]) > b
+    beyond = (cx - ox[owner]) ** 2 + (cy - oy[owner]) ** 2 > b * b
     robot = (rms <= fit_tol) & beyond
-    hit = robot[seg_c]
-    mask[row_c[hit], ray_c[hit]] = True
+    mask[flat[robot[seg_c]]] = True
     return Detections(owner[robot], np.column_stack([cx[robot], cy[robot]]),
                       mask.reshape(ranges.shape))
 
