@@ -530,13 +530,22 @@ def detect_robots(ranges, angles, headings, origins, radius: float,
     if not fits.any():
         return empty
 
-    # Circle fit with the known radius, on the candidate segments only.
+    # Circle fit with the known radius, on the candidate segments only: their returns
+    # stay contiguous, so sums over a segment are reduceat over its slice.
     keep = fits[seg]
-    seg_c = np.cumsum(fits)[seg[keep]] - 1              # candidate number of each return
     x, y, flat = x[keep], y[keep], flat[keep]
+    size = count[fits]
+    at = np.cumsum(size) - size                          # where each segment begins
     owner = row_first[fits]
-    m = np.bincount(seg_c).astype(float)
-    mx, my = np.bincount(seg_c, x) / m, np.bincount(seg_c, y) / m
+    m = size.astype(float)
+
+    def each(v):                                         # a value per segment, per return
+        return np.repeat(v, size)
+
+    def total(v):                                        # the sum over each segment
+        return np.add.reduceat(v, at)
+
+    mx, my = total(x) / m, total(y) / m
     bx, by = mx - ox[owner], my - oy[owner]
     b = np.sqrt(bx * bx + by * by)
     cx = mx + radius * np.divide(bx, b, out=np.zeros_like(b), where=b > 0)
@@ -544,24 +553,24 @@ def detect_robots(ranges, angles, headings, origins, radius: float,
     for _ in range(_FIT_ITERATIONS):
         # Residual e = |p - c| - radius; its gradient in c is -u, u the unit vector from
         # the centre to the return, so the Gauss-Newton step solves (sum u u^T) dc = sum u e.
-        dx, dy = x - cx[seg_c], y - cy[seg_c]
+        dx, dy = x - each(cx), y - each(cy)
         d = np.maximum(np.sqrt(dx * dx + dy * dy), 1e-12)
         e = d - radius
         vx, vy = dx / d, dy / d
-        a11, a12 = np.bincount(seg_c, vx * vx), np.bincount(seg_c, vx * vy)
+        a11, a12 = total(vx * vx), total(vx * vy)
         a22 = m - a11                                    # vx^2 + vy^2 = 1
-        g1, g2 = np.bincount(seg_c, vx * e), np.bincount(seg_c, vy * e)
+        g1, g2 = total(vx * e), total(vy * e)
         det = a11 * a22 - a12 * a12
         good = det > 1e-12 * m * m
         safe = np.where(good, det, 1.0)
         cx = cx + np.where(good, (a22 * g1 - a12 * g2) / safe, 0.0)
         cy = cy + np.where(good, (a11 * g2 - a12 * g1) / safe, 0.0)
-    dx, dy = x - cx[seg_c], y - cy[seg_c]
+    dx, dy = x - each(cx), y - each(cy)
     e = np.sqrt(dx * dx + dy * dy) - radius
-    rms = np.sqrt(np.bincount(seg_c, e * e) / m)
+    rms = np.sqrt(total(e * e) / m)
     beyond = (cx - ox[owner]) ** 2 + (cy - oy[owner]) ** 2 > b * b
     robot = (rms <= fit_tol) & beyond
-    mask[flat[robot[seg_c]]] = True
+    mask[flat[each(robot)]] = True
     return Detections(owner[robot], np.column_stack([cx[robot], cy[robot]]),
                       mask.reshape(ranges.shape))
 
