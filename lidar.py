@@ -45,9 +45,9 @@ RANGE_SIGMA = 0.01       # [m] Gaussian range noise of the official TurtleBot3 G
 # the exact intersection test decides every ray inside.
 _WINDOW_MARGIN = 1e-6    # [rad]
 # Expanded (candidate, ray) pairs tested at once: bounds the memory of a big swarm.
-_CHUNK = 1 << 20
+CHUNK = 1 << 20
 # Above this many (observer, robot) pairs, candidate discs come from a k-d tree.
-_DENSE_PAIRS = 1 << 22
+DENSE_PAIRS = 1 << 22
 # Breakpoint angle of the adaptive breakpoint detector (Borges and Aldon, 2004): two
 # consecutive returns belong to one surface unless the surface would have to be seen
 # at less than this angle of incidence.
@@ -175,14 +175,14 @@ def _window(angles: np.ndarray, lo: np.ndarray, width: np.ndarray):
 
 
 def _disc_candidates(pos: np.ndarray, head: np.ndarray, angles: np.ndarray, radius: float,
-                     max_range: float) -> _Candidates:
+                     max_range: float, dense_pairs: int = DENSE_PAIRS) -> _Candidates:
     """Discs whose centre lies within max_range + radius of the observer (same run);
     geometry (cx, cy, q, target): the centre from the observer [m], |c|^2 - radius^2
     [m^2] and the run-local index of the disc's robot."""
     B, n, _ = pos.shape
     reach = max_range + radius
     x, y = pos[..., 0], pos[..., 1]
-    if B * n * n <= _DENSE_PAIRS:
+    if B * n * n <= dense_pairs:
         cx_all = x[:, None, :] - x[:, :, None]                  # (B, i, j): j seen from i
         cy_all = y[:, None, :] - y[:, :, None]
         near = cx_all * cx_all + cy_all * cy_all <= reach * reach
@@ -210,7 +210,8 @@ def _disc_candidates(pos: np.ndarray, head: np.ndarray, angles: np.ndarray, radi
 
 
 def _edge_candidates(pos: np.ndarray, head: np.ndarray, angles: np.ndarray,
-                     seg_a: np.ndarray, seg_b: np.ndarray, max_range: float) -> _Candidates:
+                     seg_a: np.ndarray, seg_b: np.ndarray, max_range: float,
+                     chunk: int = CHUNK) -> _Candidates:
     """Edges within max_range of the observer, with the bearings they span; geometry
     (wx, wy, ex, ey, w x e): the edge's start from the observer, the edge [m], and the
     cross product [m^2], the numerator of every ray's distance to it."""
@@ -222,7 +223,7 @@ def _edge_candidates(pos: np.ndarray, head: np.ndarray, angles: np.ndarray,
     e = seg_b - seg_a
     length2 = np.einsum("ek,ek->e", e, e)
     observers, edges = [], []
-    step = max(1, _CHUNK // E)
+    step = max(1, chunk // E)
     for s in range(0, N, step):      # (N, E) distances, a block of observers at a time
         w = flat[s:s + step, None, :] - seg_a[None, :, :]
         u = np.clip(np.divide(np.einsum("nek,ek->ne", w, e), length2,
@@ -255,10 +256,10 @@ def _expand(cand: _Candidates, R: int):
     return key, [np.repeat(g, cand.count) for g in cand.geometry]
 
 
-def _chunks(count: np.ndarray):
-    """Slices of candidate rows with about _CHUNK rays in each."""
+def _chunks(count: np.ndarray, chunk: int):
+    """Slices of candidate rows with about ``chunk`` rays in each."""
     ends = np.cumsum(count)
-    cut = np.searchsorted(ends, np.arange(_CHUNK, ends[-1] if len(ends) else 0, _CHUNK),
+    cut = np.searchsorted(ends, np.arange(chunk, ends[-1] if len(ends) else 0, chunk),
                           side="right")
     bounds = np.unique(np.concatenate([[0], cut, [len(count)]]))
     return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
@@ -273,7 +274,7 @@ def _directions(headings: np.ndarray, angles: np.ndarray):
 
 
 def cast(origins, headings, angles, radius: float, seg_a, seg_b,
-         min_range: float = MIN_RANGE, max_range: float = MAX_RANGE):
+         min_range: float = MIN_RANGE, max_range: float = MAX_RANGE, *, chunk: int = CHUNK):
     """The scan of every robot: the nearest return of each ray.
 
     Parameters
@@ -286,6 +287,8 @@ def cast(origins, headings, angles, radius: float, seg_a, seg_b,
     radius : float, metres, every robot's disc
     seg_a, seg_b : (E, 2) float, metres, wall and obstacle edges (:func:`scene_edges`)
     min_range, max_range : float, metres
+    chunk : int, (candidate, ray) pairs tested at once, a bound on the memory (about
+        100 bytes each); the result does not depend on it
 
     Returns
     -------
@@ -310,6 +313,8 @@ def cast(origins, headings, angles, radius: float, seg_a, seg_b,
     seg_b = np.asarray(seg_b, dtype=float).reshape(-1, 2)
     if seg_a.shape != seg_b.shape:
         raise ValueError(f"seg_b: shape {seg_b.shape} does not match seg_a {seg_a.shape}")
+    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise ValueError(f"chunk: must be a positive integer, got {chunk!r}")
     lead, n, R = origins.shape[:-2], origins.shape[-2], len(angles)
     pos = origins.reshape(-1, n, 2)
     head = headings.reshape(-1, n)
@@ -324,8 +329,8 @@ def cast(origins, headings, angles, radius: float, seg_a, seg_b,
         won = t == ranges[key]
         hits[key[won]] = target[won]
 
-    edges = _edge_candidates(pos, head, angles, seg_a, seg_b, max_range)
-    for part in _chunks(edges.count):
+    edges = _edge_candidates(pos, head, angles, seg_a, seg_b, max_range, chunk)
+    for part in _chunks(edges.count, chunk):
         cand = edges.part(part)
         key, (wx, wy, ex, ey, cross) = _expand(cand, R)
         rx, ry = dx[key], dy[key]
@@ -338,7 +343,7 @@ def cast(origins, headings, angles, radius: float, seg_a, seg_b,
         record(key[ok], t[ok], np.full(int(ok.sum()), -1))
 
     discs = _disc_candidates(pos, head, angles, radius, max_range)
-    for part in _chunks(discs.count):
+    for part in _chunks(discs.count, chunk):
         cand = discs.part(part)
         key, (cx, cy, q, target) = _expand(cand, R)
         b = dx[key] * cx + dy[key] * cy

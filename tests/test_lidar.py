@@ -217,6 +217,38 @@ def test_cast_equals_the_loop_reference(seed):
     assert not np.any(hits == np.arange(len(pos))[:, None])       # never its own disc
 
 
+def test_unevenly_spaced_rays_equal_the_loop_reference():
+    rng = np.random.default_rng(3)
+    pos, headings, (seg_a, seg_b) = random_layout(rng, 7)
+    angles = np.sort(rng.choice(ANGLES, 120, replace=False) + rng.uniform(0, 0.01, 120))
+    ranges, hits = lidar.cast(pos, headings, angles, R_BURGER, seg_a, seg_b)
+    want_r, want_h = reference_cast(pos, headings, angles, R_BURGER, seg_a, seg_b, 0.12, 3.5)
+    np.testing.assert_allclose(ranges, want_r, rtol=0, atol=1e-12)
+    assert np.array_equal(hits, want_h) and np.any(hits >= 0)
+
+
+def test_chunks_and_the_k_d_tree_give_the_same_scan():
+    rng = np.random.default_rng(4)
+    pos, headings, edges = random_layout(rng, 12)
+    whole = lidar.cast(pos, headings, ANGLES, R_BURGER, *edges)
+    pieces = lidar.cast(pos, headings, ANGLES, R_BURGER, *edges, chunk=500)
+    assert np.array_equal(whole[0], pieces[0]) and np.array_equal(whole[1], pieces[1])
+    # The candidate discs of the dense test and of the k-d tree (for big swarms) agree.
+    args = (pos[None], headings[None], ANGLES, R_BURGER, 3.5)
+    dense = lidar._disc_candidates(*args)
+    tree = lidar._disc_candidates(*args, dense_pairs=0)
+    as_set = lambda c: sorted(zip(c.observer, c.target, c.start, c.count))  # noqa: E731
+    assert len(dense.observer) > 0 and as_set(dense) == as_set(tree)
+
+
+def test_an_overlapping_disc_returns_its_far_side():
+    # Robot 1's centre lies 0.05 m ahead, inside robot 0's disc radius: ray 0 leaves
+    # robot 1's disc at 0.155 m; ray 180 leaves it at 0.055 m, under min_range.
+    ranges, hits = cast([[0.0, 0.0], [0.05, 0.0]])
+    assert ranges[0, 0] == pytest.approx(0.155, abs=1e-12) and hits[0, 0] == 1
+    assert ranges[0, 180] == np.inf and hits[0, 180] == -2
+
+
 def test_permuting_robots_permutes_the_scans():
     rng = np.random.default_rng(5)
     pos, headings, edges = random_layout(rng, 8)
@@ -430,6 +462,7 @@ ONE = np.array([[1.0, 1.0]])
     (lambda: lidar.cast(ONE, np.zeros(1), ANGLES, R_BURGER, *NO_EDGES, min_range=2.0,
                         max_range=2.0), "max_range"),
     (lambda: lidar.cast(ONE, np.zeros(1), ANGLES, 0.0, *NO_EDGES), "radius"),
+    (lambda: lidar.cast(ONE, np.zeros(1), ANGLES, R_BURGER, *NO_EDGES, chunk=0), "chunk"),
     (lambda: lidar.cast(ONE, np.zeros(2), ANGLES, R_BURGER, *NO_EDGES), "headings"),
     (lambda: lidar.arena_edges((1.0, 0.0, 0.0, 1.0)), "arena"),
     (lambda: lidar.add_noise(np.ones(3), -0.01, np.random.default_rng(0)), "sigma"),
