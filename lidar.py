@@ -11,8 +11,9 @@ The math, for a ray from ``o`` with unit direction ``d`` and distance ``t > 0``:
 
 * a disc of centre ``p`` and radius ``r``: with ``c = p - o``, ``b = d . c`` and
   ``q = |c|^2 - r^2``, the ray meets the circle at ``t = b -+ sqrt(b^2 - q)``; seen
-  from outside (``q > 0``) the nearer root is the return, written ``q / (b + sqrt(b^2 - q))``
-  to avoid cancellation, and exists when ``b > 0`` and ``b^2 >= q``;
+  from outside (``q > 0``) the nearer root is the return, written
+  ``q / (b + sqrt(b^2 - q))`` to avoid cancellation, and exists when ``b > 0`` and
+  ``b^2 >= q``; from inside (overlapping robots) the farther root is;
 * a segment ``a + s e``, ``0 <= s <= 1``: with ``w = a - o`` and ``x`` the 2-D cross
   product, ``t = (w x e) / (d x e)`` and ``s = (w x d) / (d x e)``; a ray parallel to
   the segment (``d x e = 0``) does not return from it.
@@ -139,11 +140,11 @@ def scene_edges(arena, seg_a=None, seg_b=None) -> tuple[np.ndarray, np.ndarray]:
 class _Candidates(NamedTuple):
     """What each observer must test, one row per (observer, disc or edge) pair.
 
-    ``observer`` is the flat robot index over the batch, ``target`` the run-local index
-    of the disc's robot (-1 for an edge), ``start`` and ``count`` the rays of the
-    observer's scan in the angular window the disc or edge covers (wrapping past R),
-    ``geometry`` a tuple of (rows,) float columns, the disc or edge seen from the
-    observer (see :func:`_disc_candidates` and :func:`_edge_candidates`).
+    ``observer`` is the flat robot index over the batch, ``target`` what a hit records
+    (the run-local index of the disc's robot, -1 for an edge), ``start`` and ``count``
+    the rays of the observer's scan in the angular window the disc or edge covers
+    (wrapping past R), ``geometry`` a tuple of (rows,) float columns, the disc or edge
+    seen from the observer (see :func:`_disc_candidates` and :func:`_edge_candidates`).
     """
     observer: np.ndarray
     target: np.ndarray
@@ -177,8 +178,7 @@ def _window(angles: np.ndarray, lo: np.ndarray, width: np.ndarray):
 def _disc_candidates(pos: np.ndarray, head: np.ndarray, angles: np.ndarray, radius: float,
                      max_range: float, dense_pairs: int = DENSE_PAIRS) -> _Candidates:
     """Discs whose centre lies within max_range + radius of the observer (same run);
-    geometry (cx, cy, q, target): the centre from the observer [m], |c|^2 - radius^2
-    [m^2] and the run-local index of the disc's robot."""
+    geometry (cx, cy, q): the centre from the observer [m] and |c|^2 - radius^2 [m^2]."""
     B, n, _ = pos.shape
     reach = max_range + radius
     x, y = pos[..., 0], pos[..., 1]
@@ -206,7 +206,7 @@ def _disc_candidates(pos: np.ndarray, head: np.ndarray, angles: np.ndarray, radi
                     np.arcsin(radius / np.sqrt(np.where(inside, 1.0, dist2))))
     bearing = np.arctan2(cy, cx) - head.ravel()[observer]
     start, count = _window(angles, bearing - half, 2 * half)
-    return _Candidates(observer, j, start, count, (cx, cy, dist2 - radius * radius, j))
+    return _Candidates(observer, j, start, count, (cx, cy, dist2 - radius * radius))
 
 
 def _edge_candidates(pos: np.ndarray, head: np.ndarray, angles: np.ndarray,
@@ -247,13 +247,14 @@ def _edge_candidates(pos: np.ndarray, head: np.ndarray, angles: np.ndarray,
 
 def _expand(cand: _Candidates, R: int):
     """The rays each candidate row must test, rows in order: ``key``, the flat index
-    observer * R + ray in the (N, R) scans, and the candidate's geometry columns
-    repeated for each of its rays."""
+    observer * R + ray in the (N, R) scans, and the candidate's target and geometry
+    columns repeated for each of its rays."""
     total = int(cand.count.sum())
     first = np.cumsum(cand.count) - cand.count
     ray = (np.repeat(cand.start - first, cand.count) + np.arange(total)) % R
     key = np.repeat(cand.observer * R, cand.count) + ray
-    return key, [np.repeat(g, cand.count) for g in cand.geometry]
+    target, *geometry = (np.repeat(v, cand.count) for v in (cand.target, *cand.geometry))
+    return key, target, geometry
 
 
 def _chunks(count: np.ndarray, chunk: int):
@@ -332,7 +333,7 @@ def cast(origins, headings, angles, radius: float, seg_a, seg_b,
     edges = _edge_candidates(pos, head, angles, seg_a, seg_b, max_range, chunk)
     for part in _chunks(edges.count, chunk):
         cand = edges.part(part)
-        key, (wx, wy, ex, ey, cross) = _expand(cand, R)
+        key, target, (wx, wy, ex, ey, cross) = _expand(cand, R)
         rx, ry = dx[key], dy[key]
         den = rx * ey - ry * ex
         ok = den != 0
@@ -340,12 +341,12 @@ def cast(origins, headings, angles, radius: float, seg_a, seg_b,
         t = cross / safe
         s = (wx * ry - wy * rx) / safe
         ok &= (t > 0) & (t <= max_range) & (s >= 0) & (s <= 1)
-        record(key[ok], t[ok], np.full(int(ok.sum()), -1))
+        record(key[ok], t[ok], target[ok])
 
     discs = _disc_candidates(pos, head, angles, radius, max_range)
     for part in _chunks(discs.count, chunk):
         cand = discs.part(part)
-        key, (cx, cy, q, target) = _expand(cand, R)
+        key, target, (cx, cy, q) = _expand(cand, R)
         b = dx[key] * cx + dy[key] * cy
         disc = b * b - q
         ok = disc >= 0
@@ -445,10 +446,11 @@ def detect_robots(ranges, angles, headings, origins, radius: float,
     :class:`Detections` (owner, centre, robot_mask)
 
     Each scan is cut into segments of consecutive returns (the scan wraps from the last
-    ray to the first) at its breakpoints. A breakpoint (Borges and Aldon's adaptive breakpoint detector) separates two
-    consecutive returns at ranges r1, r2, with angle a between their rays, whose distance
-    exceeds min(r1, r2) sin(a) / sin(breakpoint_angle - a) + 3 sigma: a surface joining
-    them would be seen at less than breakpoint_angle (10 degrees) of incidence, noise
+    ray to the first) at its breakpoints. A breakpoint (Borges and Aldon's adaptive
+    breakpoint detector) separates two consecutive returns at ranges r1, r2, with angle
+    a between their rays, whose distance exceeds
+    min(r1, r2) sin(a) / sin(breakpoint_angle - a) + 3 sigma: a surface joining them
+    would be seen at less than breakpoint_angle (10 degrees) of incidence, noise
     allowed. A ray without return always separates.
 
     A segment with at least ``min_returns`` returns whose ends lie at most 2 radius +
@@ -462,11 +464,12 @@ def detect_robots(ranges, angles, headings, origins, radius: float,
 
     What the sensor's reality makes of this: any short convex piece of surface looks like
     a robot, so an obstacle corner, or a short stretch of wall beside a nearer robot or
-    at the edge of the range, may be reported as one; a robot in contact with a wall, an obstacle or another robot
-    seen beside it joins that segment and is missed, and so is one seen only through a
-    gap between nearer things; a robot nearer than min_range + radius loses its nearest
-    rays (no return), and its two remaining flanks may each be reported or be too few.
-    A robot alone in an open arena, seeing only the walls, detects nothing.
+    at the edge of the range, may be reported as one. A robot in contact with a wall, an
+    obstacle or another robot seen beside it joins that segment and is missed, and so is
+    one seen only through a gap between nearer things. A robot nearer than
+    min_range + radius loses its nearest rays (no return), and its two remaining flanks
+    may each be reported or be too few. A robot alone in an open arena, seeing only the
+    walls, detects nothing.
     """
     origins, headings = _check_robots(origins, headings)
     angles = _check_angles(angles)
@@ -556,8 +559,9 @@ def detect_robots(ranges, angles, headings, origins, radius: float,
     cx = mx + radius * np.divide(bx, b, out=np.zeros_like(b), where=b > 0)
     cy = my + radius * np.divide(by, b, out=np.zeros_like(b), where=b > 0)
     for _ in range(_FIT_ITERATIONS):
-        # Residual e = |p - c| - radius; its gradient in c is -u, u the unit vector from
-        # the centre to the return, so the Gauss-Newton step solves (sum u u^T) dc = sum u e.
+        # Residual e = |p - c| - radius; its gradient in c is -u, u the unit vector
+        # from the centre to the return: the Gauss-Newton step solves
+        # (sum u u^T) dc = sum u e.
         dx, dy = x - each(cx), y - each(cy)
         d = np.maximum(np.sqrt(dx * dx + dy * dy), 1e-12)
         e = d - radius
