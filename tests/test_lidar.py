@@ -329,13 +329,14 @@ def pentagon_detections(sigma, seed=0):
 
 def matched_errors(found):
     """(D,) distance from each detection to the nearest true robot but its owner, and the
-    (5, 5) table of which robot each observer found."""
+    (5, 5) table of how often each observer found each robot (within a radius)."""
     dist = np.hypot(*(found.centre[:, None, :] - PENTAGON[None]).transpose(2, 0, 1))
     dist[np.arange(len(found.owner)), found.owner] = np.inf
     j = dist.argmin(axis=1)
+    err = dist[np.arange(len(j)), j]
     table = np.zeros((5, 5), dtype=int)
-    np.add.at(table, (found.owner, j), 1)
-    return dist[np.arange(len(j)), j], table
+    np.add.at(table, (found.owner[err < R_BURGER], j[err < R_BURGER]), 1)
+    return err, table
 
 
 def test_robots_in_the_open_are_found_within_a_centimetre_without_noise():
@@ -352,8 +353,14 @@ def test_robots_in_the_open_are_found_within_a_centimetre_without_noise():
 def test_robots_in_the_open_are_found_within_a_few_centimetres_with_noise(seed):
     _, found = pentagon_detections(0.01, seed)
     err, table = matched_errors(found)
-    assert np.all(table[~np.eye(5, dtype=bool)] >= 1)           # every one found
-    assert np.median(err[err < 0.5]) < 0.015 and np.all(err[err < 0.5] < 0.05)
+    assert np.array_equal(table, 1 - np.eye(5, dtype=int))    # each other robot, once
+    true = err < R_BURGER
+    assert np.median(err[true]) < 0.015 and err[true].max() < 0.05
+    # Beyond robot 2 the wall lies just inside the range: with the noisy tolerances the
+    # three returns of it that the range limit leaves may pass for a robot (documented
+    # in detect_robots); nothing else does.
+    assert np.sum(~true) <= 1
+    assert np.all(found.owner[~true] == 2)
 
 
 @pytest.mark.parametrize("noisy", [False, True])
