@@ -24,6 +24,7 @@ import numpy as np
 
 from behaviors import DenseBuffers, Surroundings, nearest_by_squares, neighbourhood, pair_squares
 from layouts import DenseLayout, uses_sparse
+import perception as sense
 from motion import Drive
 from parameters import Config, ConfigError
 from navigation import STRATEGIES
@@ -157,7 +158,9 @@ class BatchLayout:
                      np.array([s.min_clearance for s in states]),
                      first.obstacles, first.obstacle_vel,
                      drive=None if first.drive is None else
-                     Drive(*(np.stack(a) for a in zip(*(s.drive for s in states)))))
+                     Drive(*(np.stack(a) for a in zip(*(s.drive for s in states)))),
+                     perception=None if first.perception is None else
+                     sense.stack([s.perception for s in states], pos.shape[1]))
 
     def keep(self, state, keep: np.ndarray):
         """The batched State of the runs where ``keep`` is True."""
@@ -169,8 +172,11 @@ class BatchLayout:
         nav = state.nav[keep] if self.flat_nav else [v for v, k in zip(state.nav, keep) if k]
         previous = None if state.previous_vel is None else state.previous_vel[keep]
         drive = None if state.drive is None else Drive(*(a[keep] for a in state.drive))
+        sensing = (None if state.perception is None
+                   else sense.keep(state.perception, keep, state.pos.shape[1]))
         return replace(state, pos=state.pos[keep], vel=state.vel[keep], previous_vel=previous,
-                       drive=drive, speeds=state.speeds[keep], nav=nav, pair_dist=pairs,
+                       drive=drive, perception=sensing, speeds=state.speeds[keep], nav=nav,
+                       pair_dist=pairs,
                        env=Surroundings(*(getattr(state.env, f.name)[keep]
                                           for f in fields(Surroundings))),
                        min_separation=state.min_separation[keep],

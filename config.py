@@ -53,6 +53,24 @@ KINEMATICS: "one of holonomic, unicycle | holonomic discs (the paper) or differe
 MAX_ANGULAR_ACCELERATION: "rad/s^2 >= 0 | unicycle: largest change of turn rate per second (0: none)" = 3.2
 HEADING_GAIN: "1/s > 0 | unicycle: turn rate per radian of heading error" = 4.0
 SENSING_RANGE: "m > 0 | 360 degree LiDAR range" = 3.5
+# How a robot senses: "ideal", the paper's perfect sensing of every robot, wall and
+# obstacle within SENSING_RANGE, or "lidar", a TurtleBot3 LDS-01 (lidar.py,
+# perception.py): LIDAR_RAYS rays out to SENSING_RANGE, a scan every 1 / LIDAR_RATE s
+# (between scans a robot acts on its last one), Gaussian range noise LIDAR_NOISE (the
+# official TurtleBot3 Gazebo model's 0.01 m; the datasheet's +-5 % beyond 0.5 m is
+# looser). Robots see each other only through the scan: positions from the returns on
+# a disc, velocities from successive scans; walls and obstacles from the nearest return.
+SENSOR: "one of ideal, lidar | perfect sensing (the paper) or the LDS-01 LiDAR" = "ideal"
+LIDAR_RAYS: "int > 0 | lidar: rays per scan, evenly spaced round the robot" = 360
+LIDAR_MIN_RANGE: "m >= 0 | lidar: nearer returns are invalid" = 0.12
+LIDAR_RATE: "1/s > 0 | lidar: scans per second" = 5.0
+LIDAR_NOISE: "m >= 0 | lidar: standard deviation of a range" = 0.01
+# Faults (lidar): a neighbour in view missed in a scan, a scan reaching the controller
+# late, and noise on the own position the strategies with global coordinates use
+# (waypoints, planners, potential field; the reactive strategy senses bearings only).
+LIDAR_MISS_PROBABILITY: "float in [0, 1] | lidar: chance that a neighbour in view is missed in a scan" = 0.0
+SENSING_DELAY: "s >= 0 | lidar: a scan reaches the controller this long after it is taken" = 0.0
+ODOMETRY_NOISE: "m >= 0 | lidar: standard deviation of a robot's own position estimate" = 0.0
 AVOIDANCE_DISTANCE: "m > 0 | distance that starts the avoidance policy" = 0.5
 TARGET_TOLERANCE: "m > 0 | final distance to the target" = 0.5
 DT: "s > 0 | simulation time step" = 0.01

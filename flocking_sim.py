@@ -39,7 +39,9 @@ from controllers import CONTROLLERS, Sensed, desired_velocity
 from layouts import DenseLayout, SparseLayout, SparsePairs, single_layout, uses_sparse
 from motion import (Drive, arc_velocity, drive_after, inertia, motion_headings,
                     unicycle_command, wrap)
-from navigation import make_strategy, print_strategy_help, strategy_names
+import perception as sense
+from navigation import STRATEGIES, make_strategy, print_strategy_help, strategy_names
+from perception import Perception
 from obstacles import ObstacleSet, clearance_at, polygons_touch, validate_obstacles
 from outputs import atomic_write, check_writable
 from parameters import Config, ConfigError
@@ -91,6 +93,8 @@ class State:
         the metrics' turn rates compare the two)
     drive : motion.Drive of unicycle robots (heading, forward speed, turn rate), None
         for holonomic ones
+    perception : perception.Perception of LiDAR robots (their scans), None with ideal
+        sensing
 
     A batch of B runs (:class:`batch.BatchLayout`) has the same fields with a
     leading axis B. ``pair_dist`` and ``env`` are what the safety check measured at
@@ -111,6 +115,7 @@ class State:
     obstacle_vel: np.ndarray
     previous_vel: np.ndarray | None = None
     drive: Drive | None = None
+    perception: Perception | None = None
 
 
 def make_world(cfg: Config) -> World:
@@ -230,8 +235,9 @@ def init_state(cfg: Config, world: World, rng: np.random.Generator, layout=None)
     drive = None
     if cfg.kinematics == "unicycle":
         drive = Drive(wrap(heading), norms(vel), np.zeros(n))
+    sensing = sense.start(rng) if cfg.sensor == "lidar" else None
     return State(0.0, 0, pos, vel, nav, speeds, pairs, env, sep, clear,
-                 world.obstacles, obstacle_vel, drive=drive)
+                 world.obstacles, obstacle_vel, drive=drive, perception=sensing)
 
 
 # --------------------------------------------------------------------------------------
@@ -308,9 +314,22 @@ def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     obstacles, obstacle_vel = state.obstacles, state.obstacle_vel
     if cfg.moving_obstacles:
         obstacles, obstacle_vel = move_obstacles(state, cfg, world, rng)
-    attractor, nav = layout.attractors(world.strategy, state.pos, state.nav)
-    nb = layout.neighbourhood(state.pos, state.pair_dist, cfg)
-    sensed = Sensed(state.pos, state.vel, state.speeds, attractor, nb, state.env)
+    sensing = state.perception
+    if sensing is None:                 # ideal sensing: every robot in range, exactly
+        attractor, nav = layout.attractors(world.strategy, state.pos, state.nav)
+        nb = layout.neighbourhood(state.pos, state.pair_dist, cfg)
+        env = state.env
+    else:                               # what the robots' scans show
+        sensing = sense.update(sensing, cfg, obstacles, state.pos, state.vel, state.drive,
+                               state.steps, state.t)
+        error = sense.odometry_error(sensing, state.pos.shape)
+        if not STRATEGIES.entry(cfg.strategy).meta.get("global_coordinates", True):
+            error = np.zeros(state.pos.shape)
+        attractor, nav = layout.attractors(world.strategy, state.pos + error, state.nav)
+        attractor = attractor - error       # the way the robot believes it must go
+        nb = sense.neighbourhood(sensing, state.pos, state.vel, state.t)
+        env = sense.surroundings(sensing, state.pos)
+    sensed = Sensed(state.pos, state.vel, state.speeds, attractor, nb, env)
     desired = desired_velocity(world.controller, sensed, cfg, rng)
     drive = state.drive
     if drive is None:                   # holonomic: the velocity follows under inertia
@@ -330,7 +349,7 @@ def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
         clear = float(clear)
     t = round(steps * cfg.dt, 9)        # [s] to 1 ns: 80.07, not 80.07000000000001
     return State(t, steps, new, vel, nav, state.speeds, pairs, env, sep, clear, obstacles,
-                 obstacle_vel, state.vel, drive)
+                 obstacle_vel, state.vel, drive, sensing)
 
 
 # --------------------------------------------------------------------------------------
@@ -450,6 +469,7 @@ class RunView(NamedTuple):
     min_clearance: float
     previous_vel: np.ndarray | None = None
     drive: Drive | None = None
+    perception: Perception | None = None
 
 
 class Runner:

@@ -1308,8 +1308,10 @@ def _wayfinder(cfg, obstacles: ObstacleSet) -> Wayfinder | None:
 STRATEGIES = Registry("strategy")
 """Navigation strategies by name: a factory ``make(cfg, obstacles) -> strategy`` with a
 one-line help and metadata: ``robots_independent`` (each robot's attractor depends
-on that robot alone, so the batched engine may stack replicates into one call) and
-``reads`` (the config keys it uses). A strategy object has ``init(pos) -> nav`` and
+on that robot alone, so the batched engine may stack replicates into one call),
+``global_coordinates`` (it steers by the robot's own position in the arena, so
+``ODOMETRY_NOISE`` perturbs it; a strategy that leaves it out does) and ``reads``
+(the config keys it uses). A strategy object has ``init(pos) -> nav`` and
 ``attractors(pos, nav) -> (attractor (n, 2) metres, NaN rows for none; nav)``."""
 
 
@@ -1322,10 +1324,10 @@ def strategy_names():
     return STRATEGIES.names()
 
 
-@STRATEGIES.register("waypoints", robots_independent=True,
+@STRATEGIES.register("waypoints", robots_independent=True, global_coordinates=True,
                      reads=("route", "target", "waypoint_reach"),
                      help="explicit route coordinates known to every robot")
-@STRATEGIES.register("reactive", robots_independent=True,
+@STRATEGIES.register("reactive", robots_independent=True, global_coordinates=False,
                      reads=("route", "target", "waypoint_reach", "landmark_strengths",
                             "landmark_threshold", "landmark_noise"),
                      help="intensity landmarks along the route (inverse square, sensed above "
@@ -1344,7 +1346,7 @@ def landmark_strengths(cfg) -> np.ndarray:
     return np.array(cfg.landmark_strengths, dtype=float) if cfg.landmark_strengths else np.ones(m)
 
 
-@STRATEGIES.register("potential_field", robots_independent=False,
+@STRATEGIES.register("potential_field", robots_independent=False, global_coordinates=True,
                      reads=("target", "pf_repulsion_gain", "pf_influence", "pf_stall_time",
                             "grid_resolution", "planner_margin"),
                      help="attraction along the shortest way to the target, repulsion from "
@@ -1357,11 +1359,11 @@ def _potential_field(cfg, obstacles: ObstacleSet) -> PotentialFieldStrategy:
 _PLANNED: dict = {}        # memo of immutable planned strategies; sweeps rebuild worlds
 
 
-@STRATEGIES.register("astar", robots_independent=True,
+@STRATEGIES.register("astar", robots_independent=True, global_coordinates=True,
                      reads=("target", "start_region", "grid_resolution", "planner_margin"),
                      help="the same plan as dijkstra, found with the octile heuristic (fewer "
                           "nodes expanded, same path cost)")
-@STRATEGIES.register("dijkstra", robots_independent=True,
+@STRATEGIES.register("dijkstra", robots_independent=True, global_coordinates=True,
                      reads=("target", "start_region", "grid_resolution", "planner_margin"),
                      help="global plan on an occupancy grid (obstacles inflated by radius + "
                           "planner_margin), pruned to waypoints by line of sight")

@@ -18,6 +18,11 @@ block, on those same states:
 * ``scan``: all four in turn, what a scan costs the engine;
 * ``step``: one ideal-sensor step, ``flocking_sim.step``.
 
+Then the engine as a run takes it: the same run (seed 1) with ``SENSOR = "ideal"``
+and ``"lidar"``, 200 steps each after 20, alternating; ``engine x`` is the ratio of
+their median times per step, the measured cost of a LiDAR run (the issue's target:
+at most 2).
+
 Each figure is the median over repeats of the mean time per state. A scan comes every
 0.2 s, every ``0.2 / dt`` steps (20 at the default dt of 0.01 s), so a LiDAR run costs
 about ``1 + scan / (steps_per_scan * step)`` times the ideal one (the ``run x``
@@ -148,7 +153,30 @@ def measure(n: int, states_count: int, repeats: int, warmup: int) -> dict:
     row["scan_over_step"] = med["scan"] / med["step"]
     row["lidar_run_over_ideal"] = 1.0 + med["scan"] / (steps_per_scan * med["step"])
     row.update(quality(states, edges, cfg, angles, np.random.default_rng(2)))
+    # The engine itself: the same run with each sensor, step for step, alternating.
+    lidar_cfg = cfg.replace(sensor="lidar")
+    engine = {"ideal": [], "lidar": []}
+    for _ in range(repeats):
+        for name, c in (("ideal", cfg), ("lidar", lidar_cfg)):
+            engine[name].append(_engine_step(c, ENGINE_STEPS))
+    row["engine_ideal_step_ms"] = 1e3 * statistics.median(engine["ideal"])
+    row["engine_lidar_step_ms"] = 1e3 * statistics.median(engine["lidar"])
+    row["engine_lidar_over_ideal"] = (row["engine_lidar_step_ms"]
+                                      / row["engine_ideal_step_ms"])
     return row
+
+
+ENGINE_STEPS = 200      # steps of each engine run: ten scans
+
+
+def _engine_step(cfg, steps: int) -> float:
+    """Mean wall time of one step of a run of ``cfg`` (seed 1) over ``steps`` steps,
+    after its first 20 (warm caches, the first scan taken)."""
+    runner = fs.Runner(cfg, seed=1, record=False)
+    runner.advance(20)
+    t0 = time.perf_counter()
+    runner.advance(steps)
+    return (time.perf_counter() - t0) / steps
 
 
 def _fmt(v, spec):
@@ -160,13 +188,14 @@ def _fmt(v, spec):
 def print_table(rows) -> None:
     print(f"{'robots':>7} {'cast ms':>8} {'noise ms':>9} {'detect ms':>10} {'bound ms':>9} "
           f"{'scan ms':>8} {'step ms':>8} {'scan/step':>10} {'run x':>6} {'found':>6} "
-          f"{'false':>6}")
+          f"{'false':>6} {'engine x':>9}")
     for r in rows:
         print(f"{r['robots']:7d} {_fmt(r['cast_ms'], '8.3f')} {_fmt(r['noise_ms'], '9.3f')} "
               f"{_fmt(r['detect_ms'], '10.3f')} {_fmt(r['boundary_ms'], '9.3f')} "
               f"{_fmt(r['scan_ms'], '8.3f')} {_fmt(r['step_ms'], '8.3f')} "
               f"{_fmt(r['scan_over_step'], '10.2f')} {_fmt(r['lidar_run_over_ideal'], '6.2f')} "
-              f"{_fmt(r['found_fraction'], '6.3f')} {_fmt(r['false_per_robot'], '6.3f')}")
+              f"{_fmt(r['found_fraction'], '6.3f')} {_fmt(r['false_per_robot'], '6.3f')} "
+              f"{_fmt(r['engine_lidar_over_ideal'], '9.2f')}")
 
 
 def main() -> None:
