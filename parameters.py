@@ -434,11 +434,11 @@ def _problems(cfg: Config):
                f"sensing_range: must be at least the avoidance distance "
                f"{cfg.avoidance_distance:g} m (a robot only avoids what it senses), "
                f"got {cfg.sensing_range:g}")
-    if cfg.lidar_rate * cfg.dt > 1.0 + 1e-9:
+    if cfg.sensor == "lidar" and cfg.lidar_rate * cfg.dt > 1.0 + 1e-9:
         yield (("lidar_rate", "dt"),
                f"lidar_rate: {cfg.lidar_rate:g} scans per second is more than one a step "
                f"(1 / dt = {1 / cfg.dt:g})")
-    if cfg.lidar_min_range >= cfg.sensing_range:
+    if cfg.sensor == "lidar" and cfg.lidar_min_range >= cfg.sensing_range:
         yield (("lidar_min_range", "sensing_range"),
                f"lidar_min_range: must be below the sensing range {cfg.sensing_range:g} m, "
                f"got {cfg.lidar_min_range:g}")

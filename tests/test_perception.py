@@ -147,4 +147,4 @@ def test_the_default_task_completes_with_lidar(robots):
                                          ("lidar_miss_probability", 1.5)])
 def test_bad_values_are_errors(name, value):
     with pytest.raises(config.ConfigError, match=name):
-        config.load_config(overrides={name: value})
+        config.load_config(overrides={"sensor": "lidar", name: value})
