@@ -107,14 +107,20 @@ class BatchLayout:
         return BatchPairs(squares, *nearest_by_squares(squares))
 
     def remeasure(self, pairs: BatchPairs, pos: np.ndarray, moved: np.ndarray) -> BatchPairs:
-        runs = moved.any(axis=-1)
-        if runs.all():
-            return self.measure(pos)
-        n = pos.shape[1]
-        squares = pair_squares(pos[runs])
-        squares[..., np.arange(n), np.arange(n)] = np.inf
-        nearest, nearest_dist = nearest_by_squares(squares)
-        pairs.squares[runs] = squares
+        # The rows and columns of the robots that moved, then the nearest robots of
+        # the runs they are in. (x_j - x_i)^2 is (x_i - x_j)^2 and the differences of
+        # pair_squares are exact, so each square has the bits a full measure gives.
+        run, robot = np.nonzero(moved)
+        others = pos[run]                                   # (m, n, 2)
+        dx = others[..., 0] - pos[run, robot, 0][:, None]
+        dy = others[..., 1] - pos[run, robot, 1][:, None]
+        squares = dx * dx
+        squares += dy * dy
+        squares[np.arange(len(robot)), robot] = np.inf      # never one's own neighbour
+        pairs.squares[run, robot, :] = squares
+        pairs.squares[run, :, robot] = squares
+        runs = np.flatnonzero(moved.any(axis=-1))
+        nearest, nearest_dist = nearest_by_squares(pairs.squares[runs])
         pairs.nearest[runs] = nearest
         pairs.nearest_dist[runs] = nearest_dist
         return pairs
