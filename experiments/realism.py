@@ -105,7 +105,7 @@ def plot(rows: dict, populations, path: Path) -> None:
     from matplotlib.figure import Figure
     from matplotlib.patches import Patch
 
-    fig = Figure(figsize=(10, 5.2), dpi=100, facecolor="white")
+    fig = Figure(figsize=(10, 5.6), dpi=100, facecolor="white")
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(111)
     width = 0.8 / len(MODELS)
@@ -130,7 +130,7 @@ def plot(rows: dict, populations, path: Path) -> None:
     ax.grid(axis="y", alpha=0.3)
     ax.legend(handles=[Patch(facecolor=c, alpha=0.75, label=label)
                        for (name, label, _), c in zip(MODELS, COLOURS) if name in rows],
-              loc="upper left",
+              loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=len(rows),
               fontsize=9, frameon=False)
     fig.tight_layout()
     fig.savefig(path, format="png")
