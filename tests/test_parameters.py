@@ -5,6 +5,7 @@ checks of every value, scenario files and ``--set``, and the README's parameter 
 """
 
 import os
+import re
 import subprocess
 import sys
 
@@ -53,7 +54,7 @@ def _below(p: Parameter):
 def test_every_range_is_checked(name):
     p = SCHEMA[name]
     value = _below(p) if p.kind != "int" else int(_below(p))
-    with pytest.raises(ConfigError, match=rf"--set {name}: {name}: must be {p.range_text.replace('(', '[(]')}"):
+    with pytest.raises(ConfigError, match=rf"--set {name}: {name}: must be {re.escape(p.range_text)}"):
         config.load_config(sets=[f"{name}={value}"])
     if p.high is not None:
         with pytest.raises(ConfigError, match=f"{name}: must be"):
