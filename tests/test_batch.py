@@ -23,10 +23,10 @@ def same_summary(a: dict, b: dict) -> bool:
     return True
 
 
-# The full runs' seeds end at 4662, 4232 and 4692 steps: the middle replicate drops out
+# The full runs' seeds end at 4675, 4427 and 4737 steps: the middle replicate drops out
 # first, then the first, while the last runs on (experiments/statistical_checks.py runs
 # more seeds, longer runs among them).
-FULL_RUN_SEEDS = [14, 16, 34]
+FULL_RUN_SEEDS = [14, 19, 13]
 
 
 @pytest.mark.parametrize("robots, max_time, seeds", [
@@ -113,9 +113,9 @@ def test_batch_on_step_sees_what_a_single_run_sees():
 def test_on_step_every_gives_a_sampling_recorder_the_same_rows():
     """Calling the callbacks only every k-th step (and at each run's end) loses nothing
     for a recorder that samples every k steps: the sweep relies on it."""
-    # Full runs of 3077, 2405 and 3970 steps, none a multiple of 25: the middle one ends
+    # Full runs of 5477, 5343 and 5433 steps, none a multiple of 25: the middle one ends
     # first (experiments/statistical_checks.py runs longer ones).
-    assert_sampled_callbacks_lose_nothing([16, 9, 23])
+    assert_sampled_callbacks_lose_nothing([9, 5, 13])
 
 
 def assert_sampled_callbacks_lose_nothing(seeds):

@@ -135,9 +135,11 @@ def test_lidar_runs_repeat_alone_and_in_a_batch():
                               batch[0].trajectory["positions"][-1])
 
 
-@pytest.mark.parametrize("robots", [5, 30, 100])
-def test_the_default_task_completes_with_lidar(robots):
-    summary = fs.run(_cfg(robots=robots), seed=1, record=False).summary
+# Seeds with short runs keep the suite quick; docs/realism/REPORT.md has 20 runs at
+# each of 5, 20, 50 and 100 robots.
+@pytest.mark.parametrize("robots, seed", [(5, 1), (30, 4), (100, 3)])
+def test_the_default_task_completes_with_lidar(robots, seed):
+    summary = fs.run(_cfg(robots=robots), seed=seed, record=False).summary
     assert summary["success"], summary
     assert summary["violations"] == 0
 

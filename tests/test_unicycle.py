@@ -146,7 +146,9 @@ def test_runs_repeat_alone_and_in_a_batch():
             assert np.array_equal(alone.trajectory[key], together.trajectory[key])
 
 
-@pytest.mark.parametrize("robots, seed", [(5, 1), (30, 1), (100, 1)])
+# Seeds with short runs keep the suite quick; docs/realism/REPORT.md has 20 runs at
+# each of 5, 20, 50 and 100 robots.
+@pytest.mark.parametrize("robots, seed", [(5, 1), (30, 1), (100, 3)])
 def test_the_default_task_completes_with_unicycle_robots(robots, seed):
     summary = fs.run(_cfg(robots=robots), seed=seed, record=False).summary
     assert summary["success"], summary
