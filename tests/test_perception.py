@@ -150,3 +150,14 @@ def test_the_default_task_completes_with_lidar(robots, seed):
 def test_bad_values_are_errors(name, value):
     with pytest.raises(config.ConfigError, match=name):
         config.load_config(overrides={"sensor": "lidar", name: value})
+
+
+def test_a_big_swarm_on_the_k_d_tree_layout_senses_by_lidar_too():
+    cfg = _cfg(robots=400, max_time=0.5, arena=(0.0, 30.0, 0.0, 30.0),
+               start_region=(0.0, 30.0, 0.0, 30.0), route=(), target=(25.0, 25.0),
+               obstacles=())
+    assert fs.uses_sparse(cfg)
+    states = _run_states(cfg, seed=1, steps=25)
+    scan = states[-1].perception.current
+    assert scan is not None and len(scan.owner) > 0        # robots see robots
+    assert all(s.min_separation >= 2 * cfg.radius for s in states)
