@@ -322,11 +322,14 @@ def step(state: State, cfg: Config, world: World, rng, layout=None) -> State:
     else:                               # what the robots' scans show
         sensing = sense.update(sensing, cfg, obstacles, state.pos, state.vel, state.drive,
                                state.steps, state.t)
-        error = sense.odometry_error(sensing, state.pos.shape)
-        if not STRATEGIES.entry(cfg.strategy).meta.get("global_coordinates", True):
-            error = np.zeros(state.pos.shape)
-        attractor, nav = layout.attractors(world.strategy, state.pos + error, state.nav)
-        attractor = attractor - error       # the way the robot believes it must go
+        if cfg.odometry_noise > 0 and STRATEGIES.entry(cfg.strategy).meta.get(
+                "global_coordinates", True):
+            # The strategy steers from where each robot believes it is.
+            error = sense.odometry_error(sensing, state.pos.shape)
+            attractor, nav = layout.attractors(world.strategy, state.pos + error, state.nav)
+            attractor = attractor - error
+        else:
+            attractor, nav = layout.attractors(world.strategy, state.pos, state.nav)
         nb = sense.neighbourhood(sensing, state.pos, state.vel, state.t)
         env = sense.surroundings(sensing, state.pos)
     sensed = Sensed(state.pos, state.vel, state.speeds, attractor, nb, env)

@@ -51,19 +51,10 @@ def model_config(overrides: dict):
     return config_module.load_config(overrides=overrides)
 
 
-def built(overrides: dict) -> bool:
-    """Whether this framework has every parameter a model sets."""
-    from parameters import Config
-
-    return all(name in Config.__dataclass_fields__ for name in overrides)
-
-
 def run_sweeps(sweeps: Path, populations, runs: int, workers: int, quiet: bool) -> dict:
-    """Each built model's sweep rows, by folder name (resumes finished folders)."""
+    """Each model's sweep rows, by folder name (resumes finished folders)."""
     rows = {}
     for name, label, overrides in MODELS:
-        if not built(overrides):
-            continue
         plan = sweep_lib.make_plan(model_config(overrides), populations, runs)
         if not quiet:
             print(f"{label}: {sweeps / name}", file=sys.stderr)
@@ -77,8 +68,6 @@ def summary_rows(rows: dict) -> list[dict]:
     """One row per model and population: success, time to target, safety, order."""
     out = []
     for name, label, _ in MODELS:
-        if name not in rows:
-            continue
         by_population = {}
         for r in rows[name]:
             by_population.setdefault(int(r["population"]), []).append(r)
@@ -110,8 +99,6 @@ def plot(rows: dict, populations, path: Path) -> None:
     ax = fig.add_subplot(111)
     width = 0.8 / len(MODELS)
     for k, ((name, _, _), colour) in enumerate(zip(MODELS, COLOURS)):
-        if name not in rows:
-            continue
         data = [[float(r["time_to_target_s"]) for r in rows[name]
                  if int(r["population"]) == n and r["success"]] for n in populations]
         where = [i + (k - (len(MODELS) - 1) / 2) * width for i in range(len(populations))]
@@ -129,8 +116,8 @@ def plot(rows: dict, populations, path: Path) -> None:
     ax.set_title("The default task, robot models side by side (successful runs)")
     ax.grid(axis="y", alpha=0.3)
     ax.legend(handles=[Patch(facecolor=c, alpha=0.75, label=label)
-                       for (name, label, _), c in zip(MODELS, COLOURS) if name in rows],
-              loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=len(rows),
+                       for (_, label, _), c in zip(MODELS, COLOURS)],
+              loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=len(MODELS),
               fontsize=9, frameon=False)
     fig.tight_layout()
     fig.savefig(path, format="png")
@@ -150,8 +137,7 @@ def report(summary: list[dict], populations, runs: int, notes: str | None) -> st
              f"--docs`.", "", "Models (config overrides on top of config.py):", ""]
     for _, label, overrides in MODELS:
         text = ", ".join(f"`{k} = {v!r}`" for k, v in overrides.items()) or "none"
-        missing = "" if built(overrides) else " (not built yet: no runs)"
-        lines.append(f"- **{label}**: {text}{missing}")
+        lines.append(f"- **{label}**: {text}")
     lines += ["", "![time to target](boxplot.png)", "",
               "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     lines += ["| " + " | ".join(_cell(row[c]) for c in COLUMNS) + " |" for row in summary]
