@@ -229,7 +229,11 @@ REYNOLDS_MAX_STEERING: "m/s^2 > 0 | reynolds: largest steering acceleration (Rey
 # phi_beta have the paper's shapes and its accelerations come out times d / 7 in m/s^2
 # (a = 5: 0.5 m/s^2, the Burger's MAX_ACCELERATION). Gains: c2 = 2 sqrt(c1) for each
 # term, as the paper's simulations; c1_gamma is small, as the navigation feedback is
-# linear in the distance to the attractor (a landmark up to 3.5 m away).
+# linear in the distance to the attractor (a landmark up to 3.5 m away). GAMMA_PULL
+# "bounded" is the pull of the paper's simulations, -c1 sigma_1(q - q_r) with
+# sigma_1(z) = z / sqrt(1 + |z|^2) in its units: at most c1 x d / 7 m/s^2, so robots
+# gather slowly (about 0.02 m/s at c1 = 0.2) but the pull no longer grows with the
+# distance and presses the outer robots into the inner ones: the lattice forms.
 OLFATI_SABER_ALGORITHM: "int in [1, 2] | olfati_saber: 1 (no gamma term: free flocking) or 2 (with the navigation term)" = 2
 OLFATI_SABER_DISTANCE: "m > 0 | olfati_saber: lattice distance d, centre to centre (the paper's 7 scaled by 1/10)" = 0.7
 OLFATI_SABER_RANGE_RATIO: "float > 1 | olfati_saber: interaction range r = ratio x d, at most SENSING_RANGE (paper: 1.2)" = 1.2
@@ -242,6 +246,7 @@ OLFATI_SABER_OBSTACLE_RATIO: "float > 0 | olfati_saber: beta-agent distance d' =
 OLFATI_SABER_C1_ALPHA: "float >= 0 | olfati_saber: gain of the lattice gradient term (its consensus gain is 2 sqrt of it)" = 1.0
 OLFATI_SABER_C1_BETA: "float >= 0 | olfati_saber: gain of the obstacle term (its velocity gain is 2 sqrt of it)" = 10.0
 OLFATI_SABER_C1_GAMMA: "float >= 0 | olfati_saber: gain (per s^2) of the navigation term -c1 (q - q_r) (its damping gain is 2 sqrt of it)" = 0.2
+OLFATI_SABER_GAMMA_PULL: "one of linear, bounded | olfati_saber: the navigation pull -c1 (q - q_r) of Algorithm 2, or -c1 sigma_1(q - q_r), at most c1 (paper units), as the paper's simulations" = "linear"
 # vicsek: Vicsek et al. 1995 ("Novel type of phase transition in a system of
 # self-driven particles", PRL 75): every robot moves at its speed; its heading is the
 # direction of the sum of the unit headings of itself and the robots it senses, plus

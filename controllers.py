@@ -346,7 +346,10 @@ def olfati_saber(sensed: Sensed, cfg, rng) -> np.ndarray:
 
     The gamma agent is the navigation attractor q_r, at rest (p_r = 0): the robots
     slow as they reach it and the strategy moves it on. Robots without an attractor,
-    and every robot with ``olfati_saber_algorithm`` 1, have no gamma term.
+    and every robot with ``olfati_saber_algorithm`` 1, have no gamma term. With
+    ``olfati_saber_gamma_pull`` "bounded" the pull is the paper's simulations'
+    -c1g sigma_1(q_i - q_r), sigma_1(z) = z / sqrt(1 + |z|^2) of the offset in the
+    paper's units (so at most c1g x unit m/s^2) instead of the linear -c1g (q_i - q_r).
     """
     _olfati_saber_checked(cfg)
     eps = cfg.olfati_saber_epsilon
@@ -393,6 +396,11 @@ def olfati_saber(sensed: Sensed, cfg, rng) -> np.ndarray:
     if cfg.olfati_saber_algorithm == 2:
         has = has_attractor(sensed.attractor)[..., None]
         offset = np.where(has, sensed.pos - sensed.attractor, 0.0)
+        if cfg.olfati_saber_gamma_pull == "bounded":
+            # sigma_1 of the offset in the paper's units, back in metres.
+            scaled = offset / unit_length
+            offset = unit_length * scaled / np.sqrt(
+                1.0 + (scaled * scaled).sum(axis=-1, keepdims=True))
         u = u + np.where(has, -c1g * offset - (2.0 * math.sqrt(c1g)) * sensed.vel, 0.0)
     return u
 

@@ -533,6 +533,10 @@ class MetricsRecorder:
         (for the lattice spacing, :func:`lattice_spacing`) and the boundary.
     every : int
         Record every ``every``-th simulation step (default 10, i.e. 0.1 s at dt 0.01).
+    graph_range : float, metres, optional
+        The range of the graph that ``fragments``, ``connectivity`` and
+        ``algebraic_connectivity`` are taken on (default the sensing range; a lattice
+        controller's own is :func:`lattice_range`, Olfati-Saber's proximity net).
 
     Attributes
     ----------
@@ -549,12 +553,12 @@ class MetricsRecorder:
     >>> recorder.summary()["mean_order"]                     # doctest: +SKIP
     """
 
-    def __init__(self, cfg, every: int = 10):
+    def __init__(self, cfg, every: int = 10, graph_range: float | None = None):
         every = int(every)
         if every < 1:
             raise ValueError(f"every: must be >= 1, got {every}")
         self.every = every
-        self.sensing_range = float(cfg.sensing_range)
+        self.graph_range = float(cfg.sensing_range if graph_range is None else graph_range)
         self.radius = float(cfg.radius)
         self.target = np.asarray(cfg.target, dtype=float)
         self.geometry = Geometry.from_config(cfg)
@@ -582,7 +586,7 @@ class MetricsRecorder:
     def _record(self, t, steps, pos, vel, min_clearance=None, previous_vel=None,
                 turns=None) -> None:
         row = {"t_s": float(t), "step": int(steps)}
-        row.update(flock_metrics(pos, vel, self.sensing_range, self.geometry, self.radius,
+        row.update(flock_metrics(pos, vel, self.graph_range, self.geometry, self.radius,
                                  self.target, min_clearance, self.spacing, self.period,
                                  self.lattice_range))
         if turns is not None:       # unicycle robots: their own turn rates (rad/s)

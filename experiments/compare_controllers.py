@@ -92,10 +92,13 @@ VICSEK_SEEDS = range(1, 4)
 VICSEK_TIME = 150.0          # [s] per run; order averaged over the second half
 
 # Olfati-Saber from a random start in free space: 100 robots in the middle 15 m of a
-# 40 m arena without obstacles, Algorithm 1 (free) and 2 (a gamma-agent at the centre).
+# 40 m arena without obstacles, Algorithm 1 (free) and 2 (a gamma-agent at the centre,
+# with the bounded pull of the paper's simulations). Fragments and connectivity are
+# taken on the paper's proximity net, the pairs within the interaction range r.
 OLFATI = {"obstacles": [], "arena": [0.0, 40.0, 0.0, 40.0],
           "start_region": [12.5, 27.5, 12.5, 27.5], "target": [20.0, 20.0], "robots": 100,
-          "max_time": 120.0, "controller": "olfati_saber"}
+          "max_time": 400.0, "controller": "olfati_saber",
+          "olfati_saber_gamma_pull": "bounded"}
 OLFATI_SEEDS = range(1, 4)
 OLFATI_EVERY = 50            # steps between samples of the time series
 
@@ -103,10 +106,14 @@ OLFATI_EVERY = 50            # steps between samples of the time series
 # --------------------------------------------------------------------------------------
 # Runs of fixed length, with their metrics (worker processes)
 # --------------------------------------------------------------------------------------
-def metric_rows(overrides: dict, seed: int, every: int) -> tuple[dict, list[dict]]:
-    """One run of ``overrides`` from ``seed``: (its summary, its metric rows)."""
+def metric_rows(overrides: dict, seed: int, every: int,
+                lattice_graph: bool = False) -> tuple[dict, list[dict]]:
+    """One run of ``overrides`` from ``seed``: (its summary, its metric rows), with
+    fragments and connectivity on the sensing graph, or with ``lattice_graph`` on the
+    controller's interaction graph (:func:`metrics.lattice_range`)."""
     cfg = config_module.load_config(overrides=overrides)
-    recorder = metrics.MetricsRecorder(cfg, every=every)
+    recorder = metrics.MetricsRecorder(
+        cfg, every=every, graph_range=metrics.lattice_range(cfg) if lattice_graph else None)
     result = flocking_sim.run(cfg, seed=seed, record=False, on_step=recorder)
     summary = dict(result.summary)
     summary.update(recorder.summary())
@@ -114,7 +121,7 @@ def metric_rows(overrides: dict, seed: int, every: int) -> tuple[dict, list[dict
 
 
 def _pool_map(tasks, workers: int):
-    """metric_rows over ``tasks`` ((overrides, seed, every) each), in order."""
+    """metric_rows over ``tasks`` (its arguments, a tuple each), in order."""
     if workers <= 1:
         return [metric_rows(*t) for t in tasks]
     with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -212,7 +219,7 @@ def olfati_series(workers: int) -> dict:
     runs = {}
     for algorithm, strategy in ((1, "none"), (2, "rendezvous")):
         tasks = [({**OLFATI, "olfati_saber_algorithm": algorithm, "strategy": strategy},
-                  seed, OLFATI_EVERY) for seed in OLFATI_SEEDS]
+                  seed, OLFATI_EVERY, True) for seed in OLFATI_SEEDS]
         runs[algorithm] = [(rows, s) for s, rows in _pool_map(tasks, workers)]
     return runs
 
@@ -273,7 +280,7 @@ def plot_vicsek(rows: list[dict], path) -> None:
 def plot_olfati(runs: dict, path) -> None:
     fig = _figure(11, 3.8)
     panels = (("deviation_energy", "deviation energy / d$^2$"),
-              ("connectivity", "relative connectivity"),
+              ("connectivity", "relative connectivity (pairs within r)"),
               ("velocity_mismatch", "velocity mismatch [m$^2$/s$^2$]"))
     colours = {1: "tab:red", 2: "tab:green"}
     for k, (key, label) in enumerate(panels):

@@ -300,6 +300,46 @@ def test_olfati_saber_gamma_term_only_with_algorithm_2_and_an_attractor():
                           np.zeros((1, 2)))
 
 
+def test_olfati_saber_bounded_pull_is_sigma_1_of_the_offset_and_stays_below_c1():
+    cfg = free_config(olfati_saber_gamma_pull="bounded", arena=[0.0, 200.0, 0.0, 200.0])
+    c1, unit = cfg.olfati_saber_c1_gamma, cfg.olfati_saber_distance / 7
+    pulls = []
+    for gap in (0.05, 0.3, 3.0, 30.0, 150.0):
+        pulled = output("olfati_saber", sensed_of(cfg, [[5.0, 5.0]], [[0.0, 0.0]],
+                                                  [[5.0 + 0.6 * gap, 5.0 + 0.8 * gap]]), cfg)
+        z = gap / unit                       # the offset in the paper's units
+        assert np.hypot(*pulled[0]) == pytest.approx(c1 * unit * z / math.sqrt(1 + z * z))
+        assert angle(pulled[0]) == pytest.approx(math.atan2(0.8, 0.6))
+        pulls.append(np.hypot(*pulled[0]))
+    # Near the attractor it is the linear pull; far away it saturates below c1 x unit.
+    assert pulls[0] == pytest.approx(c1 * 0.05, rel=0.15)
+    assert np.all(np.diff(pulls) > 0) and pulls[-1] < c1 * unit
+    assert pulls[-1] == pytest.approx(c1 * unit, rel=1e-4)
+
+
+def test_olfati_saber_algorithm_2_with_the_bounded_pull_settles_into_one_lattice():
+    """The paper's headline on a small flock: from a random start (several groups on the
+    proximity net of range r), a fixed gamma-agent gathers one connected net whose
+    neighbours stand at the lattice distance d (deviation energy near 0), with no
+    help from the safety backstop."""
+    import metrics
+    from scipy.spatial.distance import pdist, squareform
+
+    cfg = config.load_config(overrides={
+        "obstacles": [], "arena": [0.0, 20.0, 0.0, 20.0], "start_region": [7.5, 12.5, 7.5, 12.5],
+        "target": [10.0, 10.0], "robots": 20, "max_time": 120.0, "controller": "olfati_saber",
+        "strategy": "rendezvous", "olfati_saber_gamma_pull": "bounded"})
+    recorder = metrics.MetricsRecorder(cfg, every=1000, graph_range=metrics.lattice_range(cfg))
+    result = fs.run(cfg, seed=1, record=False, on_step=recorder)
+    first, last = recorder.rows[0], recorder.rows[-1]
+    assert first["fragments"] > 1 and last["fragments"] == 1 and last["connectivity"] == 1.0
+    assert last["deviation_energy"] < 1e-4 < first["deviation_energy"] / 100
+    gaps = squareform(pdist(result.final_state.pos))
+    np.fill_diagonal(gaps, np.inf)
+    assert np.abs(gaps.min(axis=1) / cfg.olfati_saber_distance - 1).max() < 0.02
+    assert result.summary["interventions"] == 0
+
+
 # --------------------------------------------------------------------------------------
 # vicsek
 # --------------------------------------------------------------------------------------
