@@ -295,6 +295,8 @@ def plot_olfati(runs: dict, path) -> None:
         ax.grid(alpha=0.3)
         if key == "velocity_mismatch":
             ax.set_yscale("symlog", linthresh=1e-3)
+        if key == "deviation_energy":       # its fall over decades, and 0 on the scale
+            ax.set_yscale("symlog", linthresh=1e-4)
         if k == 0:
             ax.legend(fontsize=9)
     fig.suptitle(f"Olfati-Saber from a random start, {OLFATI['robots']} robots, "
