@@ -12,16 +12,18 @@ Four parts, every run seeded (the same seeds for every controller):
    ``OUT/sweeps/<controller>/``, resumed when rerun).
 2. **The scenario library.** Every controller on each scenario of
    ``experiments/scenarios/`` at its own population, ``--library-runs`` runs each.
-3. **Free flocking.** Every controller without a task (``STRATEGY = "none"``) in a
-   20 m walled arena without obstacles, and in a wrap-around box of the same size (free
-   space): order, fragments, smallest separation and the backstop's share, which says
-   whether the controller or the safety check keeps the robots apart and off the walls.
+3. **Free flocking.** Every controller without a task (``STRATEGY = "none"``) in the
+   paper's 10 m arena without obstacles, walled and wrap-around (free space), and in a
+   20 m one of each kind: order, fragments, smallest separation and the backstop's
+   share, which says whether the controller or the safety check keeps the robots apart
+   and off the walls.
 4. **Classic results.** Vicsek's order against noise in a periodic box (300 robots,
    density 4 per squared interaction range); Olfati-Saber's Algorithm 1 (no navigation
    term: the flock fragments) against Algorithm 2 (a fixed gamma-agent: one connected
    quasi-lattice, its deviation energy falling), over time.
 
-The report (REPORT.md, summary.csv, library.csv, free.csv, vicsek.csv, boxplot.png,
+The report (REPORT.md, summary.csv, library.csv, free_paper_arena.csv,
+free_paper_periodic.csv, free.csv, free_periodic.csv, vicsek.csv, olfati_saber.csv, boxplot.png,
 vicsek.png, olfati_saber.png) goes to OUT or docs/controllers/, with the reading in
 ``--notes FILE`` (Markdown) under the tables. The sweeps resume and the classic runs'
 results are kept (``OUT/sweeps/classic/``), so a rerun only redraws; delete the sweeps
@@ -70,15 +72,19 @@ TASK_COLUMNS = ("controller", "population", "runs", "successes", "median_s", "q1
                 "max_s", "min_separation_m", "median_transit_order", "backstop_share",
                 "violations")
 
-# Free flocking: a walled arena without obstacles, every controller without a task.
-# 400 s: time for a flock at Vasarhelyi's 0.165 m/s to cross the 20 m box and back,
-# so that groups heading apart can meet again in the wrap-around box.
+# Free flocking: every controller without a task in an arena without obstacles, 30
+# robots starting in its middle half. First the paper's 10 m arena, walled and then
+# wrap-around (free space proper); then a 20 m one, a quarter of the density, where a
+# model without attraction (Vasarhelyi's) no longer gathers its groups. 400 s: time
+# for a flock at Vasarhelyi's 0.165 m/s to cross the 20 m box and back, so that groups
+# heading apart can meet again in the wrap-around box.
 FREE = {"strategy": "none", "obstacles": [], "arena": [0.0, 20.0, 0.0, 20.0],
         "start_region": [5.0, 15.0, 5.0, 15.0], "robots": 30, "max_time": 400.0}
 FREE_SEEDS = range(1, 6)
-# Free space proper: the same robots in a wrap-around box of the same size.
-FREE_PERIODIC = {**FREE, "boundary": "periodic", "arena": [0.0, 20.0, 0.0, 20.0],
-                 "start_region": [5.0, 15.0, 5.0, 15.0]}
+FREE_PERIODIC = {**FREE, "boundary": "periodic"}
+FREE_PAPER_ARENA = {**FREE, "arena": [0.0, 10.0, 0.0, 10.0],
+                    "start_region": [2.5, 7.5, 2.5, 7.5], "target": [5.0, 5.0]}
+FREE_PAPER_PERIODIC = {**FREE_PAPER_ARENA, "boundary": "periodic"}
 FREE_COLUMNS = ("controller", "runs", "transit_order", "final_fragments", "min_separation_m",
                 "min_clearance_m", "backstop_share", "violations")
 
@@ -354,12 +360,17 @@ def report(parts: dict, populations, runs: int, notes: str | None) -> str:
     lines += ["", f"## The scenario library ({parts['library_runs']} runs each, at each "
               f"scenario's population, capped at {LIBRARY_MAX_TIME:g} s)", ""]
     lines += side_by_side.markdown_table(parts["library"], LIBRARY_COLUMNS)
-    lines += ["", "## Free flocking (no task, 20 m walled arena, no obstacles, "
-              f"{FREE['robots']} robots, {FREE['max_time']:g} s, {len(FREE_SEEDS)} seeds; "
-              "Vicsek without homing)", ""]
-    lines += side_by_side.markdown_table(parts["free"], FREE_COLUMNS)
+    lines += ["", "## Free flocking (no task, no obstacles, "
+              f"{FREE['robots']} robots starting in the arena's middle half, "
+              f"{FREE['max_time']:g} s, {len(FREE_SEEDS)} seeds; Vicsek without homing)", "",
+              "The paper's 10 m arena, walled:", ""]
+    lines += side_by_side.markdown_table(parts["free_paper_arena"], FREE_COLUMNS)
     lines += ["", "The same in free space: a wrap-around box of the same size, no walls "
               "(`min_clearance_m` is then inf).", ""]
+    lines += side_by_side.markdown_table(parts["free_paper_periodic"], FREE_COLUMNS)
+    lines += ["", "A 20 m arena (a quarter of the density), walled:", ""]
+    lines += side_by_side.markdown_table(parts["free"], FREE_COLUMNS)
+    lines += ["", "The 20 m wrap-around box:", ""]
     lines += side_by_side.markdown_table(parts["free_periodic"], FREE_COLUMNS)
     lines += ["", "## Vicsek: order against noise", "", "![Vicsek](vicsek.png)", ""]
     lines += side_by_side.markdown_table(parts["vicsek"], VICSEK_COLUMNS)
@@ -383,6 +394,11 @@ def main(argv=None) -> int:
              "library_runs": args.library_runs,
              "library": library_rows(sweeps, args.library_runs, args.workers, args.quiet,
                                      not args.no_simulate),
+             "free_paper_arena": cached(sweeps / "classic" / "free_paper_arena.json",
+                                        lambda: free_rows(args.workers, FREE_PAPER_ARENA)),
+             "free_paper_periodic": cached(sweeps / "classic" / "free_paper_periodic.json",
+                                           lambda: free_rows(args.workers,
+                                                             FREE_PAPER_PERIODIC)),
              "free": cached(sweeps / "classic" / "free.json", lambda: free_rows(args.workers)),
              "free_periodic": cached(sweeps / "classic" / "free_periodic.json",
                                      lambda: free_rows(args.workers, FREE_PERIODIC)),
@@ -394,6 +410,8 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     files = {"summary.csv": _csv(parts["task"], TASK_COLUMNS),
              "library.csv": _csv(parts["library"], LIBRARY_COLUMNS),
+             "free_paper_arena.csv": _csv(parts["free_paper_arena"], FREE_COLUMNS),
+             "free_paper_periodic.csv": _csv(parts["free_paper_periodic"], FREE_COLUMNS),
              "free.csv": _csv(parts["free"], FREE_COLUMNS),
              "free_periodic.csv": _csv(parts["free_periodic"], FREE_COLUMNS),
              "vicsek.csv": _csv(parts["vicsek"], VICSEK_COLUMNS),
