@@ -416,6 +416,40 @@ def test_vasarhelyi_repulsion_pushes_apart_within_r0_rep():
     assert out[0] == pytest.approx([-push, 0.0]) and out[1] == pytest.approx([push, 0.0])
 
 
+def free_flock(name, boundary, seed=1):
+    """15 robots of controller ``name`` without a task for 80 s in a 7 m box (the
+    middle half to start), walled or wrap-around: (run summary, metrics recorder)."""
+    import metrics
+
+    cfg = config.load_config(overrides={
+        "strategy": "none", "obstacles": [], "route": [], "arena": [0.0, 7.0, 0.0, 7.0],
+        "boundary": boundary, "start_region": [1.75, 5.25, 1.75, 5.25],
+        "target": [3.5, 3.5], "robots": 15, "max_time": 80.0, "controller": name})
+    recorder = metrics.MetricsRecorder(cfg, every=500)
+    return fs.run(cfg, seed=seed, record=False, on_step=recorder).summary, recorder
+
+
+@pytest.mark.parametrize("name", ["reynolds", "vasarhelyi"])
+def test_one_ordered_flock_in_free_space(name):
+    """Reynolds's and Vasarhelyi's classic result, in a wrap-around box: from random
+    headings, one flock moving one way (order above 0.9), the robots kept apart by
+    the controller, hardly ever by the safety backstop."""
+    summary, recorder = free_flock(name, "periodic")
+    late = [r for r in recorder.rows if r["t_s"] >= 20.0]
+    assert recorder.rows[0]["order"] < 0.6                 # the random start
+    assert min(r["order"] for r in late) > 0.9
+    assert all(r["fragments"] == 1 for r in late)
+    assert summary["violations"] == 0
+    assert summary["interventions"] < 1e-3 * summary["steps"] * 15
+
+
+def test_vasarhelyi_keeps_off_the_walls_without_the_backstop():
+    summary, recorder = free_flock("vasarhelyi", "walls")
+    assert summary["min_clearance_m"] > 0.2          # shill agents, not contact
+    assert summary["interventions"] < 1e-3 * summary["steps"] * 15
+    assert recorder.rows[-1]["order"] > 0.9
+
+
 def test_vasarhelyi_shill_agent_turns_a_robot_off_a_wall():
     cfg = free_config()
     heading_in = output("vasarhelyi", sensed_of(cfg, [[0.2, 5.0]], [[-0.15, 0.0]]), cfg)
