@@ -327,7 +327,7 @@ def test_olfati_saber_algorithm_2_with_the_bounded_pull_settles_into_one_lattice
 
     cfg = config.load_config(overrides={
         "obstacles": [], "arena": [0.0, 20.0, 0.0, 20.0], "start_region": [7.5, 12.5, 7.5, 12.5],
-        "target": [10.0, 10.0], "robots": 20, "max_time": 120.0, "controller": "olfati_saber",
+        "target": [10.0, 10.0], "robots": 20, "max_time": 80.0, "controller": "olfati_saber",
         "strategy": "rendezvous", "olfati_saber_gamma_pull": "bounded"})
     recorder = metrics.MetricsRecorder(cfg, every=1000, graph_range=metrics.lattice_range(cfg))
     result = fs.run(cfg, seed=1, record=False, on_step=recorder)
