@@ -25,6 +25,7 @@ import numbers
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -753,7 +754,7 @@ class _Frames:
                 with mpl.rc_context(rc):
                     anim.save(tmp, writer=writer, dpi=fig.dpi)
             except (subprocess.CalledProcessError, BrokenPipeError) as exc:
-                if _interrupted(exc):   # Ctrl-C reached ffmpeg too: not an error
+                if _interrupted(exc) or _signalled(exc):   # Ctrl-C reached ffmpeg too
                     raise KeyboardInterrupt from None
                 if isinstance(exc, BrokenPipeError):
                     raise VideoError(f"{output}: ffmpeg stopped before the end of the video"
@@ -819,6 +820,20 @@ def _interrupted(exc: BaseException) -> bool:
         seen.add(id(exc))
         exc = exc.__context__
     return False
+
+
+def _signalled(exc: BaseException) -> bool:
+    """Whether ffmpeg stopped because a signal reached it: Ctrl-C reaches the whole
+    process group, and on a busy machine ffmpeg can act on it before Python does.
+    ffmpeg then exits 255 and, at the log level matplotlib gives it ('error'), says
+    nothing ('Exiting normally, received signal N' at louder levels); a 255 with an
+    error message is a real failure."""
+    if not isinstance(exc, subprocess.CalledProcessError):
+        return False
+    if exc.returncode not in (255, -signal.SIGINT, -signal.SIGTERM):
+        return False
+    text = str(exc.stderr or "")
+    return not text.strip() or "received signal" in text
 
 
 def _prepare(output, speed, fps, snapshot, size, ffmpeg):
