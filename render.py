@@ -385,8 +385,9 @@ class Scene:
         scale = marker_scale(bg.arena)
         handles = [Line2D([], [], linestyle="none", marker="o", markersize=7,
                           markerfacecolor=ROBOT_COLOUR, markeredgecolor=ROBOT_EDGE,
-                          label=f"robot (r = {bg.radius:g} m, to scale)"),
-                   Patch(facecolor="blue", alpha=0.85, label="obstacle")]
+                          label=f"robot (r = {bg.radius:g} m, to scale)")]
+        if len(bg.polygons):        # an arena without obstacles shows no such entry
+            handles.append(Patch(facecolor="blue", alpha=0.85, label="obstacle"))
         if bg.strategy in ROUTE_STRATEGIES and len(bg.route):
             path = np.vstack([bg.route, bg.target])
             ax.plot(path[:, 0], path[:, 1], linestyle="--", linewidth=1.2 * scale,

@@ -130,8 +130,13 @@ def _pool_map(tasks, workers: int):
     """metric_rows over ``tasks`` (its arguments, a tuple each), in order."""
     if workers <= 1:
         return [metric_rows(*t) for t in tasks]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(metric_rows, *zip(*tasks)))
+    pool, finished = ProcessPoolExecutor(max_workers=workers), False
+    try:
+        rows = list(pool.map(metric_rows, *zip(*tasks)))
+        finished = True
+        return rows
+    finally:            # Ctrl-C or kill: the workers stop too, and nothing is leaked
+        sweep_lib.stop_pool(pool, kill=not finished)
 
 
 # --------------------------------------------------------------------------------------
@@ -230,12 +235,15 @@ def olfati_series(workers: int) -> dict:
     return runs
 
 
-def cached(path: Path, compute):
+def cached(path: Path, compute, simulate: bool = True):
     """``compute()``'s JSON-able result, kept in ``path``: a rerun (to change the notes,
     say) reads it instead of simulating again, as a finished sweep folder resumes. Delete
-    the sweeps folder after changing the code or these constants."""
+    the sweeps folder after changing the code or these constants. Without ``simulate``,
+    None when ``path`` holds nothing yet (the part has not been run)."""
     if path.exists():
         return json.loads(path.read_text(encoding="utf-8"))
+    if not simulate:
+        return None
     value = compute()
     text = json.dumps(value, default=_plain)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -343,6 +351,14 @@ LIBRARY_COLUMNS = ("scenario", "controller", "robots", "runs", "successes", "med
                    "min_separation_m", "backstop_share")
 
 
+NOT_RUN = ["Not run yet (`--no-simulate` runs nothing): rerun without it."]
+
+
+def _table(rows: list[dict] | None, columns) -> list[str]:
+    """The Markdown table of a part's rows, or a line saying the part has not run."""
+    return NOT_RUN if rows is None else side_by_side.markdown_table(rows, columns)
+
+
 def report(parts: dict, populations, runs: int, notes: str | None) -> str:
     lines = ["# Flocking controllers side by side", "",
              "Made by `python experiments/compare_controllers.py --docs`. Every controller "
@@ -364,19 +380,20 @@ def report(parts: dict, populations, runs: int, notes: str | None) -> str:
               f"{FREE['robots']} robots starting in the arena's middle half, "
               f"{FREE['max_time']:g} s, {len(FREE_SEEDS)} seeds; Vicsek without homing)", "",
               "The paper's 10 m arena, walled:", ""]
-    lines += side_by_side.markdown_table(parts["free_paper_arena"], FREE_COLUMNS)
+    lines += _table(parts["free_paper_arena"], FREE_COLUMNS)
     lines += ["", "The same in free space: a wrap-around box of the same size, no walls "
               "(`min_clearance_m` is then inf).", ""]
-    lines += side_by_side.markdown_table(parts["free_paper_periodic"], FREE_COLUMNS)
+    lines += _table(parts["free_paper_periodic"], FREE_COLUMNS)
     lines += ["", "A 20 m arena (a quarter of the density), walled:", ""]
-    lines += side_by_side.markdown_table(parts["free"], FREE_COLUMNS)
+    lines += _table(parts["free"], FREE_COLUMNS)
     lines += ["", "The 20 m wrap-around box:", ""]
-    lines += side_by_side.markdown_table(parts["free_periodic"], FREE_COLUMNS)
-    lines += ["", "## Vicsek: order against noise", "", "![Vicsek](vicsek.png)", ""]
-    lines += side_by_side.markdown_table(parts["vicsek"], VICSEK_COLUMNS)
-    lines += ["", "## Olfati-Saber: Algorithm 1 against Algorithm 2", "",
-              "![Olfati-Saber](olfati_saber.png)", ""]
-    lines += side_by_side.markdown_table(parts["olfati"], OLFATI_COLUMNS)
+    lines += _table(parts["free_periodic"], FREE_COLUMNS)
+    lines += ["", "## Vicsek: order against noise", ""]
+    lines += ["![Vicsek](vicsek.png)", ""] if parts["vicsek"] is not None else []
+    lines += _table(parts["vicsek"], VICSEK_COLUMNS)
+    lines += ["", "## Olfati-Saber: Algorithm 1 against Algorithm 2", ""]
+    lines += ["![Olfati-Saber](olfati_saber.png)", ""] if parts["olfati"] is not None else []
+    lines += _table(parts["olfati"], OLFATI_COLUMNS)
     if notes:
         lines += ["", "## Reading", "", notes.strip()]
     return "\n".join(lines) + "\n"
@@ -386,50 +403,58 @@ def main(argv=None) -> int:
     p = side_by_side.report_parser("compare_controllers.py", __doc__, DOCS_OUT, POPULATIONS, RUNS)
     p.add_argument("--library-runs", type=int, default=LIBRARY_RUNS)
     args = p.parse_args(argv)
+    if args.library_runs < 1:       # now, not after the task sweeps have run
+        p.error(f"--library-runs: must be >= 1, got {args.library_runs}")
     out, sweeps, notes = side_by_side.report_places(p, args, DOCS_OUT, DOCS_SWEEPS)
     populations = sorted(set(args.populations))
+    simulate = not args.no_simulate
     task = side_by_side.run_sweeps(CONTROLLERS_COMPARED, sweeps, populations, args.runs,
-                                   args.workers, args.quiet, simulate=not args.no_simulate)
+                                   args.workers, args.quiet, simulate=simulate)
+
+    def classic(name, compute):
+        return cached(sweeps / "classic" / f"{name}.json", compute, simulate)
+
+    w = args.workers
     parts = {"task": side_by_side.summary_rows(task, CONTROLLERS_COMPARED, key="controller"),
              "library_runs": args.library_runs,
-             "library": library_rows(sweeps, args.library_runs, args.workers, args.quiet,
-                                     not args.no_simulate),
-             "free_paper_arena": cached(sweeps / "classic" / "free_paper_arena.json",
-                                        lambda: free_rows(args.workers, FREE_PAPER_ARENA)),
-             "free_paper_periodic": cached(sweeps / "classic" / "free_paper_periodic.json",
-                                           lambda: free_rows(args.workers,
-                                                             FREE_PAPER_PERIODIC)),
-             "free": cached(sweeps / "classic" / "free.json", lambda: free_rows(args.workers)),
-             "free_periodic": cached(sweeps / "classic" / "free_periodic.json",
-                                     lambda: free_rows(args.workers, FREE_PERIODIC)),
-             "vicsek": cached(sweeps / "classic" / "vicsek.json",
-                              lambda: vicsek_rows(args.workers))}
-    olfati = {int(k): v for k, v in cached(sweeps / "classic" / "olfati_saber.json",
-                                           lambda: olfati_series(args.workers)).items()}
-    parts["olfati"] = olfati_rows(olfati)
+             "library": library_rows(sweeps, args.library_runs, w, args.quiet, simulate),
+             "free_paper_arena": classic("free_paper_arena",
+                                         lambda: free_rows(w, FREE_PAPER_ARENA)),
+             "free_paper_periodic": classic("free_paper_periodic",
+                                            lambda: free_rows(w, FREE_PAPER_PERIODIC)),
+             "free": classic("free", lambda: free_rows(w)),
+             "free_periodic": classic("free_periodic", lambda: free_rows(w, FREE_PERIODIC)),
+             "vicsek": classic("vicsek", lambda: vicsek_rows(w))}
+    olfati = classic("olfati_saber", lambda: olfati_series(w))
+    olfati = None if olfati is None else {int(k): v for k, v in olfati.items()}
+    parts["olfati"] = None if olfati is None else olfati_rows(olfati)
     out.mkdir(parents=True, exist_ok=True)
-    files = {"summary.csv": _csv(parts["task"], TASK_COLUMNS),
-             "library.csv": _csv(parts["library"], LIBRARY_COLUMNS),
-             "free_paper_arena.csv": _csv(parts["free_paper_arena"], FREE_COLUMNS),
-             "free_paper_periodic.csv": _csv(parts["free_paper_periodic"], FREE_COLUMNS),
-             "free.csv": _csv(parts["free"], FREE_COLUMNS),
-             "free_periodic.csv": _csv(parts["free_periodic"], FREE_COLUMNS),
-             "vicsek.csv": _csv(parts["vicsek"], VICSEK_COLUMNS),
-             "olfati_saber.csv": _csv(parts["olfati"], OLFATI_COLUMNS),
-             "REPORT.md": report(parts, populations, args.runs, notes)}
+    tables = {"summary.csv": (parts["task"], TASK_COLUMNS),
+              "library.csv": (parts["library"], LIBRARY_COLUMNS),
+              "free_paper_arena.csv": (parts["free_paper_arena"], FREE_COLUMNS),
+              "free_paper_periodic.csv": (parts["free_paper_periodic"], FREE_COLUMNS),
+              "free.csv": (parts["free"], FREE_COLUMNS),
+              "free_periodic.csv": (parts["free_periodic"], FREE_COLUMNS),
+              "vicsek.csv": (parts["vicsek"], VICSEK_COLUMNS),
+              "olfati_saber.csv": (parts["olfati"], OLFATI_COLUMNS)}
+    files = {name: _csv(rows, columns) for name, (rows, columns) in tables.items()
+             if rows is not None}                   # a part not run writes no table
+    files["REPORT.md"] = report(parts, populations, args.runs, notes)
     for name, content in files.items():
         outputs.atomic_write(out / name, lambda tmp, c=content: Path(tmp).write_text(
             c, encoding="utf-8"), name)
     title = "The default task, controllers side by side (successful runs)"
     outputs.atomic_write(out / "boxplot.png", lambda tmp: side_by_side.plot(
         task, CONTROLLERS_COMPARED, populations, tmp, title, COLOURS), "box plot")
-    outputs.atomic_write(out / "vicsek.png", lambda tmp: plot_vicsek(parts["vicsek"], tmp),
-                         "Vicsek plot")
-    outputs.atomic_write(out / "olfati_saber.png", lambda tmp: plot_olfati(olfati, tmp),
-                         "Olfati-Saber plot")
+    if parts["vicsek"] is not None:
+        outputs.atomic_write(out / "vicsek.png", lambda tmp: plot_vicsek(parts["vicsek"], tmp),
+                             "Vicsek plot")
+    if olfati is not None:
+        outputs.atomic_write(out / "olfati_saber.png", lambda tmp: plot_olfati(olfati, tmp),
+                             "Olfati-Saber plot")
     print(f"wrote {out / 'REPORT.md'} and its tables and pictures")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(cli.run_main(main))
+    sys.exit(cli.run_main(main, sigterm=True))

@@ -937,7 +937,9 @@ def one_blas_thread_env():
                 os.environ[name] = value
 
 
-def _stop_pool(executor, kill: bool) -> None:
+def stop_pool(executor, kill: bool) -> None:
+    """Shut a process pool down: waiting for its tasks, or (``kill``, after an error or
+    an interrupt) cancelling those not started and terminating its workers."""
     if not kill:
         executor.shutdown(wait=True)
         return
@@ -991,7 +993,7 @@ def pool_results(tasks, workers: int, retries: int = 2, task_fn=run_task):
                 else:
                     kill = False
             finally:
-                _stop_pool(executor, kill)
+                stop_pool(executor, kill)
 
 
 @contextlib.contextmanager

@@ -130,6 +130,19 @@ def red_mask(rgb):
     return (rgb[..., 0] > 150) & (rgb[..., 1] < 90) & (rgb[..., 2] < 90)
 
 
+@pytest.mark.parametrize("obstacles", [True, False])
+def test_the_legend_names_obstacles_only_when_there_are_some(obstacles):
+    traj = one_robot_trajectory((5.0, 5.0), 0.2)
+    if obstacles:
+        traj["obstacle_vertices"] = np.array([[2.0, 2.0], [3.0, 2.0], [3.0, 3.0], [2.0, 3.0]])
+        traj["obstacle_sizes"] = np.array([4])
+    scene = render.Scene(render.make_figure().axes[0], render.Background.from_trajectory(traj))
+    scene.init()
+    labels = [h.get_label() for h in scene.legend_handles]
+    assert ("obstacle" in labels) == obstacles
+    assert labels[0].startswith("robot")
+
+
 def test_robots_are_drawn_at_true_size():
     radius = 0.5
     traj = one_robot_trajectory((5.0, 5.0), radius)

@@ -56,3 +56,30 @@ def test_vicsek_s_box_has_the_density_asked_and_loads():
     assert 100 / (side / config.SENSING_RANGE) ** 2 == pytest.approx(cc.VICSEK_DENSITY)
     cfg = config.load_config(overrides={**box, "vicsek_noise": 1.0})
     assert cfg.boundary == "periodic" and cfg.max_acceleration == 0 and cfg.strategy == "none"
+
+
+def test_without_simulate_a_classic_part_not_run_is_none_and_computes_nothing(tmp_path):
+    def compute():
+        raise AssertionError("--no-simulate must run nothing")
+
+    assert cc.cached(tmp_path / "classic" / "x.json", compute, simulate=False) is None
+    assert not (tmp_path / "classic").exists()
+
+
+def test_no_simulate_on_a_new_folder_runs_nothing_and_says_so(tmp_path, capsys):
+    """`--no-simulate` reports what the folders hold: nothing yet, so no classic run
+    starts, the parts say they have not run, and no table or picture of them is made."""
+    assert cc.main(["--out", str(tmp_path), "--no-simulate", "--quiet"]) == 0
+    report = (tmp_path / "REPORT.md").read_text(encoding="utf-8")
+    assert report.count("Not run yet") == 6      # four free flocking tables, two curves
+    assert not (tmp_path / "sweeps" / "classic").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "REPORT.md", "boxplot.png", "library.csv", "summary.csv"]
+
+
+def test_a_bad_library_runs_is_refused_before_any_sweep(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        cc.main(["--out", str(tmp_path / "out"), "--library-runs", "-2", "--quiet"])
+    assert exit_.value.code == 2
+    assert capsys.readouterr().err.strip() == "error: --library-runs: must be >= 1, got -2"
+    assert not (tmp_path / "out").exists()
