@@ -232,8 +232,8 @@ REYNOLDS_MAX_STEERING: "m/s^2 > 0 | reynolds: largest steering acceleration (Rey
 # linear in the distance to the attractor (a landmark up to 3.5 m away). GAMMA_PULL
 # "bounded" is the pull of the paper's simulations, -c1 sigma_1(q - q_r) with
 # sigma_1(z) = z / sqrt(1 + |z|^2) in its units: at most c1 x d / 7 m/s^2, so robots
-# gather slowly (about 0.02 m/s at c1 = 0.2) but the pull no longer grows with the
-# distance and presses the outer robots into the inner ones: the lattice forms.
+# gather slowly (about 0.02 m/s at c1 = 0.2), but the pull does not grow with the
+# distance, nor press the outer robots into the inner ones: the lattice forms.
 OLFATI_SABER_ALGORITHM: "int in [1, 2] | olfati_saber: 1 (no gamma term: free flocking) or 2 (with the navigation term)" = 2
 OLFATI_SABER_DISTANCE: "m > 0 | olfati_saber: lattice distance d, centre to centre (the paper's 7 scaled by 1/10)" = 0.7
 OLFATI_SABER_RANGE_RATIO: "float > 1 | olfati_saber: interaction range r = ratio x d, at most SENSING_RANGE (paper: 1.2)" = 1.2

@@ -28,6 +28,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -242,6 +243,7 @@ def find_ffmpeg(which=shutil.which, bundled=_bundled_ffmpeg) -> str:
 
 
 MAX_FRAMES = 1_000_000   # more frames than this is surely a mistaken --speed
+SIGNAL_GRACE = 0.5       # [s] after ffmpeg dies of a signal, for a Ctrl-C to reach Python
 MAX_STEPS_PER_FRAME = 10**15   # beyond any run's step count: one frame for the whole run
 
 
@@ -755,8 +757,13 @@ class _Frames:
                 with mpl.rc_context(rc):
                     anim.save(tmp, writer=writer, dpi=fig.dpi)
             except (subprocess.CalledProcessError, BrokenPipeError) as exc:
-                if _interrupted(exc) or _signalled(exc):   # Ctrl-C reached ffmpeg too
+                if _interrupted(exc):   # Ctrl-C reached ffmpeg too: not an error
                     raise KeyboardInterrupt from None
+                if _signalled(exc):
+                    # A Ctrl-C that reached ffmpeg first reaches Python meanwhile and
+                    # raises KeyboardInterrupt here; a signal sent to ffmpeg alone does not.
+                    time.sleep(SIGNAL_GRACE)
+                    raise VideoError(f"{output}: ffmpeg was stopped by a signal") from None
                 if isinstance(exc, BrokenPipeError):
                     raise VideoError(f"{output}: ffmpeg stopped before the end of the video"
                                      ) from None
@@ -824,7 +831,7 @@ def _interrupted(exc: BaseException) -> bool:
 
 
 def _signalled(exc: BaseException) -> bool:
-    """Whether ffmpeg stopped because a signal reached it: Ctrl-C reaches the whole
+    """Whether ffmpeg stopped because a signal reached it. Ctrl-C reaches the whole
     process group, and on a busy machine ffmpeg can act on it before Python does.
     ffmpeg then exits 255 and, at the log level matplotlib gives it ('error'), says
     nothing ('Exiting normally, received signal N' at louder levels); a 255 with an

@@ -356,7 +356,7 @@ NOT_RUN = ["Not run yet (`--no-simulate` runs nothing): rerun without it."]
 
 def _table(rows: list[dict] | None, columns) -> list[str]:
     """The Markdown table of a part's rows, or a line saying the part has not run."""
-    return NOT_RUN if rows is None else side_by_side.markdown_table(rows, columns)
+    return NOT_RUN if not rows else side_by_side.markdown_table(rows, columns)
 
 
 def report(parts: dict, populations, runs: int, notes: str | None) -> str:
@@ -372,10 +372,10 @@ def report(parts: dict, populations, runs: int, notes: str | None) -> str:
         lines.append(f"- **{label}**: {text}")
     lines += ["", f"## The paper's task (default scenario, {runs} runs per population)", "",
               "![time to target](boxplot.png)", ""]
-    lines += side_by_side.markdown_table(parts["task"], TASK_COLUMNS)
+    lines += _table(parts["task"], TASK_COLUMNS)
     lines += ["", f"## The scenario library ({parts['library_runs']} runs each, at each "
               f"scenario's population, capped at {LIBRARY_MAX_TIME:g} s)", ""]
-    lines += side_by_side.markdown_table(parts["library"], LIBRARY_COLUMNS)
+    lines += _table(parts["library"], LIBRARY_COLUMNS)
     lines += ["", "## Free flocking (no task, no obstacles, "
               f"{FREE['robots']} robots starting in the arena's middle half, "
               f"{FREE['max_time']:g} s, {len(FREE_SEEDS)} seeds; Vicsek without homing)", "",
@@ -403,7 +403,7 @@ def main(argv=None) -> int:
     p = side_by_side.report_parser("compare_controllers.py", __doc__, DOCS_OUT, POPULATIONS, RUNS)
     p.add_argument("--library-runs", type=int, default=LIBRARY_RUNS)
     args = p.parse_args(argv)
-    if args.library_runs < 1:       # now, not after the task sweeps have run
+    if args.library_runs < 1:       # before any sweep
         p.error(f"--library-runs: must be >= 1, got {args.library_runs}")
     out, sweeps, notes = side_by_side.report_places(p, args, DOCS_OUT, DOCS_SWEEPS)
     populations = sorted(set(args.populations))
@@ -438,7 +438,7 @@ def main(argv=None) -> int:
               "vicsek.csv": (parts["vicsek"], VICSEK_COLUMNS),
               "olfati_saber.csv": (parts["olfati"], OLFATI_COLUMNS)}
     files = {name: _csv(rows, columns) for name, (rows, columns) in tables.items()
-             if rows is not None}                   # a part not run writes no table
+             if rows}                               # a part not run writes no table
     files["REPORT.md"] = report(parts, populations, args.runs, notes)
     for name, content in files.items():
         outputs.atomic_write(out / name, lambda tmp, c=content: Path(tmp).write_text(

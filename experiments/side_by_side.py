@@ -114,10 +114,10 @@ def plot(rows: dict, models, populations, path: Path, title: str, colours) -> No
     ax = fig.add_subplot(111)
     width = 0.8 / len(models)
     if not any(r["success"] for name, _, _ in models for r in rows[name]):
-        # Nothing finished yet (--no-simulate on new folders): say so, not an empty axis.
+        # No run reached the target (or none has run): say so, not an empty axis.
         ax.set_ylim(0, 1)
         ax.set_yticks([])
-        ax.text(0.5, 0.5, "no successful runs yet", transform=ax.transAxes,
+        ax.text(0.5, 0.5, "no successful runs", transform=ax.transAxes,
                 ha="center", va="center", fontsize=12, color="grey")
     for k, ((name, _, _), colour) in enumerate(zip(models, colours)):
         data = [[float(r["time_to_target_s"]) for r in rows[name]

@@ -315,6 +315,12 @@ def test_olfati_saber_bounded_pull_is_sigma_1_of_the_offset_and_stays_below_c1()
     assert pulls[0] == pytest.approx(c1 * 0.05, rel=0.15)
     assert np.all(np.diff(pulls) > 0) and pulls[-1] < c1 * unit
     assert pulls[-1] == pytest.approx(c1 * unit, rel=1e-4)
+    # Two robots far apart: each one's pull is sigma_1 of its own offset.
+    pulled = output("olfati_saber", sensed_of(cfg, [[5.0, 5.0], [50.0, 50.0]], np.zeros((2, 2)),
+                                              [[8.0, 5.0], [50.0, 49.7]]), cfg)
+    for k, gap in enumerate((3.0, 0.3)):
+        z = gap / unit
+        assert np.hypot(*pulled[k]) == pytest.approx(c1 * unit * z / math.sqrt(1 + z * z))
 
 
 def test_olfati_saber_algorithm_2_with_the_bounded_pull_settles_into_one_lattice():

@@ -332,24 +332,27 @@ def test_ffmpeg_failure_is_one_error_and_leaves_no_file(tmp_path, film):
     assert os.listdir(out_dir) == []
 
 
-@pytest.mark.parametrize("stderr, interrupted", [
-    ("", True),                                          # at matplotlib's log level
-    ("Exiting normally, received signal 2.", True),      # at a louder one
-    ("fake failure: Operation not permitted", False)])   # a real error that exits 255
-def test_ffmpeg_stopped_by_a_signal_is_an_interrupt_not_an_error(tmp_path, stderr,
-                                                                  interrupted):
-    """Ctrl-C reaches the whole process group, and ffmpeg may act on it first: it reads
-    some frames and exits 255. That is an interrupt (exit 130, 'interrupted'); an exit
-    255 with an error message stays an ffmpeg error. No file is left either way."""
+@pytest.mark.parametrize("script, expected, message", [
+    # Ctrl-C reaching the whole group, ffmpeg first: it exits 255 in silence (at
+    # matplotlib's log level), and Python's own SIGINT follows: an interrupt.
+    ("kill -INT $PPID\nexit 255", KeyboardInterrupt, None),
+    ("echo 'Exiting normally, received signal 2.' >&2\nkill -INT $PPID\nexit 255",
+     KeyboardInterrupt, None),
+    # A signal sent to ffmpeg alone: an ffmpeg error that says so.
+    ("exit 255", render.VideoError, "ffmpeg was stopped by a signal"),
+    # A real error that exits 255: ffmpeg's own message.
+    ("echo 'fake failure: Operation not permitted' >&2\nexit 255", render.VideoError,
+     "ffmpeg failed: fake failure: Operation not permitted")])
+def test_ffmpeg_stopped_by_a_signal(tmp_path, script, expected, message):
+    """ffmpeg reads some frames and stops as a signal would stop it. Whether that is an
+    interrupt depends on whether Python got the Ctrl-C too; no file is left either way."""
     fake = tmp_path / "bin" / "ffmpeg"
     fake.parent.mkdir()
-    say = f"echo '{stderr}' >&2\n" if stderr else ""
-    fake.write_text(f"#!/bin/sh\nhead -c 200000 > /dev/null\n{say}exit 255\n")
+    fake.write_text(f"#!/bin/sh\nhead -c 200000 > /dev/null\n{script}\n")
     fake.chmod(0o755)
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    expected = KeyboardInterrupt if interrupted else render.VideoError
-    with pytest.raises(expected):
+    with pytest.raises(expected, match=message):
         render.render_run(fs.Runner(small_cfg(), record=False), str(out_dir / "x.mp4"),
                           speed=SPEED, fps=FPS, quiet=True, ffmpeg=str(fake))
     assert os.listdir(out_dir) == []

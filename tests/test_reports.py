@@ -71,10 +71,10 @@ def test_no_simulate_on_a_new_folder_runs_nothing_and_says_so(tmp_path, capsys):
     starts, the parts say they have not run, and no table or picture of them is made."""
     assert cc.main(["--out", str(tmp_path), "--no-simulate", "--quiet"]) == 0
     report = (tmp_path / "REPORT.md").read_text(encoding="utf-8")
-    assert report.count("Not run yet") == 6      # four free flocking tables, two curves
+    # The task, the library, four free flocking tables and two curves.
+    assert report.count("Not run yet") == 8
     assert not (tmp_path / "sweeps" / "classic").exists()
-    assert sorted(p.name for p in tmp_path.iterdir()) == [
-        "REPORT.md", "boxplot.png", "library.csv", "summary.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["REPORT.md", "boxplot.png"]
 
 
 def test_a_bad_library_runs_is_refused_before_any_sweep(tmp_path, capsys):
