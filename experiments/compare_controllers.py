@@ -26,8 +26,9 @@ The report (REPORT.md, summary.csv, library.csv, free_paper_arena.csv,
 free_paper_periodic.csv, free.csv, free_periodic.csv, vicsek.csv, olfati_saber.csv, boxplot.png,
 vicsek.png, olfati_saber.png) goes to OUT or docs/controllers/, with the reading in
 ``--notes FILE`` (Markdown) under the tables. The sweeps resume and the classic runs'
-results are kept (``OUT/sweeps/classic/``), so a rerun only redraws; delete the sweeps
-folder after changing the code.
+results are kept (``OUT/sweeps/classic/``) with the constants they were made with, so a
+rerun only redraws, and runs a part again when its constants have changed; delete the
+sweeps folder after changing the code.
 """
 
 from __future__ import annotations
@@ -107,6 +108,11 @@ OLFATI = {"obstacles": [], "arena": [0.0, 40.0, 0.0, 40.0],
           "olfati_saber_gamma_pull": "bounded"}
 OLFATI_SEEDS = range(1, 4)
 OLFATI_EVERY = 50            # steps between samples of the time series
+
+# What each classic part's kept result was made with (cached() checks it).
+VICSEK_SETTINGS = {"robots": VICSEK_ROBOTS, "density": VICSEK_DENSITY,
+                   "noises": VICSEK_NOISES, "seeds": list(VICSEK_SEEDS), "time": VICSEK_TIME}
+OLFATI_SETTINGS = {"world": OLFATI, "seeds": list(OLFATI_SEEDS), "every": OLFATI_EVERY}
 
 
 # --------------------------------------------------------------------------------------
@@ -235,21 +241,28 @@ def olfati_series(workers: int) -> dict:
     return runs
 
 
-def cached(path: Path, compute, simulate: bool = True):
-    """``compute()``'s JSON-able result, kept in ``path``: a rerun (to change the notes,
-    say) reads it instead of simulating again, as a finished sweep folder resumes. Delete
-    the sweeps folder after changing the code or these constants. Without ``simulate``,
-    None when ``path`` holds nothing yet (the part has not been run)."""
+def cached(path: Path, compute, simulate: bool = True, settings=None):
+    """``compute()``'s JSON-able result, kept in ``path`` with the ``settings`` it was
+    made with (the part's constants): a rerun (to change the notes, say) reads it
+    instead of simulating again, as a finished sweep folder resumes, while a file made
+    with other settings is made again, with a warning. Without ``simulate``, None when
+    ``path`` holds no result of these settings (the part has not been run). Delete the
+    sweeps folder after changing the code."""
+    settings = json.loads(json.dumps(settings, default=_plain))    # as read back
     if path.exists():
-        return json.loads(path.read_text(encoding="utf-8"))
+        kept = json.loads(path.read_text(encoding="utf-8"))
+        if isinstance(kept, dict) and kept.get("settings") == settings and "value" in kept:
+            return kept["value"]
+        if simulate:
+            print(f"warning: {path} was made with other settings; running it again",
+                  file=sys.stderr)
     if not simulate:
         return None
-    value = compute()
-    text = json.dumps(value, default=_plain)
+    text = json.dumps({"settings": settings, "value": compute()}, default=_plain)
     path.parent.mkdir(parents=True, exist_ok=True)
     outputs.atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"),
                          path.name)
-    return json.loads(text)
+    return json.loads(text)["value"]
 
 
 def _plain(value):
@@ -411,21 +424,27 @@ def main(argv=None) -> int:
     task = side_by_side.run_sweeps(CONTROLLERS_COMPARED, sweeps, populations, args.runs,
                                    args.workers, args.quiet, simulate=simulate)
 
-    def classic(name, compute):
-        return cached(sweeps / "classic" / f"{name}.json", compute, simulate)
+    def classic(name, compute, settings):
+        return cached(sweeps / "classic" / f"{name}.json", compute, simulate, settings)
+
+    def free(world):
+        return {"world": world, "seeds": list(FREE_SEEDS), "controllers": CONTROLLERS_COMPARED}
 
     w = args.workers
     parts = {"task": side_by_side.summary_rows(task, CONTROLLERS_COMPARED, key="controller"),
              "library_runs": args.library_runs,
              "library": library_rows(sweeps, args.library_runs, w, args.quiet, simulate),
              "free_paper_arena": classic("free_paper_arena",
-                                         lambda: free_rows(w, FREE_PAPER_ARENA)),
+                                         lambda: free_rows(w, FREE_PAPER_ARENA),
+                                         free(FREE_PAPER_ARENA)),
              "free_paper_periodic": classic("free_paper_periodic",
-                                            lambda: free_rows(w, FREE_PAPER_PERIODIC)),
-             "free": classic("free", lambda: free_rows(w)),
-             "free_periodic": classic("free_periodic", lambda: free_rows(w, FREE_PERIODIC)),
-             "vicsek": classic("vicsek", lambda: vicsek_rows(w))}
-    olfati = classic("olfati_saber", lambda: olfati_series(w))
+                                            lambda: free_rows(w, FREE_PAPER_PERIODIC),
+                                            free(FREE_PAPER_PERIODIC)),
+             "free": classic("free", lambda: free_rows(w), free(FREE)),
+             "free_periodic": classic("free_periodic", lambda: free_rows(w, FREE_PERIODIC),
+                                      free(FREE_PERIODIC)),
+             "vicsek": classic("vicsek", lambda: vicsek_rows(w), VICSEK_SETTINGS)}
+    olfati = classic("olfati_saber", lambda: olfati_series(w), OLFATI_SETTINGS)
     olfati = None if olfati is None else {int(k): v for k, v in olfati.items()}
     parts["olfati"] = None if olfati is None else olfati_rows(olfati)
     out.mkdir(parents=True, exist_ok=True)

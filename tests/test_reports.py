@@ -58,6 +58,18 @@ def test_vicsek_s_box_has_the_density_asked_and_loads():
     assert cfg.boundary == "periodic" and cfg.max_acceleration == 0 and cfg.strategy == "none"
 
 
+def test_a_classic_result_of_other_settings_is_made_again(tmp_path, capsys):
+    path = tmp_path / "classic" / "x.json"
+    assert cc.cached(path, lambda: [1], settings={"seeds": [1, 2]}) == [1]
+    assert cc.cached(path, lambda: [2], settings={"seeds": (1, 2)}) == [1]   # the same
+    # Changed constants: without --no-simulate it runs again and says so; with it, the
+    # part counts as not run.
+    assert cc.cached(path, lambda: [3], simulate=False, settings={"seeds": [1, 2, 3]}) is None
+    assert cc.cached(path, lambda: [3], settings={"seeds": [1, 2, 3]}) == [3]
+    assert "made with other settings" in capsys.readouterr().err
+    assert cc.cached(path, lambda: [4], settings={"seeds": [1, 2, 3]}) == [3]
+
+
 def test_without_simulate_a_classic_part_not_run_is_none_and_computes_nothing(tmp_path):
     def compute():
         raise AssertionError("--no-simulate must run nothing")
