@@ -243,8 +243,8 @@ def find_ffmpeg(which=shutil.which, bundled=_bundled_ffmpeg) -> str:
 
 
 MAX_FRAMES = 1_000_000   # more frames than this is surely a mistaken --speed
-SIGNAL_GRACE = 0.5       # [s] after ffmpeg dies of a signal, for a Ctrl-C to reach Python
 MAX_STEPS_PER_FRAME = 10**15   # beyond any run's step count: one frame for the whole run
+SIGNAL_GRACE = 0.5       # [s] after ffmpeg dies of a signal, for a Ctrl-C to reach Python
 
 
 def steps_per_frame(speed: float, dt: float, fps: int) -> int:

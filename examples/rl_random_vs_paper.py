@@ -9,8 +9,9 @@ sense, ``env.sensed()``, with the run's own generator, so the episode is the pla
 of that seed); the random policy draws each robot's desired velocity uniformly from
 the action space. Prints each episode's return (the sum of the mean robot reward per
 step: by default, the metres the flock's centroid came closer to the target, less 0.01
-for each robot the safety check held back, shared out over the robots), whether the task completed and when, and the
-safety record (violations stay 0 whatever the policy does). Needs the rl extra
+for each robot the safety check held back, that robot's share), whether the task
+completed and when, and the safety record (violations stay 0 whatever the policy
+does). Needs the rl extra
 (``pip install -e '.[rl]'``); no deep-learning library.
 """
 
