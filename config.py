@@ -96,7 +96,7 @@ SPEED_MULTIPLIER_MIN: "float >= 0 | lower bound for SPEED_MODE random" = 0.5
 # places want less alignment (the trap scenarios set 1.5 and 0.5).
 # --------------------------------------------------------------------------------------
 WEIGHT_SAFE_WANDERING: "float >= 0 | walls, obstacles, random escape" = 3.0
-WEIGHT_FOLLOWING: "float >= 0 | match neighbours' velocity" = 6.0
+WEIGHT_FOLLOWING: "float >= 0 | match neighbours' velocity" = 7.0
 WEIGHT_AGGREGATION: "float >= 0 | towards neighbours' centroid" = 2.5
 # Aggregation towards the centroid of every neighbour in sensing range (0), or of the
 # k nearest (the paper: "towards its nearest neighbors").
