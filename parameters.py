@@ -566,7 +566,13 @@ def apply_overrides(cfg: Config, overrides: Mapping[str, Any],
     Setting ``robot_profile`` first sets radius and max speed from the profile; an
     explicit ``radius`` or ``max_speed`` in the same overrides wins.
     """
+    import plugins
+
     new = _apply(cfg, overrides, where)
+    # A config built in another process (a sweep's pool worker gets it pickled) names
+    # plugins this process may not have loaded yet; their entries must exist before
+    # its controller and strategy names are checked.
+    plugins.load_plugins(new.plugins)
     validate(new, where=where)
     return new
 

@@ -107,6 +107,21 @@ def test_a_new_strategy_by_name_and_in_a_batched_sweep(tmp_path):
     assert len(rows) == 3
 
 
+def test_a_plugin_controller_in_a_sweep_over_populations_on_a_pool(tmp_path):
+    """Each worker gets the config pickled and changes its population before it builds
+    a world: the plugin's controller must be known there too."""
+    out = tmp_path / "sweep"
+    proc = subprocess.run([sys.executable, os.path.join(ROOT, "experiments", "population_sweep.py"),
+                           "--plugin", BOIDS, "--controller", "boids", "--populations", "3", "4",
+                           "--runs", "2", "--max-time", "2", "--workers", "2", "--no-plots",
+                           "--quiet", "--out", str(out)],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300,
+                          env={**os.environ, "MPLBACKEND": "Agg"})
+    assert proc.returncode == 0, proc.stderr
+    rows = (out / "results.csv").read_text().splitlines()
+    assert len(rows) == 5
+
+
 def test_a_scenario_names_its_plugins_relative_to_itself(tmp_path):
     folder = tmp_path / "lab"
     folder.mkdir()
