@@ -26,9 +26,9 @@ The report (REPORT.md, summary.csv, library.csv, free_paper_arena.csv,
 free_paper_periodic.csv, free.csv, free_periodic.csv, vicsek.csv, olfati_saber.csv, boxplot.png,
 vicsek.png, olfati_saber.png) goes to OUT or docs/controllers/, with the reading in
 ``--notes FILE`` (Markdown) under the tables. The sweeps resume and the classic runs'
-results are kept (``OUT/sweeps/classic/``) with the constants they were made with, so a
-rerun only redraws, and runs a part again when its constants have changed; delete the
-sweeps folder after changing the code.
+results are kept (``OUT/sweeps/classic/``) with the constants they were made with (the
+part's own and config.py's), so a rerun only redraws, and runs a part again when its
+constants have changed; delete the sweeps folder after changing the code.
 """
 
 from __future__ import annotations
@@ -424,8 +424,14 @@ def main(argv=None) -> int:
     task = side_by_side.run_sweeps(CONTROLLERS_COMPARED, sweeps, populations, args.runs,
                                    args.workers, args.quiet, simulate=simulate)
 
+    # config.py's constants are part of every classic part's settings: a part made
+    # before a constant was edited is made again, as a sweep folder of other
+    # settings is refused.
+    constants = config_module.load_config().to_dict()
+
     def classic(name, compute, settings):
-        return cached(sweeps / "classic" / f"{name}.json", compute, simulate, settings)
+        return cached(sweeps / "classic" / f"{name}.json", compute, simulate,
+                      {**settings, "config": constants})
 
     def free(world):
         return {"world": world, "seeds": list(FREE_SEEDS), "controllers": CONTROLLERS_COMPARED}

@@ -1,6 +1,7 @@
 """The side-by-side report scripts' own logic: summary rows (the backstop's share),
 a cut-short or missing sweep, the classic runs' cache, Vicsek's box."""
 
+import json
 import math
 
 import pytest
@@ -68,6 +69,26 @@ def test_a_classic_result_of_other_settings_is_made_again(tmp_path, capsys):
     assert cc.cached(path, lambda: [3], settings={"seeds": [1, 2, 3]}) == [3]
     assert "made with other settings" in capsys.readouterr().err
     assert cc.cached(path, lambda: [4], settings={"seeds": [1, 2, 3]}) == [3]
+
+
+def test_a_classic_result_made_before_a_config_edit_counts_as_not_run(tmp_path):
+    """config.py's constants are part of a classic part's settings: a kept Vicsek
+    result is reported while they are unchanged, and not once one of them differs."""
+    rows = [{"noise_rad": 1.0, "runs": 2, "order_mean": 0.5, "order_std": 0.1,
+             "random_order": 0.06}]
+    constants = config.load_config().to_dict()
+    kept = tmp_path / "sweeps" / "classic" / "vicsek.json"
+    kept.parent.mkdir(parents=True)
+
+    def not_run_with(constants):
+        settings = {**cc.VICSEK_SETTINGS, "config": constants}
+        kept.write_text(json.dumps({"settings": settings, "value": rows}), encoding="utf-8")
+        assert cc.main(["--out", str(tmp_path), "--no-simulate", "--quiet"]) == 0
+        return (tmp_path / "REPORT.md").read_text(encoding="utf-8").count("Not run yet")
+
+    assert not_run_with(constants) == 7
+    assert (tmp_path / "vicsek.csv").exists()
+    assert not_run_with({**constants, "weight_following": constants["weight_following"] + 1}) == 8
 
 
 def test_without_simulate_a_classic_part_not_run_is_none_and_computes_nothing(tmp_path):
