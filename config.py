@@ -96,7 +96,7 @@ SPEED_MULTIPLIER_MIN: "float >= 0 | lower bound for SPEED_MODE random" = 0.5
 # places want less alignment (the trap scenarios set 1.5 and 0.5).
 # --------------------------------------------------------------------------------------
 WEIGHT_SAFE_WANDERING: "float >= 0 | walls, obstacles, random escape" = 3.0
-WEIGHT_FOLLOWING: "float >= 0 | match neighbours' velocity" = 7.0
+WEIGHT_FOLLOWING: "float >= 0 | match neighbours' velocity" = 6.0
 WEIGHT_AGGREGATION: "float >= 0 | towards neighbours' centroid" = 2.5
 # Aggregation towards the centroid of every neighbour in sensing range (0), or of the
 # k nearest (the paper: "towards its nearest neighbors").
@@ -162,6 +162,12 @@ WAYPOINT_REACH: "m > 0 | a robot this close to its route point or landmark moves
 LANDMARK_STRENGTHS: "numbers | each landmark's intensity at 1 m, ROUTE's order then the target (empty: all 1)" = ()
 LANDMARK_THRESHOLD: "float > 0 | the weakest landmark intensity a robot senses" = 1 / 3.5 ** 2
 LANDMARK_NOISE: "float >= 0 | relative standard deviation of a sensed intensity (0: perfect, as the paper)" = 0.0
+# A reactive robot that senses neither its landmark nor the next heads for the first
+# later landmark it senses ("later"); "any" also sends it, when it senses no later one,
+# to the latest landmark it senses, so a robot the flock carried away from the route
+# after it had passed its landmarks takes the route up again instead of wandering
+# (docs/measurements/flocking_weights.md, "Robots lost past the route").
+LANDMARK_RECOVERY: "one of later, any | a lost reactive robot: the first later landmark it senses (later), or else the latest it senses (any)" = "later"
 # Global planners ("dijkstra", "astar") and the potential field ("potential_field").
 GRID_RESOLUTION: "m > 0 | occupancy-grid cell size" = 0.1
 PLANNER_MARGIN: "m >= 0 | obstacle inflation beyond the robot radius" = 0.1

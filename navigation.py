@@ -82,9 +82,11 @@ class RouteStrategy:
     * the next one is brighter than it shines at the current landmark (the robot is
       past the current one, though perhaps off to the side of it).
 
-    A robot that senses neither heads for the first later landmark it senses, and has
-    no attractor (NaN) when it senses none. Only intensities enter these choices; the
-    attractor is the chosen landmark's position, of which homing uses the bearing.
+    A robot that senses neither heads for the first later landmark it senses; with
+    ``recovery`` "any", sensing no later one, for the latest landmark it senses (a
+    robot carried off the route past its landmarks takes the route up again there).
+    It has no attractor (NaN) when it senses none of these. Only intensities enter these choices; the attractor is
+    the chosen landmark's position, of which homing uses the bearing.
 
     With ``noise`` > 0 each reading is multiplied by ``1 + noise * z``, z a standard
     normal (cut at 4) drawn from a hash of the robot's position and the landmark: a
@@ -101,6 +103,7 @@ class RouteStrategy:
     reach : float, metres
     threshold : float, the weakest intensity sensed
     noise : float, relative standard deviation of a reading
+    recovery : "later" (only later landmarks) or "any"
     """
 
     name: str
@@ -109,6 +112,7 @@ class RouteStrategy:
     reach: float
     threshold: float = 0.0
     noise: float = 0.0
+    recovery: str = "later"
     robots_independent: ClassVar[bool] = True
 
     @functools.cached_property
@@ -160,10 +164,14 @@ class RouteStrategy:
         nav = np.where(moved, nxt, cur)
         attractor = np.take(self.points, nav, axis=0)
         sensed = np.where(moved, sensed_nxt, i_cur >= self.threshold)
-        lost = ~sensed & (nav < last)
+        lost = ~sensed if self.recovery == "any" else ~sensed & (nav < last)
         if lost.any():
             rows = np.flatnonzero(lost)
-            first = self._first_sensed_after(pos[rows], nav[rows])
+            first = self._sensed_after(pos[rows], nav[rows])
+            behind = first > last
+            if self.recovery == "any" and behind.any():     # the latest one sensed
+                first[behind] = self._sensed_after(pos[rows[behind]], nav[rows[behind]],
+                                                   latest=True)
             rows, first = rows[first <= last], first[first <= last]
             nav[rows] = first
             attractor[rows] = np.take(self.points, first, axis=0)
@@ -171,10 +179,11 @@ class RouteStrategy:
         attractor[~sensed] = np.nan
         return attractor, nav
 
-    def _first_sensed_after(self, pos: np.ndarray, after: np.ndarray,
-                            direct: bool | None = None) -> np.ndarray:
+    def _sensed_after(self, pos: np.ndarray, after: np.ndarray, latest: bool = False,
+                      direct: bool | None = None) -> np.ndarray:
         """For robots at ``pos`` (k, 2): the lowest route index above ``after`` (k,) whose
-        landmark each senses (as in :meth:`attractors`), or the number of landmarks where
+        landmark each senses (as in :meth:`attractors`), or with ``latest`` the highest
+        index of any landmark it senses, ``after`` ignored; the number of landmarks where
         a robot senses none: (k,) int.
 
         ``direct`` (default: for at most SMALL_LOOKUP robots x landmarks) reads every
@@ -188,8 +197,10 @@ class RouteStrategy:
             direct = len(pos) * m <= SMALL_LOOKUP
         if direct:
             index = np.broadcast_to(np.arange(m), (len(pos), m))
-            ok = (index > after[:, None]) & (self.readings(pos, index) >= self.threshold)
-            return np.where(ok, index, m).min(axis=1)
+            ok = self.readings(pos, index) >= self.threshold
+            if not latest:
+                ok &= index > after[:, None]
+            return _lowest_or_highest(ok, index, m, latest)
         tree, most, origin, near = self._route_lookup
         first = np.full(len(pos), m)
         cell = np.floor((pos - origin) / self.sensing_range)
@@ -199,10 +210,12 @@ class RouteStrategy:
         bound = self.sensing_range * (1 + 1e-9) + 1e-12         # candidates, not the test
         _, index = tree.query(pos[rows], k=most, distance_upper_bound=bound)
         index = index.reshape(len(rows), most)
-        ok = (index < m) & (index > after[rows, None])
+        ok = index < m
+        if not latest:
+            ok &= index > after[rows, None]
         index = np.minimum(index, m - 1)
         ok &= self.readings(pos[rows], index) >= self.threshold
-        first[rows] = np.where(ok, index, m).min(axis=1)
+        first[rows] = _lowest_or_highest(ok, index, m, latest)
         return first
 
     @functools.cached_property
@@ -227,6 +240,15 @@ class RouteStrategy:
         for i0, j0 in low.astype(int):
             near[i0:i0 + 4, j0:j0 + 4] = True
         return tree, min(max(most, 1), len(self.points)), origin, near
+
+
+def _lowest_or_highest(ok: np.ndarray, index: np.ndarray, none: int, highest: bool) -> np.ndarray:
+    """Per row of ``index`` (k, c): its lowest (or ``highest``) entry where ``ok``,
+    else ``none``: (k,) int."""
+    if not highest:
+        return np.where(ok, index, none).min(axis=1)
+    top = np.where(ok, index, -1).max(axis=1)
+    return np.where(top < 0, none, top)
 
 
 def _position_normal(pos: np.ndarray, index: np.ndarray) -> np.ndarray:
@@ -1330,7 +1352,7 @@ def strategy_names():
                      help="explicit route coordinates known to every robot")
 @STRATEGIES.register("reactive", robots_independent=True, global_coordinates=False,
                      reads=("route", "target", "waypoint_reach", "landmark_strengths",
-                            "landmark_threshold", "landmark_noise"),
+                            "landmark_threshold", "landmark_noise", "landmark_recovery"),
                      help="intensity landmarks along the route (inverse square, sensed above "
                           "landmark_threshold) (paper)")
 def _route_strategy(cfg, obstacles: ObstacleSet) -> RouteStrategy:
@@ -1338,7 +1360,7 @@ def _route_strategy(cfg, obstacles: ObstacleSet) -> RouteStrategy:
     if cfg.strategy == "waypoints":
         return RouteStrategy(cfg.strategy, points, np.ones(len(points)), cfg.waypoint_reach)
     return RouteStrategy(cfg.strategy, points, landmark_strengths(cfg), cfg.waypoint_reach,
-                         cfg.landmark_threshold, cfg.landmark_noise)
+                         cfg.landmark_threshold, cfg.landmark_noise, cfg.landmark_recovery)
 
 
 def landmark_strengths(cfg) -> np.ndarray:

@@ -434,7 +434,7 @@ def check_strategy_run(cfg):
 def test_lost_robots_take_up_the_route_at_the_first_later_point_they_sense(robots):
     """The lookups of RouteStrategy (a k-d tree, or every point tested) give what a loop
     over every route point gives, on robots scattered round the route, some exactly at
-    sensing range."""
+    sensing range: the first later point sensed, and the latest point sensed at all."""
     cfg = config.load_config(overrides=config.scaled_overrides(robots) if robots > 100 else None)
     strategy = fs.make_world(cfg).strategy
     points, reach = strategy.points, strategy.sensing_range
@@ -444,16 +444,37 @@ def test_lost_robots_take_up_the_route_at_the_first_later_point_they_sense(robot
     radius = np.where(rng.random(400) < 0.2, reach, rng.uniform(0, 1.5 * reach, 400))
     pos = near + radius[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
     after = rng.integers(0, len(points), 400)
-    got = strategy._first_sensed_after(pos, after)
-    # Both ways of looking it up: the k-d tree and every point tested.
-    assert np.array_equal(strategy._first_sensed_after(pos, after, direct=False), got)
-    assert np.array_equal(strategy._first_sensed_after(pos, after, direct=True), got)
-    expected = np.full(400, len(points))
-    for i in range(400):
-        for k in range(after[i] + 1, len(points)):
-            d = (pos[i] - points[k]) ** 2
-            if strategy.strengths[k] / (d[0] + d[1]) >= strategy.threshold:
-                expected[i] = k
-                break
-    assert np.array_equal(got, expected)
-    assert (expected < len(points)).sum() > 50 and (expected == len(points)).sum() > 50
+    for latest in (False, True):
+        got = strategy._sensed_after(pos, after, latest=latest)
+        # Both ways of looking it up: the k-d tree and every point tested.
+        assert np.array_equal(strategy._sensed_after(pos, after, latest, direct=False), got)
+        assert np.array_equal(strategy._sensed_after(pos, after, latest, direct=True), got)
+        expected = np.full(400, len(points))
+        for i in range(400):
+            order = range(len(points) - 1, -1, -1) if latest else range(after[i] + 1, len(points))
+            for k in order:
+                d = (pos[i] - points[k]) ** 2
+                if strategy.strengths[k] / (d[0] + d[1]) >= strategy.threshold:
+                    expected[i] = k
+                    break
+        assert np.array_equal(got, expected)
+        assert (expected < len(points)).sum() > 50 and (expected == len(points)).sum() > 20
+
+
+def test_a_robot_carried_past_its_landmarks_takes_the_route_up_again():
+    """A robot heading for the target that no longer senses it, and senses no later
+    point: with LANDMARK_RECOVERY "any" it homes on the latest landmark it senses (and
+    moves on along the route from there); with "later" it has nothing to steer by."""
+    cfg = config.load_config(overrides={"landmark_recovery": "any"})
+    strategy = fs.make_world(cfg).strategy
+    points, last = strategy.points, len(strategy.points) - 1
+    pos = points[1:2] + [[0.0, 0.3]]               # beside landmark 1, far from the target
+    assert strategy.readings(pos, np.array([last]))[0] < strategy.threshold
+    attractor, nav = strategy.attractors(pos, np.array([last]))
+    sensed = np.flatnonzero(strategy.readings(np.repeat(pos, last + 1, axis=0),
+                                              np.arange(last + 1)) >= strategy.threshold)
+    assert nav[0] == sensed.max() < last
+    assert np.array_equal(attractor[0], points[nav[0]])
+    later = fs.make_world(cfg.replace(landmark_recovery="later")).strategy
+    attractor, nav = later.attractors(pos, np.array([last]))
+    assert nav[0] == last and np.isnan(attractor[0]).all()
