@@ -85,8 +85,9 @@ class RouteStrategy:
     A robot that senses neither heads for the first later landmark it senses; with
     ``recovery`` "any", sensing no later one, for the latest landmark it senses (a
     robot carried off the route past its landmarks takes the route up again there).
-    It has no attractor (NaN) when it senses none of these. Only intensities enter these choices; the attractor is
-    the chosen landmark's position, of which homing uses the bearing.
+    It has no attractor (NaN) when it senses none of these. Only intensities enter
+    these choices; the attractor is the chosen landmark's position, of which homing
+    uses the bearing.
 
     With ``noise`` > 0 each reading is multiplied by ``1 + noise * z``, z a standard
     normal (cut at 4) drawn from a hash of the robot's position and the landmark: a
