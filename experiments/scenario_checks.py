@@ -28,7 +28,7 @@ if str(ROOT) not in sys.path:
 import cli  # noqa: E402
 import flocking_sim as fs  # noqa: E402
 import outputs  # noqa: E402
-from navigation import strategy_names  # noqa: E402
+from navigation import STRATEGIES, strategy_names  # noqa: E402
 from parameters import ConfigError, load_config  # noqa: E402
 from experiments import sweep_lib  # noqa: E402
 
@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scenario names under experiments/scenarios/ (default: "
                         f"{' '.join(TRAPS)})")
     p.add_argument("--strategies", nargs="+", default=None, metavar="NAME",
-                   help="strategies (default: every registered one)")
+                   help="strategies (default: every registered one with a target)")
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     p.add_argument("--max-time", type=float, default=400.0, metavar="SECONDS",
                    help="simulated-time cap per run (default 400)")
@@ -85,11 +85,13 @@ def table(rows: list[dict]) -> str:
 
 
 def _main(args) -> int:
-    strategies = args.strategies or list(strategy_names())
+    # Strategies with a target to reach (not "none" or "rendezvous": no success to count).
+    tasks = [n for n in strategy_names() if STRATEGIES.entry(n).meta.get("task", True)]
+    strategies = args.strategies or tasks
     for name in strategies:
-        if name not in strategy_names():
-            raise ConfigError(f"--strategies: unknown strategy {name!r}; choose from "
-                              f"{', '.join(strategy_names())}")
+        if name not in tasks:
+            raise ConfigError(f"--strategies: {name!r} is not a strategy with a target to "
+                              f"reach; choose from {', '.join(tasks)}")
     for name in args.scenarios:
         if not (SCENARIOS / f"{name}.toml").is_file():
             raise ConfigError(f"--scenarios: no scenario {name!r} in {SCENARIOS}")

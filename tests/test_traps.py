@@ -14,6 +14,7 @@ import pytest
 import config
 import flocking_sim as fs
 import navigation as nv
+from navigation import STRATEGIES, strategy_names
 
 SCENARIOS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                          "experiments", "scenarios")
@@ -54,3 +55,20 @@ def test_the_potential_field_gets_the_flock_through_the_traps(name, robots, seed
     assert summary["success"], summary
     assert summary["violations"] == 0
     assert summary["robots_in_target_region"] >= robots // 2
+
+
+def test_scenario_checks_runs_every_strategy_with_a_target_and_refuses_the_others(
+        tmp_path, capsys):
+    """The default strategies are those with a target to reach; a strategy without one
+    ("none": no success to count) is refused before any run."""
+    from experiments import scenario_checks
+
+    assert scenario_checks.main(["--scenarios", "corridor", "--seeds", "1", "--max-time",
+                                 "1", "--workers", "1"]) == 0
+    table = capsys.readouterr().out
+    tasks = [n for n in strategy_names() if STRATEGIES.entry(n).meta.get("task", True)]
+    assert sorted(line.split(" | ")[1] for line in table.splitlines()
+                  if line.startswith("| corridor")) == sorted(tasks)
+    assert "none" not in tasks and "rendezvous" not in tasks
+    assert scenario_checks.main(["--scenarios", "corridor", "--strategies", "none"]) == 2
+    assert "'none' is not a strategy with a target to reach" in capsys.readouterr().err
